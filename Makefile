@@ -1,0 +1,41 @@
+# Set-up and the two commands of README.md. Works on a fresh Debian 12 machine with Python 3.11.
+PYTHON ?= python3.11
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+DEMO   ?= demo-out
+
+.PHONY: setup osmesa demo test test-fast bench clean
+
+setup: osmesa $(STAMP)
+
+# libOSMesa is the off-screen OpenGL the renderer uses; install it when missing (we run as root).
+osmesa:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; then \
+	  echo "installing libosmesa6"; \
+	  (apt-get update -qq && apt-get install -y -qq libosmesa6) >/dev/null || \
+	  { echo "error: could not install libosmesa6 (need root and Debian's package registry)"; exit 1; }; \
+	fi
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $(STAMP)
+
+demo: setup
+	$(BIN)/python -m biomotion.pipeline.demo --out $(DEMO)
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "not slow"
+
+bench: setup
+	$(BIN)/python benchmarks/bench_label.py
+	$(BIN)/python benchmarks/bench_render.py
+	$(BIN)/python benchmarks/bench_detect.py
+
+clean:
+	rm -rf $(VENV) $(DEMO) .pytest_cache

@@ -1,0 +1,143 @@
+"""The orthographic camera shared by `project` and the renderer (DESIGN.md §4).
+
+The camera looks along direction d towards the subject; ``azimuth`` 0° puts it on the subject's
+right side (+Z at heading 0), 90° in front (+X); ``elevation`` raises it, looking down:
+
+    c = (cos e · sin a,  sin e,  cos e · cos a)      (unit vector from the scene to the camera)
+    d = −c,   right r = normalise(d × Y),   up u = r × d.
+
+A 3-D point P (metres) maps to pixel coordinates (x right, y down, origin at the top-left
+pixel's corner)
+
+    x = W/2 + s · (P − C)·r,      y = H/2 − s · (P − C)·u,      depth = (P − C)·d,
+
+with s pixels per metre and C the view centre: fixed for a static camera (the mean pelvis
+position, at the body's mid height), or the pelvis of each frame with ``follow`` (its height
+fixed, so vertical bounce stays visible). Image velocity is v(t) = p(t) − p(t−1) in pixels per
+frame; frame 0 uses p(1) − p(0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .errors import BiomotionError
+from .motion.core import Motion
+
+__all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion"]
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """Parse ``"WxH"`` into (width, height) in pixels."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise BiomotionError(f"bad size {text!r}: expected WIDTHxHEIGHT, e.g. 640x480") from None
+    if not (8 <= w <= 8192 and 8 <= h <= 8192):
+        raise BiomotionError(f"bad size {text!r}: width and height must be between 8 and 8192 pixels")
+    return w, h
+
+
+@dataclass(frozen=True)
+class OrthoCamera:
+    """An orthographic camera: angles in degrees, scale in pixels per metre, size in pixels."""
+
+    azimuth: float = 0.0
+    elevation: float = 0.0
+    px_per_m: float = 100.0
+    width: int = 640
+    height: int = 480
+    follow: bool = False
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.px_per_m) and self.px_per_m > 0):
+            raise BiomotionError(f"--px-per-m must be positive, got {self.px_per_m}")
+        if not (-89.0 <= self.elevation <= 89.0):
+            raise BiomotionError(f"--elevation must be within ±89 degrees, got {self.elevation}")
+        if not np.isfinite(self.azimuth):
+            raise BiomotionError("--azimuth must be a number")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unit vectors (right, up, view direction), each shape (3,)."""
+        a, e = np.deg2rad(self.azimuth), np.deg2rad(self.elevation)
+        c = np.array([np.cos(e) * np.sin(a), np.sin(e), np.cos(e) * np.cos(a)])
+        d = -c
+        r = np.cross(d, [0.0, 1.0, 0.0])
+        r /= np.linalg.norm(r)
+        u = np.cross(r, d)
+        return r, u, d
+
+    def centres(self, motion: Motion) -> np.ndarray:
+        """View centre C for each frame, shape (T, 3), metres."""
+        parts = list(motion.parts)
+        hips = motion.positions[:, [parts.index("left_hip"), parts.index("right_hip")]]
+        pelvis = np.nanmean(hips, axis=1)
+        if np.isnan(pelvis).all():
+            pelvis = np.nanmean(motion.positions, axis=1)
+        mid_y = np.nanmean((np.nanmax(motion.positions[..., 1], 1) + np.nanmin(motion.positions[..., 1], 1)) / 2)
+        if self.follow:
+            c = pelvis.copy()
+            # Frames where the pelvis is absent keep the last known centre.
+            for t in range(1, len(c)):
+                if np.isnan(c[t]).any():
+                    c[t] = c[t - 1]
+            c[np.isnan(c)] = np.nanmean(pelvis)
+        else:
+            c = np.broadcast_to(np.nanmean(pelvis, axis=0), pelvis.shape).copy()
+        c[:, 1] = mid_y
+        return c
+
+    def project_points(self, points: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project points (T, N, 3) with view centres (T, 3).
+
+        Returns
+        -------
+        xy : ndarray (T, N, 2), pixels;  depth : ndarray (T, N), metres along the view direction.
+        """
+        r, u, d = self.basis()
+        rel = points - centres[:, None, :]
+        x = self.width / 2 + self.px_per_m * rel @ r
+        y = self.height / 2 - self.px_per_m * rel @ u
+        return np.stack([x, y], -1), rel @ d
+
+    def project(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        """Project a whole motion: (xy (T, N, 2) pixels, depth (T, N) metres)."""
+        return self.project_points(motion.positions, self.centres(motion))
+
+    def inside(self, xy: np.ndarray) -> np.ndarray:
+        """True where a pixel position lies inside the image, shape xy.shape[:-1]."""
+        with np.errstate(invalid="ignore"):
+            return (xy[..., 0] >= 0) & (xy[..., 0] < self.width) & (xy[..., 1] >= 0) & (xy[..., 1] < self.height)
+
+
+def image_velocities(xy: np.ndarray) -> np.ndarray:
+    """Two-frame velocities v(t) = p(t) − p(t−1), v(0) = p(1) − p(0); shape as ``xy`` (T, N, 2)."""
+    v = np.empty_like(xy)
+    if xy.shape[0] < 2:
+        v[:] = 0.0
+        return v
+    v[1:] = xy[1:] - xy[:-1]
+    v[0] = xy[1] - xy[0]
+    return v
+
+
+def project_motion(motion: Motion, camera: OrthoCamera) -> "Truth":
+    """Project a motion into a `Truth` (no occlusion: visible = present and inside the image)."""
+    from .tracks import Truth
+
+    xy, _ = camera.project(motion)
+    v = image_velocities(xy)
+    # A velocity whose previous sample is absent falls back to the forward difference.
+    fwd = np.empty_like(xy)
+    fwd[:-1] = xy[1:] - xy[:-1]
+    fwd[-1] = np.nan
+    v = np.where(np.isnan(v) & ~np.isnan(xy), fwd, v)
+    v[np.isnan(v)] = 0.0
+    v[np.isnan(xy)] = np.nan
+    visible = ~np.isnan(xy[..., 0]) & camera.inside(xy)
+    return Truth(xy, v, visible, tuple(motion.parts))

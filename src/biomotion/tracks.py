@@ -1,0 +1,235 @@
+"""2-D data between stages and their CSV files (DESIGN.md §5): truth, candidates, labels.
+
+* truth CSV ``frame,part,x,y,vx,vy,visible`` — `Truth`: positions (T, N, 2) px, velocities
+  (T, N, 2) px/frame, ``visible`` (T, N) bool; a part with no row in a frame is NaN, not visible.
+* candidates CSV ``frame,candidate,x,y,vx,vy`` — `Candidates`: one (m_t, 4) array per frame of
+  (x, y, vx, vy); ``candidate`` numbers run 0..m_t−1 within a frame.
+* labels CSV ``frame,part,candidate,x,y,vx,vy`` — `Labels`: (T, N) candidate index (−1 =
+  missing) and the chosen (x, y, vx, vy), NaN when missing.
+
+Numbers are written with 6 decimals; every writer is atomic (`biomotion.fileio`).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .body import PART_INDEX, PARTS
+from .errors import BiomotionError
+from .fileio import atomic_write
+
+__all__ = ["Truth", "Candidates", "Labels", "read_truth", "write_truth", "read_candidates",
+           "write_candidates", "read_labels", "write_labels", "TRUTH_COLUMNS", "CANDIDATE_COLUMNS",
+           "LABEL_COLUMNS"]
+
+TRUTH_COLUMNS = ("frame", "part", "x", "y", "vx", "vy", "visible")
+CANDIDATE_COLUMNS = ("frame", "candidate", "x", "y", "vx", "vy")
+LABEL_COLUMNS = ("frame", "part", "candidate", "x", "y", "vx", "vy")
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6f}"
+
+
+@dataclass
+class Truth:
+    """Ground-truth image tracks of the parts.
+
+    Attributes
+    ----------
+    xy : ndarray (T, N, 2)   positions, pixels (NaN: the part has no row in that frame)
+    v : ndarray (T, N, 2)    velocities p(t) − p(t−1), pixels per frame
+    visible : ndarray (T, N) bool: seen in the image (not occluded, dropped or outside)
+    parts : tuple of str
+    """
+
+    xy: np.ndarray
+    v: np.ndarray
+    visible: np.ndarray
+    parts: tuple[str, ...] = PARTS
+
+    @property
+    def n_frames(self) -> int:
+        return self.xy.shape[0]
+
+    def features(self) -> np.ndarray:
+        """(T, N, 4) array of (x, y, vx, vy); NaN where the part is not visible."""
+        f = np.concatenate([self.xy, self.v], -1)
+        f[~self.visible] = np.nan
+        return f
+
+
+@dataclass
+class Candidates:
+    """Candidate points per frame: ``frames[t]`` is an (m_t, 4) float array of (x, y, vx, vy)."""
+
+    frames: list[np.ndarray]
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frames)
+
+    def counts(self) -> np.ndarray:
+        return np.array([len(f) for f in self.frames], dtype=int)
+
+
+@dataclass
+class Labels:
+    """A labelling: ``candidate`` (T, N) int (−1 = missing) and ``values`` (T, N, 4) (x, y, vx, vy)."""
+
+    candidate: np.ndarray
+    values: np.ndarray
+    parts: tuple[str, ...] = PARTS
+
+    @property
+    def n_frames(self) -> int:
+        return self.candidate.shape[0]
+
+
+def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str):
+    path = Path(path)
+    if not path.exists():
+        raise BiomotionError(f"cannot read {path}: no such file")
+    if path.is_dir():
+        raise BiomotionError(f"{path} is a folder, not a {kind} file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BiomotionError(f"cannot read {path}: {exc}") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise BiomotionError(f"{path}: empty file (expected a {kind} CSV with columns {','.join(columns)})")
+    header = tuple(h.strip() for h in rows[0])
+    if header != columns:
+        raise BiomotionError(f"{path}: not a {kind} CSV: columns are {','.join(header)!r}, "
+                             f"expected {','.join(columns)}")
+    return path, [r for r in rows[1:] if r]
+
+
+def _float(path: Path, line: int, value: str, *, allow_empty: bool = False) -> float:
+    if allow_empty and value == "":
+        return np.nan
+    try:
+        out = float(value)
+    except ValueError:
+        raise BiomotionError(f"{path}:{line}: not a number: {value!r}") from None
+    if not np.isfinite(out):
+        raise BiomotionError(f"{path}:{line}: NaN or infinite value")
+    return out
+
+
+def _frame(path: Path, line: int, value: str) -> int:
+    try:
+        f = int(value)
+    except ValueError:
+        raise BiomotionError(f"{path}:{line}: bad frame number {value!r}") from None
+    if f < 0:
+        raise BiomotionError(f"{path}:{line}: negative frame number")
+    return f
+
+
+def _part(path: Path, line: int, value: str) -> int:
+    if value not in PART_INDEX:
+        raise BiomotionError(f"{path}:{line}: unknown part {value!r}")
+    return PART_INDEX[value]
+
+
+def write_truth(truth: Truth, path: str | Path) -> None:
+    """Write a truth CSV (rows for parts with a position; ``visible`` 0/1)."""
+    with atomic_write(path) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(TRUTH_COLUMNS)
+        for t in range(truth.n_frames):
+            for n, part in enumerate(truth.parts):
+                x, y = truth.xy[t, n]
+                if np.isnan(x):
+                    continue
+                vx, vy = truth.v[t, n]
+                w.writerow((t, part, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy), int(bool(truth.visible[t, n]))))
+
+
+def read_truth(path: str | Path) -> Truth:
+    """Read a truth CSV."""
+    path, rows = _open_rows(path, TRUTH_COLUMNS, "truth")
+    if not rows:
+        raise BiomotionError(f"{path}: no data rows")
+    recs = []
+    for i, r in enumerate(rows, start=2):
+        if len(r) != 7:
+            raise BiomotionError(f"{path}:{i}: expected 7 values, got {len(r)}")
+        vis = r[6].strip()
+        if vis not in ("0", "1"):
+            raise BiomotionError(f"{path}:{i}: visible must be 0 or 1, got {vis!r}")
+        recs.append((_frame(path, i, r[0]), _part(path, i, r[1]),
+                     *(_float(path, i, v) for v in r[2:6]), vis == "1"))
+    T = max(r[0] for r in recs) + 1
+    xy = np.full((T, len(PARTS), 2), np.nan)
+    v = np.full((T, len(PARTS), 2), np.nan)
+    visible = np.zeros((T, len(PARTS)), bool)
+    for f, p, x, y, vx, vy, vis in recs:
+        xy[f, p], v[f, p], visible[f, p] = (x, y), (vx, vy), vis
+    return Truth(xy, v, visible)
+
+
+def write_candidates(cands: Candidates, path: str | Path) -> None:
+    """Write a candidates CSV."""
+    with atomic_write(path) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(CANDIDATE_COLUMNS)
+        for t, arr in enumerate(cands.frames):
+            for c, (x, y, vx, vy) in enumerate(arr):
+                w.writerow((t, c, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy)))
+
+
+def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candidates:
+    """Read a candidates CSV; frames with no rows are empty (``n_frames`` pads the end)."""
+    path, rows = _open_rows(path, CANDIDATE_COLUMNS, "candidates")
+    recs = []
+    for i, r in enumerate(rows, start=2):
+        if len(r) != 6:
+            raise BiomotionError(f"{path}:{i}: expected 6 values, got {len(r)}")
+        recs.append((_frame(path, i, r[0]), *(_float(path, i, v) for v in r[2:6])))
+    T = max([r[0] + 1 for r in recs], default=0)
+    T = max(T, n_frames or 0)
+    per: list[list] = [[] for _ in range(T)]
+    for f, *vals in recs:
+        per[f].append(vals)
+    return Candidates([np.array(p, dtype=np.float64).reshape(-1, 4) for p in per])
+
+
+def write_labels(labels: Labels, path: str | Path) -> None:
+    """Write a labels CSV: one row per part per frame, empty fields where the part is missing."""
+    with atomic_write(path) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(LABEL_COLUMNS)
+        for t in range(labels.n_frames):
+            for n, part in enumerate(labels.parts):
+                c = int(labels.candidate[t, n])
+                if c < 0:
+                    w.writerow((t, part, "", "", "", "", ""))
+                else:
+                    w.writerow((t, part, c, *(_fmt(v) for v in labels.values[t, n])))
+
+
+def read_labels(path: str | Path) -> Labels:
+    """Read a labels CSV."""
+    path, rows = _open_rows(path, LABEL_COLUMNS, "labels")
+    if not rows:
+        raise BiomotionError(f"{path}: no data rows")
+    recs = []
+    for i, r in enumerate(rows, start=2):
+        if len(r) != 7:
+            raise BiomotionError(f"{path}:{i}: expected 7 values, got {len(r)}")
+        c = -1 if r[2] == "" else int(_float(path, i, r[2]))
+        recs.append((_frame(path, i, r[0]), _part(path, i, r[1]), c,
+                     *(_float(path, i, v, allow_empty=True) for v in r[3:7])))
+    T = max(r[0] for r in recs) + 1
+    cand = np.full((T, len(PARTS)), -1, dtype=int)
+    vals = np.full((T, len(PARTS), 4), np.nan)
+    for f, p, c, *v in recs:
+        cand[f, p], vals[f, p] = c, v
+    return Labels(cand, vals)

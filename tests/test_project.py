@@ -1,0 +1,103 @@
+import numpy as np
+import pytest
+
+from biomotion.body import PART_INDEX
+from biomotion.corrupt import corrupt
+from biomotion.motion import Motion, write_motion_csv
+from biomotion.tracks import read_candidates, read_truth
+
+from conftest import run_cli
+
+W, H, S = 640, 480, 100.0
+A = np.sqrt(0.5)
+
+
+def _motion():
+    pos = np.zeros((3, 16, 3))
+    pos[:, :, 1] = 1.0
+    pos[:, PART_INDEX["head"]] = (0, 2.0, 0)
+    pos[:, PART_INDEX["left_foot"]] = (0, 0.0, 0)
+    pos[:, PART_INDEX["left_hip"]] = (-0.1, 1.0, 0)
+    pos[:, PART_INDEX["right_hip"]] = (0.1, 1.0, 0)
+    for t in range(3):
+        pos[t, PART_INDEX["left_wrist"]] = (0.3 + 0.01 * t, 1.2, 0.4)
+    return Motion(pos, 50.0)
+
+
+@pytest.mark.parametrize("az,el,expect", [
+    (0, 0, (W / 2 + S * 0.3, H / 2 - S * 0.2)),
+    (90, 0, (W / 2 - S * 0.4, H / 2 - S * 0.2)),
+    (45, 0, (W / 2 - S * 0.1 * A, H / 2 - S * 0.2)),
+    (0, 30, (W / 2 + S * 0.3, H / 2 - S * (0.2 * np.cos(np.pi / 6) - 0.4 * 0.5))),
+])
+def test_project_known_points(tmp_path, az, el, expect):
+    write_motion_csv(_motion(), tmp_path / "m.csv")
+    code, out, err = run_cli("project", "--motion", tmp_path / "m.csv", "--azimuth", az, "--elevation", el,
+                             "--px-per-m", S, "--size", f"{W}x{H}", "--out", tmp_path / "t.csv")
+    assert code == 0, err
+    truth = read_truth(tmp_path / "t.csv")
+    w = PART_INDEX["left_wrist"]
+    np.testing.assert_allclose(truth.xy[0, w], expect, atol=1e-6)
+    # velocity: +1 cm/frame along X; image vx = S * 0.01 * (X . right)
+    right_x = {0: 1.0, 90: 0.0, 45: A}[az]
+    np.testing.assert_allclose(truth.v[:, w, 0], S * 0.01 * right_x, atol=1e-6)
+    np.testing.assert_allclose(truth.v[:, w, 1], 0.0, atol=1e-6)
+    assert truth.visible.all()
+
+
+def test_follow_keeps_pelvis_centred(tmp_path):
+    code, _, err = run_cli("project", "--motion", "walk", "--frames", "120", "--azimuth", "0", "--follow",
+                           "--out", tmp_path / "t.csv")
+    assert code == 0, err
+    t = read_truth(tmp_path / "t.csv")
+    pel = (t.xy[:, PART_INDEX["left_hip"]] + t.xy[:, PART_INDEX["right_hip"]]) / 2
+    np.testing.assert_allclose(pel[:, 0], W / 2, atol=1e-5)
+    code, _, err = run_cli("project", "--motion", "walk", "--frames", "120", "--azimuth", "0",
+                           "--out", tmp_path / "s.csv")
+    s = read_truth(tmp_path / "s.csv")
+    spel = (s.xy[:, PART_INDEX["left_hip"]] + s.xy[:, PART_INDEX["right_hip"]]) / 2
+    assert np.ptp(spel[:, 0]) > 100  # static camera: the walker crosses the image
+
+
+def test_project_bad_options(tmp_path):
+    for args, msg in [(["--size", "640"], "bad size"), (["--px-per-m", "-3"], "px-per-m"),
+                      (["--elevation", "95"], "elevation")]:
+        code, _, err = run_cli("project", "--motion", "walk", "--azimuth", "0", *args, "--out", tmp_path / "t.csv")
+        assert code == 2 and msg in err and "Traceback" not in err
+        assert not (tmp_path / "t.csv").exists()
+
+
+def test_corrupt_counts_and_flags(tmp_path):
+    run_cli("project", "--motion", "walk", "--frames", "200", "--azimuth", "0", "--follow", "--out", tmp_path / "t.csv")
+    truth = read_truth(tmp_path / "t.csv")
+    code, out, err = run_cli("corrupt", tmp_path / "t.csv", "--spurious", "7", "--drop-per-frame", "1",
+                             "--jitter", "0.5", "--seed", "3", "--out", tmp_path / "c.csv")
+    assert code == 0, err
+    c = read_candidates(tmp_path / "c.csv")
+    nvis = truth.visible.sum(1)
+    np.testing.assert_array_equal(c.counts(), nvis - 1 + 7)
+    # same seed, same file; another seed, another file
+    run_cli("corrupt", tmp_path / "t.csv", "--spurious", "7", "--drop-per-frame", "1", "--jitter", "0.5",
+            "--seed", "3", "--out", tmp_path / "c2.csv")
+    assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "c2.csv").read_bytes()
+    run_cli("corrupt", tmp_path / "t.csv", "--spurious", "7", "--seed", "4", "--out", tmp_path / "c3.csv")
+    assert (tmp_path / "c.csv").read_bytes() != (tmp_path / "c3.csv").read_bytes()
+
+
+def test_corrupt_jitter_and_drop_statistics():
+    from biomotion.camera import OrthoCamera, project_motion
+    from biomotion.motion import synthesize
+    truth = project_motion(synthesize("walk", n_frames=400), OrthoCamera(follow=True))
+    cands, src = corrupt(truth, jitter=0.7, drop=0.2, seed=1)
+    errs, kept = [], 0
+    for t, arr in enumerate(cands.frames):
+        s = src[t, :len(arr)]
+        errs.append(arr[:, :2] - truth.xy[t, s])
+        kept += len(arr)
+    e = np.concatenate(errs)
+    assert abs(e.std() - 0.7) < 0.03
+    assert abs(kept / truth.visible.sum() - 0.8) < 0.02
+    # spurious velocities look like real ones (same spread), not zero
+    cands, src = corrupt(truth, spurious=10, seed=2)
+    fake = np.concatenate([f[src[t, :len(f)] == -1] for t, f in enumerate(cands.frames)])
+    assert 0.5 < fake[:, 2].std() / truth.v[..., 0].std() < 2.0
