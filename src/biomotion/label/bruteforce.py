@@ -1,0 +1,69 @@
+"""Exhaustive search over all labellings: the reference the DP is tested against.
+
+Independent of the DP's speed trick: every assignment's cost is computed from the 10-D (or
+pattern) features built directly (`features_for_pattern`) and the Gaussian log density
+(`gaussian.neg_log_density`), stage by stage as p(i, j, k) / p(j, k). Only for small graphs.
+"""
+
+from __future__ import annotations
+
+from itertools import permutations, product
+
+import numpy as np
+
+from .features import features_for_pattern
+from .gaussian import neg_log_density
+from .model import LabelModel
+
+__all__ = ["enumerate_assignments", "assignment_costs", "brute_force"]
+
+
+def enumerate_assignments(n_parts: int, m: int, *, allow_missing: bool) -> np.ndarray:
+    """All assignments (K, n_parts) of distinct candidates (−1 = missing, repeatable)."""
+    rows = []
+    if not allow_missing:
+        return np.array(list(permutations(range(m), n_parts)), dtype=int).reshape(-1, n_parts)
+    for present in product((True, False), repeat=n_parts):
+        idx = [i for i in range(n_parts) if present[i]]
+        if len(idx) > m:
+            continue
+        for perm in permutations(range(m), len(idx)):
+            row = np.full(n_parts, -1)
+            row[idx] = perm
+            rows.append(row)
+    return np.array(rows, dtype=int).reshape(-1, n_parts)
+
+
+def assignment_costs(model: LabelModel, cands: np.ndarray, assignments: np.ndarray) -> np.ndarray:
+    """Cost (nats) of each assignment (K, N) over ``model.parts`` for candidates (m, 4)."""
+    parts = list(model.parts)
+    ext = np.concatenate([np.asarray(cands, float), np.full((1, 4), np.nan)], 0)  # row m = missing
+    states = np.where(assignments < 0, len(cands), assignments)
+    total = np.zeros(len(assignments))
+    n = len(model.triangles)
+    for t_i, tri in enumerate(model.triangles):
+        cols = [parts.index(p) for p in tri.parts]
+        s = states[:, cols]
+        cvals = [ext[s[:, r]] for r in range(3)]
+        present = ~np.isnan(np.stack([cv[:, 0] for cv in cvals], 1))
+        for pat in {tuple(bool(x) for x in row) for row in present}:
+            rows = (present == np.array(pat)).all(1)
+            sub = [cv[rows] for cv in cvals]
+            mu, cov = tri.pattern_gaussian(pat)
+            cost = neg_log_density(features_for_pattern(pat, *sub), mu, cov) + tri.extra_cost(pat)
+            if t_i < n - 1:
+                mpat = (False, pat[1], pat[2])
+                mmu, mcov = tri.pattern_gaussian(mpat)
+                cost = cost - neg_log_density(features_for_pattern(mpat, *sub), mmu, mcov) \
+                    - tri.extra_cost(mpat, roles=(1, 2))
+            total[rows] += cost
+    return total
+
+
+def brute_force(model: LabelModel, cands: np.ndarray, *, allow_missing: bool = False) -> tuple[dict, float, int]:
+    """Best assignment by exhaustive search: ({part: candidate or −1}, cost, number of optima)."""
+    assigns = enumerate_assignments(len(model.parts), len(cands), allow_missing=allow_missing)
+    costs = assignment_costs(model, cands, assigns)
+    best = int(np.argmin(costs))
+    ties = int(np.sum(costs <= costs[best] + 1e-9))
+    return dict(zip(model.parts, (int(v) for v in assigns[best]))), float(costs[best]), ties
