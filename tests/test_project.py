@@ -88,7 +88,7 @@ def test_corrupt_jitter_and_drop_statistics():
     from biomotion.camera import OrthoCamera, project_motion
     from biomotion.motion import synthesize
     truth = project_motion(synthesize("walk", n_frames=400), OrthoCamera(follow=True))
-    cands, src = corrupt(truth, jitter=0.7, drop=0.2, seed=1)
+    cands, src, _ = corrupt(truth, jitter=0.7, drop=0.2, seed=1)
     errs, kept = [], 0
     for t, arr in enumerate(cands.frames):
         s = src[t, :len(arr)]
@@ -98,6 +98,6 @@ def test_corrupt_jitter_and_drop_statistics():
     assert abs(e.std() - 0.7) < 0.03
     assert abs(kept / truth.visible.sum() - 0.8) < 0.02
     # spurious velocities look like real ones (same spread), not zero
-    cands, src = corrupt(truth, spurious=10, seed=2)
+    cands, src, _ = corrupt(truth, spurious=10, seed=2)
     fake = np.concatenate([f[src[t, :len(f)] == -1] for t, f in enumerate(cands.frames)])
     assert 0.5 < fake[:, 2].std() / truth.v[..., 0].std() < 2.0

@@ -23,7 +23,7 @@ __all__ = ["corrupt"]
 
 
 def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_frame: int = 0,
-            jitter: float = 0.0, seed: int = 0) -> tuple[Candidates, np.ndarray]:
+            jitter: float = 0.0, seed: int = 0) -> tuple[Candidates, np.ndarray, Truth]:
     """Make candidates from ``truth``.
 
     Parameters
@@ -40,6 +40,8 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
     candidates : Candidates
     source : ndarray (T, max m) int
         For each candidate, the part index it came from, or −1 for spurious (−2 pads).
+    truth : Truth
+        The input truth with dropped parts marked not visible (what the labeller should find).
     """
     if spurious < 0 or drop_per_frame < 0:
         raise BiomotionError("--spurious and --drop-per-frame must be >= 0")
@@ -86,4 +88,5 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
     source = np.full((T, width), -2, dtype=int)
     for t, s in enumerate(sources):
         source[t, :len(s)] = s
-    return Candidates(frames), source
+    dropped = Truth(truth.xy, truth.v, keep, truth.parts)
+    return Candidates(frames), source, dropped

@@ -79,11 +79,19 @@ class Candidates:
 
 @dataclass
 class Labels:
-    """A labelling: ``candidate`` (T, N) int (−1 = missing) and ``values`` (T, N, 4) (x, y, vx, vy)."""
+    """A labelling: ``candidate`` (T, N) int (−1 = missing) and ``values`` (T, N, 4) (x, y, vx, vy).
+
+    ``labelled`` (N,) bool says which parts the labeller covered (a graph may cover fewer than 16).
+    """
 
     candidate: np.ndarray
     values: np.ndarray
     parts: tuple[str, ...] = PARTS
+    labelled: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.labelled is None:
+            self.labelled = np.ones(len(self.parts), bool)
 
     @property
     def n_frames(self) -> int:
@@ -208,6 +216,8 @@ def write_labels(labels: Labels, path: str | Path) -> None:
         w.writerow(LABEL_COLUMNS)
         for t in range(labels.n_frames):
             for n, part in enumerate(labels.parts):
+                if not labels.labelled[n]:
+                    continue
                 c = int(labels.candidate[t, n])
                 if c < 0:
                     w.writerow((t, part, "", "", "", "", ""))
@@ -230,6 +240,8 @@ def read_labels(path: str | Path) -> Labels:
     T = max(r[0] for r in recs) + 1
     cand = np.full((T, len(PARTS)), -1, dtype=int)
     vals = np.full((T, len(PARTS), 4), np.nan)
+    labelled = np.zeros(len(PARTS), bool)
     for f, p, c, *v in recs:
         cand[f, p], vals[f, p] = c, v
-    return Labels(cand, vals)
+        labelled[p] = True
+    return Labels(cand, vals, labelled=labelled)

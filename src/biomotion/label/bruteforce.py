@@ -8,6 +8,7 @@ pattern) features built directly (`features_for_pattern`) and the Gaussian log d
 from __future__ import annotations
 
 from itertools import permutations, product
+from math import comb, perm
 
 import numpy as np
 
@@ -15,7 +16,14 @@ from .features import features_for_pattern
 from .gaussian import neg_log_density
 from .model import LabelModel
 
-__all__ = ["enumerate_assignments", "assignment_costs", "brute_force"]
+__all__ = ["count_assignments", "enumerate_assignments", "assignment_costs", "brute_force"]
+
+
+def count_assignments(n_parts: int, m: int, *, allow_missing: bool) -> int:
+    """How many assignments `enumerate_assignments` yields: P(m, N), or Σ_k C(N, k)·P(m, k)."""
+    if not allow_missing:
+        return perm(m, n_parts) if m >= n_parts else 0
+    return sum(comb(n_parts, k) * perm(m, k) for k in range(min(n_parts, m) + 1))
 
 
 def enumerate_assignments(n_parts: int, m: int, *, allow_missing: bool) -> np.ndarray:

@@ -420,37 +420,60 @@ def _solve_one(cm, batch, allow_missing, forbid):
     return res
 
 
-def _conflict(assign: dict) -> tuple[str, str, int] | None:
-    seen: dict = {}
+def _conflict(assign: dict) -> tuple[list[str], int] | None:
+    """The parts sharing the most-shared candidate, or None if every candidate is used once."""
+    users: dict = {}
     for p, c in assign.items():
-        if c < 0:
-            continue
-        if c in seen:
-            return seen[c], p, c
-        seen[c] = p
-    return None
+        if c >= 0:
+            users.setdefault(c, []).append(p)
+    shared = [(len(ps), c, ps) for c, ps in users.items() if len(ps) > 1]
+    if not shared:
+        return None
+    _, c, ps = max(shared)
+    return ps, c
 
 
 def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool, max_nodes: int) -> FrameResult:
-    """Best-first search over "part p may not take candidate c" until the labelling is distinct."""
+    """Best-first search until the labelling gives each candidate to at most one part.
+
+    A node whose relaxed optimum gives candidate c to parts p_1..p_r has r children: in child k
+    only p_k may take c. Every feasible labelling lies in some child, and a child's DP optimum is
+    a lower bound on its labellings, so the first distinct optimum popped is the global one.
+    """
+    def children(forbid, res):
+        parts, cand = _conflict(res.assignment)
+        out = []
+        for keep in parts:
+            f = {q: set(v) for q, v in forbid.items()}
+            for p in parts:
+                if p != keep:
+                    f.setdefault(p, set()).add(cand)
+            try:
+                out.append((f, _solve_one(cm, batch, allow_missing, f)))
+            except BiomotionError:
+                continue
+        return out
+
     heap = [(root.cost, 0, {}, root)]
     counter, nodes = 1, 1
     while heap:
         cost, _, forbid, res = heapq.heappop(heap)
-        conf = _conflict(res.assignment)
-        if conf is None:
+        if _conflict(res.assignment) is None:
             res.nodes = nodes
             return res
         if nodes >= max_nodes:
-            break
-        p1, p2, cand = conf
-        for p in (p1, p2):
-            f = {q: set(v) for q, v in forbid.items()}
-            f.setdefault(p, set()).add(cand)
-            try:
-                child = _solve_one(cm, batch, allow_missing, f)
-            except BiomotionError:
-                continue
+            # Out of budget: dive greedily from the best open node (always the cheapest child)
+            # to a distinct labelling; it is feasible but not proven optimal.
+            while _conflict(res.assignment) is not None:
+                kids = children(forbid, res)
+                nodes += len(kids)
+                if not kids:
+                    break
+                forbid, res = min(kids, key=lambda fr: fr[1].cost)
+            res.exact = False
+            res.nodes = nodes
+            return res
+        for f, child in children(forbid, res):
             nodes += 1
             heapq.heappush(heap, (child.cost, counter, f, child))
             counter += 1
@@ -459,14 +482,14 @@ def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool,
 
 
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, batch_size: int | None = None,
-                 max_nodes: int = 500) -> list[FrameResult]:
+                 max_nodes: int = 200) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
 
     Frames are solved in batches (similar candidate counts together, padded); by default a batch
     holds about 2^18 (m+1)³ cells, so it stays in cache. Where the DP's
-    relaxed optimum gives one candidate to two parts, a best-first branch and bound on "p may
-    not take c" / "q may not take c" re-runs the DP until the best labelling is distinct; past
-    ``max_nodes`` DP runs the frame keeps its relaxed labelling with ``exact=False``.
+    relaxed optimum gives one candidate to several parts, a best-first branch and bound ("only
+    p_k may take c") re-runs the DP until the best labelling is distinct; past ``max_nodes`` DP
+    runs it dives greedily to a distinct labelling and marks the frame ``exact=False``.
     A frame with fewer candidates than parts and no missing state is returned infeasible.
     """
     n_parts = len(cm.parts)
@@ -490,7 +513,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
 
 
 def solve_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = False,
-                max_nodes: int = 500) -> FrameResult:
+                max_nodes: int = 200) -> FrameResult:
     """Globally optimal labelling of one frame; raises `BiomotionError` when infeasible."""
     res = solve_frames(cm, [cands], allow_missing=allow_missing, batch_size=1, max_nodes=max_nodes)[0]
     if not res.feasible:

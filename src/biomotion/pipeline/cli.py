@@ -100,15 +100,104 @@ def cmd_project(args: argparse.Namespace) -> int:
 
 def cmd_corrupt(args: argparse.Namespace) -> int:
     from ..corrupt import corrupt
-    from ..tracks import read_truth, write_candidates
+    from ..tracks import read_truth, write_candidates, write_truth
 
     truth = read_truth(args.truth)
-    cands, source = corrupt(truth, spurious=args.spurious, drop=args.drop, drop_per_frame=args.drop_per_frame,
-                            jitter=args.jitter, seed=args.seed)
+    cands, source, kept = corrupt(truth, spurious=args.spurious, drop=args.drop, drop_per_frame=args.drop_per_frame,
+                                  jitter=args.jitter, seed=args.seed)
     write_candidates(cands, args.out)
+    if args.truth_out:
+        write_truth(kept, args.truth_out)
     counts = cands.counts()
     _say(f"{cands.n_frames} frames, {counts.mean():.1f} candidates per frame "
          f"({(source >= 0).sum(1).mean():.1f} real, {(source == -1).sum(1).mean():.1f} spurious) -> {args.out}")
+    return 0
+
+
+def _parse_seeds(text: str) -> list[int]:
+    try:
+        out = [int(v) for v in str(text).split(",") if v.strip()]
+    except ValueError:
+        raise BiomotionError(f"bad --seeds {text!r}: expected integers, e.g. 1,2,3") from None
+    if not out:
+        raise BiomotionError("--seeds needs at least one seed")
+    return out
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from ..body import get_graph
+    from ..label import fit_model, save_model
+    from ..label.run import training_truths
+    from ..motion import STYLES, load_motion
+    from ..tracks import read_truth
+
+    graph = get_graph(args.graph)
+    if bool(args.truth) == bool(args.motion):
+        raise BiomotionError("give either --truth T.csv ... or --motion SRC ... (not both)")
+    if args.truth:
+        truths = [read_truth(t) for t in args.truth]
+        sources = [str(t) for t in args.truth]
+    else:
+        azimuths = _parse_azimuths(args.azimuth)
+        motions, sources = [], []
+        for src in args.motion:
+            for seed in (_parse_seeds(args.seeds) if src in STYLES else [0]):
+                m = load_motion(src, seed=seed, n_frames=args.frames, fps=args.fps, scale=args.scale,
+                                asf=args.asf, mapping=args.mapping)
+                motions.append(m)
+                sources.append(f"{src}:seed={seed}" if src in STYLES else src)
+        truths = training_truths(motions, azimuths, elevation=args.elevation, px_per_m=args.px_per_m,
+                                 dropout=args.dropout, seed=args.dropout_seed)
+    prov = {"command": "biomotion " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("biomotion") else None,
+            "sources": sources}
+    if args.motion:
+        prov.update(azimuths=_parse_azimuths(args.azimuth), elevation=args.elevation, px_per_m=args.px_per_m,
+                    fps=args.fps, dropout=args.dropout)
+    model = fit_model(truths, graph, var_floor=args.var_floor, presence_floor=args.presence_floor,
+                      provenance={k: v for k, v in prov.items() if v is not None})
+    save_model(model, args.out)
+    n = sum(t.n_frames for t in truths)
+    _say(f"trained graph {graph.name!r} on {n} frames from {len(sources)} source(s) "
+         f"({len(truths)} tracks); {len(model.triangles)} triangles -> {args.out}")
+    return 0
+
+
+def cmd_label(args: argparse.Namespace) -> int:
+    from ..body import get_graph
+    from ..label import compile_model, load_model
+    from ..label.run import label_candidates
+    from ..tracks import read_candidates, write_labels
+
+    model = load_model(args.model)
+    if args.graph:
+        model.check_graph(get_graph(args.graph))
+    cands = read_candidates(args.candidates)
+    if cands.n_frames == 0:
+        raise BiomotionError(f"{args.candidates}: no candidates in any frame")
+    cm = compile_model(model)
+    labels, st = label_candidates(cm, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty())
+    write_labels(labels, args.out)
+    _say(f"labelled {st['frames']} frames ({st['mean_candidates']:.1f} candidates per frame) in "
+         f"{st['seconds']:.2f} s ({st['fps']:.0f} frames/s) -> {args.out}")
+    if st["infeasible_frames"]:
+        print(f"biomotion: warning: {st['infeasible_frames']} frame(s) had fewer candidates than the "
+              f"{len(model.parts)} parts and were labelled all missing (use --allow-missing)", file=sys.stderr)
+    if st["inexact_frames"]:
+        print(f"biomotion: warning: {st['inexact_frames']} frame(s) hit the branch-and-bound limit; "
+              "their labels may give a candidate to two parts", file=sys.stderr)
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from ..fileio import atomic_write
+    from ..tracks import read_labels, read_truth
+    from .evaluate import evaluate_labels, format_report
+
+    res = evaluate_labels(read_labels(args.labels), read_truth(args.truth), radius=args.radius)
+    _say(format_report(res))
+    if args.json:
+        with atomic_write(args.json) as fh:
+            json.dump(res, fh, indent=1)
     return 0
 
 
@@ -143,7 +232,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jitter", type=float, default=0.0, metavar="PX", help="position noise sigma in pixels")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="cands.csv")
+    p.add_argument("--truth-out", default=None, metavar="T.csv",
+                   help="also write the truth with dropped parts marked visible=0 (for eval)")
     p.set_defaults(func=cmd_corrupt)
+
+    p = sub.add_parser("train", help="fit a labelling model (triplet Gaussians) on truth tracks or 3-D motion",
+                       description="Fit one Gaussian per triangle of a graph on 2-D tracks: truth CSVs, or "
+                                   "3-D motions projected at one or more azimuths (pelvis-following camera).")
+    src = p.add_argument_group("training data (one of)")
+    src.add_argument("--truth", nargs="+", metavar="T.csv", help="truth CSVs")
+    src.add_argument("--motion", nargs="+", metavar="SRC", help="synthetic styles and/or motion files")
+    p.add_argument("--seeds", default="0", metavar="S[,S...]", help="seeds for synthetic styles (default 0)")
+    p.add_argument("--frames", type=int, default=None, help="frames per motion (synthetic default 300)")
+    p.add_argument("--fps", type=float, default=None, help="resample motions to this rate (Hz)")
+    p.add_argument("--scale", type=float, default=None, help="metres per motion-file unit")
+    p.add_argument("--asf", default=None, help="ASF skeleton for .amc motions")
+    p.add_argument("--mapping", default=None, help="marker mapping JSON for .c3d motions")
+    p.add_argument("--azimuth", default="0", metavar="A[,B,...]", help="azimuths in degrees (default 0)")
+    p.add_argument("--elevation", type=float, default=0.0, metavar="DEG")
+    p.add_argument("--px-per-m", type=float, default=100.0, metavar="S", help="pixels per metre (default 100)")
+    p.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                   help="hide each part with probability P in the training tracks (learns presence priors)")
+    p.add_argument("--dropout-seed", type=int, default=0)
+    p.add_argument("--graph", default="a", choices=["a", "b"], help="triangulated graph (default a)")
+    p.add_argument("--var-floor", type=float, default=0.25,
+                   help="eigenvalue floor of the covariances, px^2 (default 0.25)")
+    p.add_argument("--presence-floor", type=float, default=0.01,
+                   help="presence priors are clipped to [P, 1-P] (default 0.01)")
+    p.add_argument("--out", required=True, metavar="model.json")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("label", help="label candidates with a model (exact dynamic programming)",
+                       description="Label every frame of a candidates CSV: the globally best assignment of "
+                                   "candidates to parts under the model; unchosen candidates are clutter.")
+    p.add_argument("--candidates", required=True, metavar="C.csv")
+    p.add_argument("--model", required=True, metavar="model.json")
+    p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="let any number of parts be labelled missing (paper section 5)")
+    p.add_argument("--out", required=True, metavar="labels.csv")
+    p.set_defaults(func=cmd_label)
+
+    p = sub.add_parser("eval", help="score labels against the truth",
+                       description="Label-by-label and frame-by-frame error, false accept / false reject / "
+                                   "wrong label, per-part error, and the same modulo a left/right swap.")
+    p.add_argument("--labels", required=True, metavar="L.csv")
+    p.add_argument("--truth", required=True, metavar="T.csv")
+    p.add_argument("--radius", type=float, default=3.0,
+                   help="a chosen candidate within this many pixels of the truth is correct (default 3)")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="also write the metrics as JSON")
+    p.set_defaults(func=cmd_eval)
 
     return parser
 

@@ -1,0 +1,145 @@
+"""Labeller throughput: frames per second of the exact DP at m = 16 … 64 candidates a frame.
+
+Compares biomotion's DP (per-candidate + per-pair split of the Gaussian quadratic form, frames
+batched) with a naive DP that builds every triple's feature vector (an (m, m, m, d) array) and
+evaluates the Gaussian on it, frame by frame, in the same run. Both are the same exact DP (the
+naive one without the global-distinctness branch and bound, which only makes it faster).
+Reports the growth exponent of time in m (log-log slope between the smallest and largest m).
+
+Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64]
+Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from biomotion.body import GRAPH_A  # noqa: E402
+from biomotion.camera import OrthoCamera, project_motion  # noqa: E402
+from biomotion.corrupt import corrupt  # noqa: E402
+from biomotion.label import compile_model, fit_model, solve_frames  # noqa: E402
+from biomotion.label.features import FULL, PATTERNS, features_for_pattern  # noqa: E402
+from biomotion.label.run import training_truths  # noqa: E402
+from biomotion.motion import synthesize  # noqa: E402
+
+
+def _gauss_cost(x, mu, lam, const):
+    d = x - mu
+    return 0.5 * np.einsum("...i,ij,...j->...", d, lam, d) + const
+
+
+def naive_prepare(model):
+    prep = []
+    n = len(model.triangles)
+    for t_i, tri in enumerate(model.triangles):
+        per = {}
+        for pat in PATTERNS:
+            mu, cov = tri.pattern_gaussian(pat)
+            lam = np.linalg.inv(cov) if len(mu) else np.zeros((0, 0))
+            const = (0.5 * np.linalg.slogdet(2 * np.pi * cov)[1] if len(mu) else 0.0) + tri.extra_cost(pat)
+            marg = None
+            if t_i < n - 1:
+                mp = (False, pat[1], pat[2])
+                mmu, mcov = tri.pattern_gaussian(mp)
+                mlam = np.linalg.inv(mcov) if len(mmu) else np.zeros((0, 0))
+                mconst = (0.5 * np.linalg.slogdet(2 * np.pi * mcov)[1] if len(mmu) else 0.0) \
+                    + tri.extra_cost(mp, roles=(1, 2))
+                marg = (mp, mmu, mlam, mconst)
+            per[pat] = (mu, lam, const, marg)
+        prep.append((tri.parts, per))
+    return prep
+
+
+def naive_dp(prep, cands, allow_missing):
+    """Exact DP building the (K, K, K) stage tables from explicit feature vectors."""
+    m = len(cands)
+    k = m + 1 if allow_missing else m
+    ext = np.concatenate([cands, np.zeros((1, 4))]) if allow_missing else cands
+    ci, cj, ck = ext[:, None, None, :], ext[None, :, None, :], ext[None, None, :, :]
+    shape = (k, k, k)
+    ci, cj, ck = (np.broadcast_to(a, shape + (4,)) for a in (ci, cj, ck))
+    msgs = {}
+    for s_i, (parts, per) in enumerate(prep):
+        table = np.full(shape, np.inf)
+        for pat in (PATTERNS if allow_missing else (FULL,)):
+            sl = tuple(slice(0, m) if p else slice(m, m + 1) for p in pat)
+            mu, lam, const, marg = per[pat]
+            x = features_for_pattern(pat, ci[sl], cj[sl], ck[sl])  # (.., .., .., d): the naive part
+            cost = _gauss_cost(x, mu, lam, const) if len(mu) else np.full(x.shape[:3], const)
+            if marg is not None:
+                mp, mmu, mlam, mconst = marg
+                xm = features_for_pattern(mp, ci[sl], cj[sl], ck[sl])
+                cost = cost - (_gauss_cost(xm, mmu, mlam, mconst) if len(mmu) else mconst)
+            table[sl] = cost
+        ar = np.arange(m)
+        table[ar, ar, :] = table[ar, :, ar] = table[:, ar, ar] = np.inf
+        i, j, kk = parts
+        for (p, q), axes in (((i, j), (0, 1)), ((i, kk), (0, 2)), ((j, kk), (1, 2))):
+            e = msgs.get((p, q), msgs.get((q, p), None))
+            if e is None:
+                continue
+            if (p, q) not in msgs:
+                e = e.T
+            table = table + np.expand_dims(e, 3 - sum(axes))
+        if s_i == len(prep) - 1:
+            return float(table.min())
+        v = table.min(axis=0)
+        if (kk, j) in msgs:
+            msgs[(kk, j)] = msgs[(kk, j)] + v.T
+        else:
+            msgs[(j, kk)] = msgs.get((j, kk), 0) + v
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--naive-frames", type=int, default=20)
+    ap.add_argument("--ms", default="16,24,32,48,64")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    ms = [int(v) for v in args.ms.split(",")]
+    tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
+    model = fit_model(tracks, GRAPH_A)
+    cm = compile_model(model)
+    prep = naive_prepare(model)
+    truth = project_motion(synthesize("walk", seed=9, n_frames=max(args.frames, args.naive_frames)),
+                           OrthoCamera(azimuth=45, follow=True))
+    print(f"{'m':>4} {'missing':>8} {'biomotion fps':>14} {'naive fps':>10} {'ratio':>7}")
+    rows = []
+    for am in (False, True):
+        for m in ms:
+            cands, _, _ = corrupt(truth, spurious=m - 16, jitter=0.3, seed=m)
+            frames = cands.frames[:args.frames]
+            fast = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                solve_frames(cm, frames, allow_missing=am)
+                fast.append(len(frames) / (time.perf_counter() - t0))
+            slow = []
+            nf = frames[:args.naive_frames]
+            for _ in range(max(1, args.repeats - 1)):
+                t0 = time.perf_counter()
+                for f in nf:
+                    naive_dp(prep, f, am)
+                slow.append(len(nf) / (time.perf_counter() - t0))
+            f_med, s_med = float(np.median(fast)), float(np.median(slow))
+            rows.append((am, m, f_med, s_med))
+            print(f"{m:>4} {str(am):>8} {f_med:>14.0f} {s_med:>10.1f} {f_med / s_med:>7.0f}x", flush=True)
+    for am in (False, True):
+        r = [x for x in rows if x[0] == am]
+        if len(r) >= 2:
+            (_, m0, f0, n0), (_, m1, f1, n1) = r[0], r[-1]
+            print(f"growth exponent (time ~ m^k), missing={am}: biomotion k = {np.log(f0 / f1) / np.log(m1 / m0):.2f}, "
+                  f"naive k = {np.log(n0 / n1) / np.log(m1 / m0):.2f}")
+
+
+if __name__ == "__main__":
+    main()

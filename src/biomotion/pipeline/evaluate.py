@@ -1,0 +1,106 @@
+"""Labelling metrics (paper §4; DESIGN.md §7).
+
+A part in a frame is *correct* when the labeller chose a candidate within ``radius`` pixels of
+the part's true image position and the part is visible, or when it said "missing" and the part
+is not visible. Otherwise it is one of:
+
+* false accept — labelled missing but visible (present);
+* false reject — a candidate chosen for a part that is not visible (absent);
+* wrong label  — visible, and the chosen candidate is not within the radius.
+
+label-by-label error = wrong parts / all parts; frame-by-frame error = frames with at least one
+wrong part / all frames. "Modulo left/right swap" scores each frame against the truth and
+against the truth with every left part exchanged for its right twin, and keeps the better
+(a side view cannot tell left from right, paper §4.3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..body import LEFT_RIGHT_SWAP, PARTS
+from ..errors import BiomotionError
+from ..tracks import Labels, Truth
+
+__all__ = ["evaluate_labels", "format_report"]
+
+
+def _outcomes(chosen_xy: np.ndarray, labelled_missing: np.ndarray, truth_xy: np.ndarray,
+              visible: np.ndarray, radius: float) -> dict:
+    with np.errstate(invalid="ignore"):
+        dist = np.linalg.norm(chosen_xy - truth_xy, axis=-1)
+    near = dist <= radius
+    false_accept = labelled_missing & visible
+    false_reject = ~labelled_missing & ~visible
+    wrong_label = ~labelled_missing & visible & ~near
+    return {"false_accept": false_accept, "false_reject": false_reject, "wrong_label": wrong_label,
+            "wrong": false_accept | false_reject | wrong_label}
+
+
+def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dict:
+    """Compare a labelling with the truth; return a dict of metrics (rates in [0, 1]).
+
+    Frames present in both files are scored, over the parts the labeller covered.
+    """
+    if radius <= 0:
+        raise BiomotionError("--radius must be positive")
+    n_frames = min(labels.n_frames, truth.n_frames)
+    if n_frames == 0:
+        raise BiomotionError("no frames in common between labels and truth")
+    if labels.n_frames != truth.n_frames:
+        note = f"labels have {labels.n_frames} frames, truth {truth.n_frames}: scoring the first {n_frames}"
+    else:
+        note = ""
+    cols = np.flatnonzero(labels.labelled)
+    chosen = labels.values[:n_frames, :, :2]
+    miss = labels.candidate[:n_frames] < 0
+    vis = truth.visible[:n_frames]
+    txy = truth.xy[:n_frames]
+    out = _outcomes(chosen[:, cols], miss[:, cols], txy[:, cols], vis[:, cols], radius)
+    swap = np.array(LEFT_RIGHT_SWAP)
+    # Swapped truth: part n is compared with the truth of its twin.
+    out_sw = _outcomes(chosen[:, cols], miss[:, cols], txy[:, swap][:, cols], vis[:, swap][:, cols], radius)
+    wrong, wrong_sw = out["wrong"], out_sw["wrong"]
+    per_frame = wrong.sum(1)
+    per_frame_sw = np.minimum(per_frame, wrong_sw.sum(1))
+    use_sw = wrong_sw.sum(1) < per_frame
+    wrong_mod = np.where(use_sw[:, None], wrong_sw, wrong)
+    n_parts = len(cols)
+    total = n_frames * n_parts
+    res = {
+        "frames": int(n_frames), "parts": [PARTS[c] for c in cols], "radius_px": radius,
+        "label_error": float(per_frame.sum() / total), "frame_error": float((per_frame > 0).mean()),
+        "label_error_mod_swap": float(per_frame_sw.sum() / total),
+        "frame_error_mod_swap": float((per_frame_sw > 0).mean()),
+        "false_accept": int(out["false_accept"].sum()), "false_reject": int(out["false_reject"].sum()),
+        "wrong_label": int(out["wrong_label"].sum()),
+        "false_accept_rate": float(out["false_accept"].sum() / total),
+        "false_reject_rate": float(out["false_reject"].sum() / total),
+        "wrong_label_rate": float(out["wrong_label"].sum() / total),
+        "visible_fraction": float(vis[:, cols].mean()),
+        "per_part_error": {PARTS[c]: float(wrong[:, n].mean()) for n, c in enumerate(cols)},
+        "per_part_error_mod_swap": {PARTS[c]: float(wrong_mod[:, n].mean()) for n, c in enumerate(cols)},
+    }
+    if note:
+        res["note"] = note
+    return res
+
+
+def format_report(r: dict) -> str:
+    """A readable table of `evaluate_labels` results."""
+    lines = [f"frames {r['frames']}, parts {len(r['parts'])}, radius {r['radius_px']:g} px, "
+             f"visible {r['visible_fraction']:.1%}"]
+    if r.get("note"):
+        lines.append("note: " + r["note"])
+    lines += [
+        f"{'':24s}{'label-by-label':>16s}{'frame-by-frame':>16s}",
+        f"{'error':24s}{r['label_error']:>16.2%}{r['frame_error']:>16.2%}",
+        f"{'error mod L/R swap':24s}{r['label_error_mod_swap']:>16.2%}{r['frame_error_mod_swap']:>16.2%}",
+        f"false accept {r['false_accept']} ({r['false_accept_rate']:.2%})   "
+        f"false reject {r['false_reject']} ({r['false_reject_rate']:.2%})   "
+        f"wrong label {r['wrong_label']} ({r['wrong_label_rate']:.2%})",
+        f"{'part':16s}{'error':>10s}{'mod swap':>10s}",
+    ]
+    for p, e in r["per_part_error"].items():
+        lines.append(f"{p:16s}{e:>10.2%}{r['per_part_error_mod_swap'][p]:>10.2%}")
+    return "\n".join(lines)

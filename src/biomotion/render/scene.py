@@ -1,0 +1,186 @@
+"""Off-screen rendering of glowing marker spheres with pyrender on OSMesa.
+
+This module is the one place that sets ``PYOPENGL_PLATFORM=osmesa`` (before OpenGL is first
+imported) and works around two pyrender-under-OSMesa problems (../shared/STACK.md):
+
+* the shader-program cache keys on the current GL context, which OSMesa returns as a new object
+  each time, so the cache never hits (a new program per draw: memory grows, frames slow down).
+  `_StableProgramCache` keys on the shader files and defines only — each renderer owns exactly
+  one context, so that key is unique;
+* OSMesa's platform reports no framebuffer support, so pyrender skips its 4× MSAA framebuffer
+  and draws without anti-aliasing; reporting support enables the MSAA path.
+
+For speed the MSAA resolve reads back one colour channel only: pyrender's own readback also
+reads, flips and linearises the depth buffer in numpy (~10 ms a 640×480 frame), and depth from
+an orthographic camera is wrong anyway — occlusion comes from the 3-D geometry (`occlusion`).
+
+Spheres use ``RenderFlags.FLAT`` with a white float base colour, so a rendered pixel's value is
+exactly the sphere's coverage of that pixel (0–255): the marker layer is an alpha mask that
+`synth` blends over the background. The camera is the orthographic camera of `biomotion.camera`:
+pyrender's camera looks along its −Z axis, so its pose has columns (r, u, −d, C − D·d).
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+
+import numpy as np
+
+from ..camera import OrthoCamera
+from ..errors import BiomotionError
+
+__all__ = ["osmesa_available", "MarkerRenderer", "CAMERA_DISTANCE_M"]
+
+CAMERA_DISTANCE_M = 20.0
+_FAR_AWAY = np.array([0.0, -1.0e4, 0.0])
+
+
+def osmesa_available() -> bool:
+    """True when the libOSMesa shared library can be found."""
+    return ctypes.util.find_library("OSMesa") is not None
+
+
+def _import_pyrender():
+    if os.environ.get("PYOPENGL_PLATFORM", "osmesa") != "osmesa":
+        raise BiomotionError(f"PYOPENGL_PLATFORM is {os.environ['PYOPENGL_PLATFORM']!r}; biomotion renders with osmesa")
+    os.environ["PYOPENGL_PLATFORM"] = "osmesa"
+    if not osmesa_available():
+        raise BiomotionError("libOSMesa not found: install it with `apt-get install -y libosmesa6` (or run `make setup`)")
+    import pyrender
+    return pyrender
+
+
+def _stable_cache_class(pyrender):
+    from pyrender.shader_program import ShaderProgramCache
+
+    class _StableProgramCache(ShaderProgramCache):
+        """Shader cache keyed on shader names and defines, not on the GL context object."""
+
+        def __init__(self, shader_dir=None):
+            super().__init__(shader_dir)
+            self._stable = {}
+
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+            key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
+            prog = self._stable.get(key)
+            if prog is None:
+                prog = super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
+                self._stable[key] = prog
+            return prog
+
+        def clear(self):
+            super().clear()
+            self._stable = {}
+
+    return _StableProgramCache
+
+
+class MarkerRenderer:
+    """Renders spheres (markers and distractors) as a coverage mask, frame by frame.
+
+    Parameters
+    ----------
+    camera : OrthoCamera
+    n_spheres : int
+        Spheres in the scene (markers first, then distractors).
+    radii_m : array (n_spheres,)
+        Sphere radii in metres.
+    msaa : bool
+        Use pyrender's 4× multisampled framebuffer (anti-aliased edges).
+    subdivisions : int
+        Icosphere subdivisions (3: 642 vertices, round to well under a pixel at usual sizes).
+    """
+
+    def __init__(self, camera: OrthoCamera, n_spheres: int, radii_m, *, msaa: bool = True, subdivisions: int = 3):
+        pyrender = _import_pyrender()
+        import trimesh
+
+        self.camera = camera
+        self._pr = pyrender
+        radii = np.broadcast_to(np.asarray(radii_m, dtype=float), (n_spheres,))
+        if (radii <= 0).any() or not np.isfinite(radii).all():
+            raise BiomotionError("sphere radius must be positive")
+        self.scene = pyrender.Scene(bg_color=np.array([0.0, 0.0, 0.0, 1.0]), ambient_light=np.array([1.0, 1.0, 1.0]))
+        material = pyrender.MetallicRoughnessMaterial(baseColorFactor=np.array([1.0, 1.0, 1.0, 1.0]))
+        unit = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+        mesh = pyrender.Mesh.from_trimesh(unit, material=material, smooth=False)
+        self.nodes = []
+        for r in radii:
+            pose = np.diag([r, r, r, 1.0])
+            pose[:3, 3] = _FAR_AWAY
+            self.nodes.append(self.scene.add(mesh, pose=pose))
+        self.radii = radii.copy()
+        w, h = camera.width, camera.height
+        cam = pyrender.OrthographicCamera(xmag=w / 2 / camera.px_per_m, ymag=h / 2 / camera.px_per_m,
+                                          znear=0.05, zfar=2 * CAMERA_DISTANCE_M)
+        self.cam_node = self.scene.add(cam, pose=np.eye(4))
+        try:
+            self.renderer = pyrender.OffscreenRenderer(w, h)
+        except Exception as exc:  # pragma: no cover - depends on the system GL
+            raise BiomotionError(f"cannot create an OSMesa rendering context: {exc}") from None
+        # Fix 1: a shader cache that hits under OSMesa.
+        self.renderer._renderer._program_cache = _stable_cache_class(pyrender)()
+        # Fix 2: let pyrender use its MSAA framebuffer under OSMesa.
+        if msaa:
+            self.renderer._platform.supports_framebuffers = lambda: True
+            self.renderer._renderer._read_main_framebuffer = self._read_coverage
+        self.flags = pyrender.RenderFlags.FLAT | pyrender.RenderFlags.SKIP_CULL_FACES
+        r, u, d = camera.basis()
+        self._rot = np.stack([r, u, -d], axis=1)
+
+    def _read_coverage(self, scene, flags):
+        """Resolve the MSAA framebuffer and read its red channel: (H, W) uint8, no depth."""
+        from OpenGL import GL
+
+        rend = self.renderer._renderer
+        w, h = rend._main_fb_dims[0], rend._main_fb_dims[1]
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb_ms)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, rend._main_fb)
+        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        buf = GL.glReadPixels(0, 0, w, h, GL.GL_RED, GL.GL_UNSIGNED_BYTE)
+        return np.frombuffer(buf, dtype=np.uint8).reshape(h, w)[::-1], None
+
+    @property
+    def program_count(self) -> int:
+        """Shader programs compiled so far (stays tiny when the cache works)."""
+        return len(self.renderer._renderer._program_cache._program_cache)
+
+    def render(self, centres_m: np.ndarray, view_centre_m: np.ndarray, shown: np.ndarray) -> np.ndarray:
+        """Render one frame.
+
+        Parameters
+        ----------
+        centres_m : (n_spheres, 3) sphere centres, metres (NaN rows are not drawn)
+        view_centre_m : (3,) the camera's view centre C for this frame
+        shown : (n_spheres,) bool, which spheres to draw
+
+        Returns
+        -------
+        coverage : (H, W) uint8, 255 where a sphere covers the pixel fully (anti-aliased edges)
+        """
+        for n_i, node in enumerate(self.nodes):
+            p = centres_m[n_i]
+            pose = node.matrix.copy()
+            pose[:3, 3] = p if shown[n_i] and np.isfinite(p).all() else _FAR_AWAY
+            self.scene.set_pose(node, pose)
+        cam_pose = np.eye(4)
+        cam_pose[:3, :3] = self._rot
+        _, _, d = self.camera.basis()
+        cam_pose[:3, 3] = view_centre_m - CAMERA_DISTANCE_M * d
+        self.scene.set_pose(self.cam_node, cam_pose)
+        color, _ = self.renderer.render(self.scene, flags=self.flags)
+        return np.ascontiguousarray(color if color.ndim == 2 else color[:, :, 0])
+
+    def close(self) -> None:
+        if getattr(self, "renderer", None) is not None:
+            self.renderer.delete()
+            self.renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
