@@ -201,6 +201,25 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_synth(args: argparse.Namespace) -> int:
+    from ..render.synth import SynthSettings, SyntheticVideo, write_synthetic_video
+    from ..render.video import codec_for
+
+    codec_for(args.out, args.codec)  # check the codec and extension before any work
+    motion = _motion_from(args)
+    camera = _camera_from(args)
+    settings = SynthSettings(radius_m=args.radius, noise=args.noise, texture=args.texture,
+                             distractors=args.distractors, flicker=args.flicker, dropout=args.dropout,
+                             glow_px=args.glow, msaa=not args.no_msaa, seed=args.seed)
+    video = SyntheticVideo(motion, camera, settings)
+    meta = write_synthetic_video(video, args.out, codec=args.codec,
+                                 command="biomotion " + " ".join(sys.argv[1:]) if args.record_command else None)
+    _say(f"rendered {motion.n_frames} frames {camera.width}x{camera.height} at {meta['render_fps']:.0f} frames/s "
+         f"({meta['codec']}) -> {meta['video']}, {meta['truth']}; visible {video.truth.visible.mean():.1%} "
+         f"(occluded {int(video.occluded.sum())}, dropped {int(video.dropped.sum())})")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 
 def build_parser() -> argparse.ArgumentParser:
@@ -235,6 +254,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truth-out", default=None, metavar="T.csv",
                    help="also write the truth with dropped parts marked visible=0 (for eval)")
     p.set_defaults(func=cmd_corrupt)
+
+    p = sub.add_parser("synth", help="render a synthetic point-light video with exact ground truth",
+                       description="Render glowing marker spheres (pyrender on OSMesa) over a noisy background "
+                                   "and write X.mp4 (or .mkv/.avi), X.truth.csv and X.json (all settings and "
+                                   "seeds: the same command gives the same files).")
+    _add_motion_args(p)
+    _add_camera_args(p)
+    p.add_argument("--radius", type=float, default=0.03, metavar="M", help="marker radius in metres (default 0.03)")
+    p.add_argument("--noise", type=float, default=2.0, metavar="SIGMA", help="pixel noise sigma, grey levels (default 2)")
+    p.add_argument("--texture", action="store_true", help="add a smooth random background texture")
+    p.add_argument("--distractors", type=int, default=0, metavar="K", help="moving marker-like distractor blobs")
+    p.add_argument("--flicker", type=float, default=0.0, metavar="F", help="brightness flicker: gain 1+N(0,F^2) a frame")
+    p.add_argument("--dropout", type=float, default=0.0, metavar="P", help="probability a marker is hidden in a frame")
+    p.add_argument("--glow", type=float, default=0.6, metavar="PX", help="soft glow (Gaussian sigma, px; 0 = off)")
+    p.add_argument("--no-msaa", action="store_true", help="render without anti-aliasing")
+    p.add_argument("--codec", default=None, choices=["mp4v", "ffv1"],
+                   help="video codec (default from the extension: .mp4 -> mp4v, .mkv/.avi -> ffv1 lossless)")
+    p.add_argument("--record-command", action="store_true", help="store the command line in X.json")
+    p.add_argument("--out", required=True, metavar="X.mp4")
+    p.set_defaults(func=cmd_synth)
 
     p = sub.add_parser("train", help="fit a labelling model (triplet Gaussians) on truth tracks or 3-D motion",
                        description="Fit one Gaussian per triangle of a graph on 2-D tracks: truth CSVs, or "

@@ -104,12 +104,14 @@ class MarkerRenderer:
         self.scene = pyrender.Scene(bg_color=np.array([0.0, 0.0, 0.0, 1.0]), ambient_light=np.array([1.0, 1.0, 1.0]))
         material = pyrender.MetallicRoughnessMaterial(baseColorFactor=np.array([1.0, 1.0, 1.0, 1.0]))
         unit = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
-        mesh = pyrender.Mesh.from_trimesh(unit, material=material, smooth=False)
-        self.nodes = []
-        for r in radii:
-            pose = np.diag([r, r, r, 1.0])
-            pose[:3, 3] = _FAR_AWAY
-            self.nodes.append(self.scene.add(mesh, pose=pose))
+        # One instanced mesh: a single draw call for all spheres; per-frame poses are written into
+        # its instance buffer (see `_upload_poses`).
+        self._poses = np.tile(np.eye(4), (n_spheres, 1, 1))
+        self._poses[:, [0, 1, 2], [0, 1, 2]] = radii[:, None]
+        self._poses[:, :3, 3] = _FAR_AWAY
+        mesh = pyrender.Mesh.from_trimesh(unit, material=material, smooth=False, poses=self._poses.copy())
+        self._prim = mesh.primitives[0]
+        self.scene.add(mesh)
         self.radii = radii.copy()
         w, h = camera.width, camera.height
         cam = pyrender.OrthographicCamera(xmag=w / 2 / camera.px_per_m, ymag=h / 2 / camera.px_per_m,
@@ -143,6 +145,20 @@ class MarkerRenderer:
         buf = GL.glReadPixels(0, 0, w, h, GL.GL_RED, GL.GL_UNSIGNED_BYTE)
         return np.frombuffer(buf, dtype=np.uint8).reshape(h, w)[::-1], None
 
+    def _upload_poses(self) -> None:
+        """Write the instance poses into the primitive's model-matrix buffer (once it exists)."""
+        prim = self._prim
+        prim._poses = self._poses  # keep pyrender's own view (bounds) in step
+        if not prim._in_context():
+            return  # uploaded with these poses by the first draw
+        from OpenGL import GL
+
+        data = np.ascontiguousarray(np.transpose(self._poses, [0, 2, 1]).astype(np.float32).ravel())
+        # pyrender's buffers for a primitive: [vertex attributes, model matrices, (elements)]
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[1])
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+
     @property
     def program_count(self) -> int:
         """Shader programs compiled so far (stays tiny when the cache works)."""
@@ -161,11 +177,9 @@ class MarkerRenderer:
         -------
         coverage : (H, W) uint8, 255 where a sphere covers the pixel fully (anti-aliased edges)
         """
-        for n_i, node in enumerate(self.nodes):
-            p = centres_m[n_i]
-            pose = node.matrix.copy()
-            pose[:3, 3] = p if shown[n_i] and np.isfinite(p).all() else _FAR_AWAY
-            self.scene.set_pose(node, pose)
+        ok = np.asarray(shown, bool) & np.isfinite(centres_m).all(axis=1)
+        self._poses[:, :3, 3] = np.where(ok[:, None], centres_m, _FAR_AWAY)
+        self._upload_poses()
         cam_pose = np.eye(4)
         cam_pose[:3, :3] = self._rot
         _, _, d = self.camera.basis()

@@ -1,0 +1,245 @@
+"""Synthetic point-light videos with exact ground truth.
+
+A `SyntheticVideo` is prepared from a motion and a camera (the orthographic camera of
+`project`, so the truth equals what ``biomotion project`` writes for the same settings, up to
+the ``visible`` flags), then rendered frame by frame:
+
+1. markers: one sphere per part (radius in metres) rendered by `MarkerRenderer` into a coverage
+   mask α ∈ [0, 1] (4× MSAA edges), optionally softened by a Gaussian "glow" of σ pixels;
+2. background: a constant grey level, plus an optional smooth random texture (low-resolution
+   noise upsampled bicubically), plus Gaussian pixel noise σ (drawn from a seeded bank of
+   precomputed noise frames, one chosen at random per frame), times a per-frame brightness
+   flicker gain 1 + N(0, flicker²);
+3. frame = gain · (bg + α · (marker_level − bg)), clipped to 0–255.
+
+Nuisances, each seeded: moving distractor spheres (in the image plane of the camera, random
+depth within ±0.5 m of the view centre; constant velocity, random speed and lifetime, then
+respawn), and per-part-per-frame marker drop-outs.
+
+Truth ``visible`` is 0 for a part that is dropped, outside the image, or more than half covered
+by a nearer sphere (marker or distractor), computed from the 3-D geometry: the covered fraction
+of disc A by a nearer disc B is their lens area / (π r_A²).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from .. import __version__
+from ..camera import OrthoCamera, project_motion
+from ..errors import BiomotionError
+from ..fileio import atomic_path, atomic_write, check_output_path
+from ..motion import Motion
+from ..tracks import write_truth
+from .video import VideoWriter, codec_for
+
+__all__ = ["SynthSettings", "SyntheticVideo", "disc_coverage", "write_synthetic_video", "output_paths"]
+
+
+@dataclass
+class SynthSettings:
+    """Everything that decides a synthetic video's pixels (all lengths in metres unless *_px)."""
+
+    radius_m: float = 0.03
+    marker_level: float = 235.0
+    background_level: float = 25.0
+    noise: float = 2.0
+    texture: bool = False
+    texture_amplitude: float = 20.0
+    texture_scale_px: float = 48.0
+    distractors: int = 0
+    distractor_speed_px: tuple[float, float] = (0.5, 4.0)
+    distractor_lifetime: tuple[int, int] = (30, 120)
+    distractor_size: tuple[float, float] = (0.7, 1.3)
+    flicker: float = 0.0
+    dropout: float = 0.0
+    glow_px: float = 0.6
+    msaa: bool = True
+    seed: int = 0
+
+    def check(self) -> None:
+        if not (np.isfinite(self.radius_m) and self.radius_m > 0):
+            raise BiomotionError(f"--radius must be positive, got {self.radius_m}")
+        if self.noise < 0 or self.flicker < 0 or self.glow_px < 0:
+            raise BiomotionError("--noise, --flicker and --glow must be >= 0")
+        if not 0 <= self.dropout <= 1:
+            raise BiomotionError(f"--dropout must be a probability in [0, 1], got {self.dropout}")
+        if self.distractors < 0:
+            raise BiomotionError("--distractors must be >= 0")
+        lo, hi = self.distractor_speed_px
+        if not 0 <= lo <= hi:
+            raise BiomotionError("distractor speed range must satisfy 0 <= min <= max")
+
+
+def disc_coverage(c_a: np.ndarray, r_a: np.ndarray, c_b: np.ndarray, r_b: np.ndarray) -> np.ndarray:
+    """Fraction of disc A covered by disc B (broadcasting): lens area / (π r_A²)."""
+    d = np.linalg.norm(c_a - c_b, axis=-1)
+    r1, r2 = np.broadcast_arrays(r_a, r_b)
+    out = np.zeros(np.broadcast(d, r1).shape)
+    inside = d <= np.abs(r2 - r1)
+    out = np.where(inside, np.minimum(r1, r2) ** 2 / r1 ** 2, out)
+    part = (d < r1 + r2) & ~inside
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a1 = r1 ** 2 * np.arccos(np.clip((d ** 2 + r1 ** 2 - r2 ** 2) / (2 * d * r1), -1, 1))
+        a2 = r2 ** 2 * np.arccos(np.clip((d ** 2 + r2 ** 2 - r1 ** 2) / (2 * d * r2), -1, 1))
+        k = np.sqrt(np.clip((-d + r1 + r2) * (d + r1 - r2) * (d - r1 + r2) * (d + r1 + r2), 0, None))
+        lens = (a1 + a2 - 0.5 * k) / (np.pi * r1 ** 2)
+    return np.where(part, lens, out)
+
+
+def output_paths(video: str | Path) -> tuple[Path, Path, Path]:
+    """(video, truth CSV, metadata JSON) paths for ``--out X.mp4``: X.mp4, X.truth.csv, X.json."""
+    video = Path(video)
+    return video, video.with_suffix(".truth.csv"), video.with_suffix(".json")
+
+
+@dataclass
+class SyntheticVideo:
+    """A prepared synthetic video: truth and all 3-D sphere positions; pixels on demand."""
+
+    motion: Motion
+    camera: OrthoCamera
+    settings: SynthSettings = field(default_factory=SynthSettings)
+
+    def __post_init__(self) -> None:
+        self.settings.check()
+        st, cam = self.settings, self.camera
+        rng = np.random.default_rng(st.seed)
+        T, N = self.motion.n_frames, len(self.motion.parts)
+        self.centres = cam.centres(self.motion)                     # (T, 3)
+        truth = project_motion(self.motion, cam)
+        _, depth = cam.project(self.motion)
+        self.dropped = rng.random((T, N)) < st.dropout
+        # Distractors: 2-D tracks in the image, placed in 3-D in the camera's image plane.
+        K = st.distractors
+        r, u, d = cam.basis()
+        self.sphere_radii_m = np.concatenate([np.full(N, st.radius_m),
+                                              st.radius_m * rng.uniform(*st.distractor_size, K)])
+        dist_xy = np.full((T, K, 2), np.nan)
+        dist_depth = rng.uniform(-0.5, 0.5, K)
+        for k in range(K):
+            t = -int(rng.integers(0, st.distractor_lifetime[1]))  # start mid-life
+            while t < T:
+                life = int(rng.integers(st.distractor_lifetime[0], st.distractor_lifetime[1] + 1))
+                start = rng.uniform([0, 0], [cam.width, cam.height])
+                ang = rng.uniform(0, 2 * np.pi)
+                vel = rng.uniform(*st.distractor_speed_px) * np.array([np.cos(ang), np.sin(ang)])
+                ts = np.arange(max(t, 0), min(t + life, T))
+                dist_xy[ts, k] = start + vel * (ts - t)[:, None]
+                t += life
+        rel = (dist_xy[..., 0:1] - cam.width / 2) / cam.px_per_m * r + \
+              -(dist_xy[..., 1:2] - cam.height / 2) / cam.px_per_m * u + dist_depth[None, :, None] * d
+        self.distractor_m = self.centres[:, None, :] + rel              # (T, K, 3)
+        self.distractor_xy = dist_xy
+        # Visibility: present, not dropped, inside, and not more than half hidden by a nearer sphere.
+        xy_all = np.concatenate([truth.xy, dist_xy], 1)
+        depth_all = np.concatenate([depth, np.broadcast_to(dist_depth, (T, K))], 1)
+        shown = np.concatenate([~np.isnan(truth.xy[..., 0]) & ~self.dropped, ~np.isnan(dist_xy[..., 0])], 1)
+        r_px = self.sphere_radii_m * cam.px_per_m
+        cover = disc_coverage(truth.xy[:, :, None, :], r_px[None, :N, None], xy_all[:, None, :, :], r_px[None, None, :])
+        nearer = depth_all[:, None, :] < depth[:, :, None]
+        hidden = ((cover > 0.5) & nearer & shown[:, None, :]).any(axis=2)
+        truth.visible = truth.visible & ~self.dropped & ~hidden
+        self.truth = truth
+        self.shown = shown
+        self.occluded = hidden & ~self.dropped
+        self._rng_pixels = np.random.default_rng([st.seed, 1])
+        self._background = None
+
+    # ------------------------------------------------------------------ pixels
+    def _prepare_background(self) -> None:
+        st, cam = self.settings, self.camera
+        rng = np.random.default_rng([st.seed, 2])
+        base = np.full((cam.height, cam.width), st.background_level, np.float32)
+        if st.texture:
+            gh = max(2, int(round(cam.height / st.texture_scale_px)) + 1)
+            gw = max(2, int(round(cam.width / st.texture_scale_px)) + 1)
+            low = rng.normal(0, 1, (gh, gw)).astype(np.float32)
+            tex = cv2.resize(low, (cam.width, cam.height), interpolation=cv2.INTER_CUBIC)
+            tex *= st.texture_amplitude / max(float(tex.std()), 1e-6)
+            base += tex
+        self._base = base
+        self._noise_bank = (rng.normal(0, st.noise, (16, cam.height, cam.width)).astype(np.float32)
+                            if st.noise > 0 else None)
+        self._background = True
+
+    def compose(self, coverage: np.ndarray) -> np.ndarray:
+        """Blend a coverage mask (H, W) uint8 over this frame's background -> (H, W) uint8."""
+        if self._background is None:
+            self._prepare_background()
+        st = self.settings
+        rng = self._rng_pixels
+        bg = self._base
+        if self._noise_bank is not None:
+            bg = bg + self._noise_bank[int(rng.integers(len(self._noise_bank)))]
+        alpha = coverage.astype(np.float32) * np.float32(1 / 255)
+        if st.glow_px > 0:
+            alpha = cv2.GaussianBlur(alpha, (0, 0), st.glow_px)
+        img = bg + alpha * (np.float32(st.marker_level) - bg)
+        if st.flicker > 0:
+            img *= np.float32(max(0.0, 1.0 + st.flicker * rng.normal()))
+        return np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
+
+    def frames(self, *, progress: bool = False):
+        """Yield each frame as a grey uint8 array (H, W)."""
+        from .scene import MarkerRenderer
+
+        T = self.motion.n_frames
+        with MarkerRenderer(self.camera, len(self.sphere_radii_m), self.sphere_radii_m,
+                            msaa=self.settings.msaa) as rend:
+            for t in tqdm(range(T), desc="synth", unit="frame", disable=not progress, leave=False):
+                centres = np.concatenate([self.motion.positions[t], self.distractor_m[t]], 0)
+                shown = self.shown[t]
+                cov = rend.render(centres, self.centres[t], shown) if shown.any() else \
+                    np.zeros((self.camera.height, self.camera.width), np.uint8)
+                yield self.compose(cov)
+            self.program_count = rend.program_count
+
+    def metadata(self) -> dict:
+        return {"biomotion_version": __version__, "camera": self.camera.to_dict(),
+                "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.settings).items()},
+                "motion": {"source": self.motion.source, "fps": self.motion.fps, "frames": self.motion.n_frames,
+                           "meta": self.motion.meta},
+                "truth": {"visible_fraction": float(self.truth.visible.mean()),
+                          "occluded": int(self.occluded.sum()), "dropped": int(self.dropped.sum())}}
+
+
+def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str | None = None,
+                          command: str | None = None, progress: bool | None = None) -> dict:
+    """Render ``video`` to ``out`` (and its truth CSV and metadata JSON), atomically.
+
+    Returns the metadata written, with the render time and rate.
+    """
+    out = check_output_path(out)
+    codec = codec_for(out, codec)
+    vid_path, truth_path, meta_path = output_paths(out)
+    progress = sys.stderr.isatty() if progress is None else progress
+    t0 = time.perf_counter()
+    cam = video.camera
+    with atomic_path(vid_path) as tmp:
+        with VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec) as w:
+            for img in video.frames(progress=progress):
+                w.write(img)
+        if not tmp.exists() or tmp.stat().st_size == 0:
+            raise BiomotionError(f"the video writer produced no data for {out}")
+        write_truth(video.truth, truth_path)
+    dt = time.perf_counter() - t0
+    meta = video.metadata()
+    meta.update(command=command, codec=codec, video=str(vid_path), truth=str(truth_path),
+                render_seconds=dt, render_fps=video.motion.n_frames / dt if dt > 0 else None,
+                shader_programs=getattr(video, "program_count", None), pid=os.getpid())
+    with atomic_write(meta_path) as fh:
+        json.dump({k: v for k, v in meta.items() if k not in ("render_seconds", "render_fps", "pid")},
+                  fh, indent=1, default=str)
+        fh.write("\n")
+    return meta
+

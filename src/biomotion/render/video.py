@@ -1,0 +1,100 @@
+"""Video files with OpenCV: codec choice, a checked writer, and a frame reader.
+
+OpenCV's pip wheels cannot encode H.264, so ``mp4v`` (MPEG-4 part 2, ``.mp4``) is the default;
+``ffv1`` (lossless, ``.mkv`` or ``.avi``) is for when frames must be exact. A writer that cannot
+open raises `BiomotionError` instead of silently writing nothing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import BiomotionError
+
+__all__ = ["CODECS", "codec_for", "VideoWriter", "read_video_frames", "video_info"]
+
+#: codec name -> (fourcc, allowed extensions)
+CODECS = {"mp4v": ("mp4v", (".mp4", ".m4v", ".mov")), "ffv1": ("FFV1", (".mkv", ".avi"))}
+
+
+def codec_for(path: str | Path, codec: str | None) -> str:
+    """The codec to use for ``path``: the one asked for (checked against the extension) or the
+    extension's default (.mp4 -> mp4v, .mkv/.avi -> ffv1)."""
+    ext = Path(path).suffix.lower()
+    if codec is None:
+        for name, (_, exts) in CODECS.items():
+            if ext in exts:
+                return name
+        raise BiomotionError(f"{path}: unknown video extension {ext!r} (use .mp4, .mkv or .avi)")
+    codec = codec.lower()
+    if codec not in CODECS:
+        raise BiomotionError(f"unknown codec {codec!r}; choose one of {', '.join(CODECS)}")
+    if ext not in CODECS[codec][1]:
+        raise BiomotionError(f"codec {codec} cannot be written to a {ext or 'file without extension'} "
+                             f"file; use {' or '.join(CODECS[codec][1])}")
+    return codec
+
+
+class VideoWriter:
+    """A cv2.VideoWriter for grey frames (stored as 3-channel), checked to be open."""
+
+    def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int], codec: str):
+        self.path = str(path)
+        self.size = size
+        fourcc = cv2.VideoWriter_fourcc(*CODECS[codec][0])
+        self._w = cv2.VideoWriter(self.path, fourcc, float(fps), size, True)
+        if not self._w.isOpened():
+            raise BiomotionError(f"cannot open a {codec} video writer for {path} (codec not available in this OpenCV)")
+
+    def write(self, grey: np.ndarray) -> None:
+        self._w.write(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR) if grey.ndim == 2 else grey)
+
+    def close(self) -> None:
+        if self._w is not None:
+            self._w.release()
+            self._w = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def video_info(path: str | Path) -> dict:
+    """Frame count, rate and size of a video; `BiomotionError` if it cannot be opened."""
+    path = Path(path)
+    if not path.exists():
+        raise BiomotionError(f"cannot read {path}: no such file")
+    if path.is_dir():
+        raise BiomotionError(f"{path} is a folder, not a video")
+    if path.stat().st_size == 0:
+        raise BiomotionError(f"{path}: empty file (zero length)")
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise BiomotionError(f"{path}: not a readable video file")
+        ok, frame = cap.read()
+        if not ok or frame is None:
+            raise BiomotionError(f"{path}: not a readable video file (no decodable frame)")
+        return {"frames": int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), "fps": float(cap.get(cv2.CAP_PROP_FPS)) or 0.0,
+                "width": frame.shape[1], "height": frame.shape[0]}
+    finally:
+        cap.release()
+
+
+def read_video_frames(path: str | Path):
+    """Yield the frames of a video as grey uint8 arrays (H, W)."""
+    video_info(path)
+    cap = cv2.VideoCapture(str(path))
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+    finally:
+        cap.release()
