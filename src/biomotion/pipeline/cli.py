@@ -220,6 +220,44 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_detect(args: argparse.Namespace) -> int:
+    from ..detect import BlobParams, TrackParams, detect_video
+    from ..render.video import read_video_frames, video_info
+    from ..tracks import write_candidates
+
+    info = video_info(args.video)
+    blob = BlobParams(k_sigma=args.k_sigma, min_contrast=args.min_contrast, noise_sigma=args.noise_sigma,
+                      min_area=args.min_area, max_area=args.max_area, background_px=args.background_px)
+    if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
+        raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
+    track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
+    cands, st = detect_video(read_video_frames(args.video), blob=blob, track=track, n_frames=info["frames"] or None,
+                             progress=sys.stderr.isatty())
+    write_candidates(cands, args.out)
+    n = max(st.frames, 1)
+    _say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
+         f"sigma {st.noise_sigma:.2f}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
+         f"neighbour, {st.untracked} untracked (v=0); detect {st.seconds_detect / n * 1e3:.2f} ms + track "
+         f"{st.seconds_track / n * 1e3:.2f} ms a frame -> {args.out}")
+    if st.frames == 0:
+        raise BiomotionError(f"{args.video}: no frames could be decoded")
+    return 0
+
+
+def cmd_eval_detect(args: argparse.Namespace) -> int:
+    from ..fileio import atomic_write
+    from ..tracks import read_candidates, read_truth
+    from .evaluate import evaluate_detections, format_detection_report
+
+    truth = read_truth(args.truth)
+    res = evaluate_detections(read_candidates(args.candidates, n_frames=truth.n_frames), truth, radius=args.radius)
+    _say(format_detection_report(res))
+    if args.json:
+        with atomic_write(args.json) as fh:
+            json.dump(res, fh, indent=1)
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 
 def build_parser() -> argparse.ArgumentParser:
@@ -274,6 +312,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-command", action="store_true", help="store the command line in X.json")
     p.add_argument("--out", required=True, metavar="X.mp4")
     p.set_defaults(func=cmd_synth)
+
+    p = sub.add_parser("detect", help="find bright markers in a video and give them velocities",
+                       description="Detect bright blobs (background-subtracted threshold, connected components, "
+                                   "intensity-weighted sub-pixel centroids) and measure each one's velocity by "
+                                   "pyramidal Lucas-Kanade back to the previous frame; writes a candidates CSV.")
+    p.add_argument("video", metavar="VIDEO")
+    p.add_argument("--out", required=True, metavar="candidates.csv")
+    p.add_argument("--k-sigma", type=float, default=5.0, help="threshold in noise sigmas above the local background (default 5)")
+    p.add_argument("--min-contrast", type=float, default=12.0, help="threshold at least this many grey levels (default 12)")
+    p.add_argument("--noise-sigma", type=float, default=None, help="noise sigma (default: estimated from the first frame)")
+    p.add_argument("--min-area", type=int, default=3, help="smallest blob, pixels (default 3)")
+    p.add_argument("--max-area", type=int, default=2000, help="largest blob, pixels (default 2000)")
+    p.add_argument("--background-px", type=int, default=31, help="size of the background opening, px (default 31)")
+    p.add_argument("--no-lk", action="store_true", help="velocities by nearest neighbour only (no Lucas-Kanade)")
+    p.add_argument("--fb-max", type=float, default=0.5, help="forward-backward LK error allowed, px (default 0.5)")
+    p.add_argument("--nn-max", type=float, default=12.0, help="nearest-neighbour fallback gate, px (default 12)")
+    p.set_defaults(func=cmd_detect)
+
+    p = sub.add_parser("eval-detect", help="score candidates against the truth of a synthetic video",
+                       description="Recall of visible markers, spurious candidates per frame, position and velocity "
+                                   "error (median, 95th percentile), and markers merged into one blob.")
+    p.add_argument("--candidates", required=True, metavar="C.csv")
+    p.add_argument("--truth", required=True, metavar="T.csv")
+    p.add_argument("--radius", type=float, default=3.0, help="match radius in pixels (default 3)")
+    p.add_argument("--json", default=None, metavar="OUT.json")
+    p.set_defaults(func=cmd_eval_detect)
 
     p = sub.add_parser("train", help="fit a labelling model (triplet Gaussians) on truth tracks or 3-D motion",
                        description="Fit one Gaussian per triangle of a graph on 2-D tracks: truth CSVs, or "

@@ -22,7 +22,7 @@ from ..body import LEFT_RIGHT_SWAP, PARTS
 from ..errors import BiomotionError
 from ..tracks import Labels, Truth
 
-__all__ = ["evaluate_labels", "format_report"]
+__all__ = ["evaluate_labels", "format_report", "evaluate_detections", "format_detection_report"]
 
 
 def _outcomes(chosen_xy: np.ndarray, labelled_missing: np.ndarray, truth_xy: np.ndarray,
@@ -104,3 +104,60 @@ def format_report(r: dict) -> str:
     for p, e in r["per_part_error"].items():
         lines.append(f"{p:16s}{e:>10.2%}{r['per_part_error_mod_swap'][p]:>10.2%}")
     return "\n".join(lines)
+
+
+def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
+    """Score candidates against the visible markers of the truth.
+
+    A visible marker is *found* when some candidate lies within ``radius`` px; markers whose
+    nearest candidate is also the nearest of another visible marker count as *merged*. A
+    candidate within ``radius`` of no visible marker is *spurious*. Position and velocity errors
+    are over found markers (their nearest candidate), in px and px/frame.
+    """
+    from scipy.spatial import cKDTree
+
+    n_frames = min(cands.n_frames, truth.n_frames)
+    found = visible = merged = spurious = 0
+    pos_err, vel_err = [], []
+    for t in range(n_frames):
+        c = cands.frames[t]
+        vis = np.flatnonzero(truth.visible[t])
+        visible += len(vis)
+        if len(c) == 0:
+            continue
+        txy = truth.xy[t, vis]
+        if len(vis):
+            d, j = cKDTree(c[:, :2]).query(txy)
+            ok = d <= radius
+            found += int(ok.sum())
+            pos_err.extend(d[ok])
+            vel_err.extend(np.linalg.norm(c[j[ok], 2:] - truth.v[t, vis[ok]], axis=1))
+            uniq, cnt = np.unique(j[ok], return_counts=True)
+            merged += int(cnt[cnt > 1].sum())
+            dc, _ = cKDTree(txy).query(c[:, :2])
+            spurious += int((dc > radius).sum())
+        else:
+            spurious += len(c)
+    pos_err, vel_err = np.array(pos_err), np.array(vel_err)
+
+    def q(a, p):
+        return float(np.percentile(a, p)) if len(a) else float("nan")
+
+    return {"frames": int(n_frames), "visible_markers": int(visible), "found": int(found),
+            "recall": found / visible if visible else float("nan"), "merged_markers": int(merged),
+            "spurious_per_frame": spurious / n_frames if n_frames else 0.0,
+            "candidates_per_frame": float(np.mean([len(c) for c in cands.frames[:n_frames]])) if n_frames else 0.0,
+            "position_error_median_px": q(pos_err, 50), "position_error_p95_px": q(pos_err, 95),
+            "velocity_error_median_px_per_frame": q(vel_err, 50), "velocity_error_p95_px_per_frame": q(vel_err, 95),
+            "radius_px": radius}
+
+
+def format_detection_report(r: dict) -> str:
+    return "\n".join([
+        f"frames {r['frames']}, visible markers {r['visible_markers']}, radius {r['radius_px']:g} px",
+        f"recall {r['recall']:.3%} ({r['found']} found), merged markers {r['merged_markers']}",
+        f"candidates per frame {r['candidates_per_frame']:.2f}, spurious per frame {r['spurious_per_frame']:.2f}",
+        f"position error median {r['position_error_median_px']:.3f} px, 95th {r['position_error_p95_px']:.3f} px",
+        f"velocity error median {r['velocity_error_median_px_per_frame']:.3f} px/frame, "
+        f"95th {r['velocity_error_p95_px_per_frame']:.3f} px/frame",
+    ])

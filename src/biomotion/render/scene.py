@@ -89,10 +89,12 @@ class MarkerRenderer:
     msaa : bool
         Use pyrender's 4× multisampled framebuffer (anti-aliased edges).
     subdivisions : int
-        Icosphere subdivisions (3: 642 vertices, round to well under a pixel at usual sizes).
+        Icosphere subdivisions. 2 (162 vertices, 320 faces) keeps the silhouette within ~1% of the
+        radius (0.06 px at r = 6 px) and renders ~1.8× faster than 3: vertex work dominates
+        llvmpipe's time here.
     """
 
-    def __init__(self, camera: OrthoCamera, n_spheres: int, radii_m, *, msaa: bool = True, subdivisions: int = 3):
+    def __init__(self, camera: OrthoCamera, n_spheres: int, radii_m, *, msaa: bool = True, subdivisions: int = 2):
         pyrender = _import_pyrender()
         import trimesh
 

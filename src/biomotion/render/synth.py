@@ -40,7 +40,7 @@ from ..errors import BiomotionError
 from ..fileio import atomic_path, atomic_write, check_output_path
 from ..motion import Motion
 from ..tracks import write_truth
-from .video import VideoWriter, codec_for
+from .video import ThreadedWriter, VideoWriter, codec_for
 
 __all__ = ["SynthSettings", "SyntheticVideo", "disc_coverage", "write_synthetic_video", "output_paths"]
 
@@ -226,7 +226,7 @@ def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str 
     t0 = time.perf_counter()
     cam = video.camera
     with atomic_path(vid_path) as tmp:
-        with VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec) as w:
+        with ThreadedWriter(VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec)) as w:
             for img in video.frames(progress=progress):
                 w.write(img)
         if not tmp.exists() or tmp.stat().st_size == 0:

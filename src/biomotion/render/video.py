@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import BiomotionError
 
-__all__ = ["CODECS", "codec_for", "VideoWriter", "read_video_frames", "video_info"]
+__all__ = ["CODECS", "codec_for", "VideoWriter", "ThreadedWriter", "read_video_frames", "video_info"]
 
 #: codec name -> (fourcc, allowed extensions)
 CODECS = {"mp4v": ("mp4v", (".mp4", ".m4v", ".mov")), "ffv1": ("FFV1", (".mkv", ".avi"))}
@@ -56,6 +56,50 @@ class VideoWriter:
         if self._w is not None:
             self._w.release()
             self._w = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class ThreadedWriter:
+    """Encode frames on a background thread (OpenCV releases the GIL while encoding), so
+    rendering the next frame overlaps encoding this one. Errors surface on `close`."""
+
+    def __init__(self, writer: VideoWriter, *, depth: int = 8):
+        import queue
+        import threading
+
+        self._writer = writer
+        self._q: "queue.Queue" = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while True:
+            frame = self._q.get()
+            if frame is None:
+                return
+            if self._error is None:
+                try:
+                    self._writer.write(frame)
+                except BaseException as exc:  # pragma: no cover - reported in close()
+                    self._error = exc
+
+    def write(self, frame: np.ndarray) -> None:
+        if self._error is not None:
+            raise self._error
+        self._q.put(frame)
+
+    def close(self) -> None:
+        self._q.put(None)
+        self._t.join()
+        self._writer.close()
+        if self._error is not None:
+            raise self._error
 
     def __enter__(self):
         return self

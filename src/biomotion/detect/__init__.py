@@ -1,0 +1,7 @@
+"""Detection and tracking: candidate points with velocities from video frames."""
+
+from .blobs import BlobParams, detect_blobs, estimate_noise
+from .tracking import DetectStats, TrackParams, detect_video, velocities
+
+__all__ = ["BlobParams", "detect_blobs", "estimate_noise", "DetectStats", "TrackParams", "detect_video",
+           "velocities"]

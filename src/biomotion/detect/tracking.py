@@ -1,0 +1,166 @@
+"""Velocities of detections by pyramidal Lucas-Kanade, and the detection pipeline over a video.
+
+Velocity (DESIGN.md §4): v(t) = p(t) − p(t−1) in pixels per frame; frame 0 uses p(1) − p(0).
+
+For each detection p in frame t, LK (cv2.calcOpticalFlowPyrLK, float32 points shaped (N, 1, 2))
+tracks p back into frame t−1 giving q, then q forward into t giving p′. The track is accepted
+when both passes succeed, q lies inside the image, and |p′ − p| ≤ ``fb_max`` px (forward-backward
+consistency). If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel centroid
+replaces q (more accurate than LK's own estimate). A detection whose track fails takes the
+nearest detection of frame t−1 within ``nn_max`` px instead; failing that its velocity is 0 and
+it is counted as untracked. Empty frames and empty neighbours are handled before calling LK
+(which fails on empty input).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+from ..tracks import Candidates
+from .blobs import BlobParams, detect_blobs, estimate_noise
+
+__all__ = ["TrackParams", "velocities", "detect_video", "DetectStats"]
+
+
+@dataclass
+class TrackParams:
+    """Lucas-Kanade and fallback settings (pixels)."""
+
+    window: int = 15
+    levels: int = 2
+    fb_max: float = 0.5
+    snap_px: float = 1.5
+    nn_max: float = 12.0
+    use_lk: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class DetectStats:
+    frames: int = 0
+    detections: int = 0
+    lk_tracked: int = 0
+    nn_fallback: int = 0
+    untracked: int = 0
+    seconds_detect: float = 0.0
+    seconds_track: float = 0.0
+    noise_sigma: float = 0.0
+    per_frame: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("per_frame")
+        return d
+
+
+def _lk(img_a: np.ndarray, img_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
+    p0 = pts.astype(np.float32).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
+    kw = dict(winSize=(tp.window, tp.window), maxLevel=tp.levels, criteria=crit)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(img_a, img_b, p0, None, **kw)
+    p2, st2, _ = cv2.calcOpticalFlowPyrLK(img_b, img_a, p1, None, **kw)
+    q = p1.reshape(-1, 2).astype(np.float64)
+    back = p2.reshape(-1, 2).astype(np.float64)
+    h, w = img_a.shape
+    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (np.linalg.norm(back - pts, axis=1) <= tp.fb_max)
+    ok &= (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+    return q, ok
+
+
+def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: np.ndarray,
+               tp: TrackParams, *, sign: float = 1.0) -> tuple[np.ndarray, dict]:
+    """Velocity of each point of frame t relative to the other frame o (t−1, or t+1 for frame 0).
+
+    Returns v (n, 2) = sign · (p_t − p_o), and counts of LK / nearest-neighbour / untracked.
+    (Pixel coordinates here are centre-of-pixel based for OpenCV: the caller converts.)
+    """
+    n = len(pts_t)
+    v = np.zeros((n, 2))
+    counts = {"lk": 0, "nn": 0, "none": 0}
+    if n == 0:
+        return v, counts
+    matched = np.zeros(n, bool)
+    tree = cKDTree(pts_o) if len(pts_o) else None
+    if tp.use_lk:
+        q, ok = _lk(img_t, img_o, pts_t, tp)
+        if tree is not None:
+            d, j = tree.query(q)
+            snap = ok & (d <= tp.snap_px)
+            q[snap] = pts_o[j[snap]]
+        v[ok] = sign * (pts_t[ok] - q[ok])
+        matched = ok
+        counts["lk"] = int(ok.sum())
+    rest = np.flatnonzero(~matched)
+    if len(rest) and tree is not None:
+        d, j = tree.query(pts_t[rest])
+        good = d <= tp.nn_max
+        v[rest[good]] = sign * (pts_t[rest[good]] - pts_o[j[good]])
+        counts["nn"] = int(good.sum())
+        counts["none"] = int((~good).sum())
+    else:
+        counts["none"] = len(rest)
+    return v, counts
+
+
+def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
+                 n_frames: int | None = None, progress: bool = False) -> tuple[Candidates, DetectStats]:
+    """Detect and track candidates in a sequence of grey frames (an iterable of (H, W) uint8).
+
+    The noise level is estimated on the first frame unless ``blob.noise_sigma`` is set.
+    Returns the candidates (x, y, vx, vy per detection per frame) and statistics.
+    """
+    blob = BlobParams(**asdict(blob)) if blob else BlobParams()
+    track = track or TrackParams()
+    stats = DetectStats()
+    out: list[np.ndarray] = []
+    prev_img = prev_pts = None
+    pending = None  # frame 0 waits for frame 1
+    bar = tqdm(total=n_frames, desc="detect", unit="frame", disable=not progress, leave=False)
+    for t, img in enumerate(frames):
+        if blob.noise_sigma is None:
+            blob.noise_sigma = estimate_noise(img, background_px=blob.background_px)
+            stats.noise_sigma = blob.noise_sigma
+        t0 = time.perf_counter()
+        xy, _ = detect_blobs(img, blob)
+        pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
+        t1 = time.perf_counter()
+        if t == 0:
+            pending = (img, pts, xy)
+        else:
+            if pending is not None:  # frame 0: v = p(1) − p(0), tracking forward
+                img0, pts0, xy0 = pending
+                v0, c0 = velocities(img0, pts0, img, pts, track, sign=-1.0)
+                out.append(np.concatenate([xy0, v0], 1))
+                _count(stats, c0, len(pts0))
+                pending = None
+            v, c = velocities(img, pts, prev_img, prev_pts, track)
+            out.append(np.concatenate([xy, v], 1))
+            _count(stats, c, len(pts))
+        t2 = time.perf_counter()
+        stats.seconds_detect += t1 - t0
+        stats.seconds_track += t2 - t1
+        prev_img, prev_pts = img, pts
+        stats.frames += 1
+        bar.update(1)
+    bar.close()
+    if pending is not None:  # a single-frame video: no velocity available
+        _, pts0, xy0 = pending
+        out.append(np.concatenate([xy0, np.zeros_like(xy0)], 1))
+        stats.untracked += len(xy0)
+        stats.detections += len(xy0)
+    return Candidates([o.reshape(-1, 4) for o in out]), stats
+
+
+def _count(stats: DetectStats, c: dict, n: int) -> None:
+    stats.detections += n
+    stats.lk_tracked += c["lk"]
+    stats.nn_fallback += c["nn"]
+    stats.untracked += c["none"]

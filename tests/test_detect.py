@@ -1,0 +1,116 @@
+import numpy as np
+import pytest
+
+from biomotion.detect import BlobParams, TrackParams, detect_blobs, detect_video
+from biomotion.pipeline.evaluate import evaluate_detections
+from biomotion.tracks import read_candidates, read_truth
+
+from conftest import run_cli
+
+
+def _disc_image(centres, r=5.0, size=(120, 160), level=200, bg=20, ss=8):
+    """Anti-aliased discs by supersampling: exact centroids are the centres."""
+    h, w = size
+    yy, xx = np.mgrid[0:h * ss, 0:w * ss]
+    xx = (xx + 0.5) / ss
+    yy = (yy + 0.5) / ss
+    cov = np.zeros((h * ss, w * ss))
+    for cx, cy in centres:
+        cov = np.maximum(cov, ((xx - cx) ** 2 + (yy - cy) ** 2 <= r * r))
+    cov = cov.reshape(h, ss, w, ss).mean((1, 3))
+    return np.clip(bg + cov * (level - bg), 0, 255).astype(np.uint8)
+
+
+def test_subpixel_centroids_on_known_discs():
+    rng = np.random.default_rng(0)
+    centres = [(20 + 30 * i + rng.uniform(0, 1), 30 + 50 * j + rng.uniform(0, 1)) for i in range(4) for j in range(2)]
+    img = _disc_image(centres)
+    xy, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
+    assert len(xy) == len(centres)
+    d = np.min(np.linalg.norm(xy[:, None] - np.array(centres)[None], axis=2), axis=0)
+    assert d.max() < 0.05
+
+
+def test_touching_markers_are_split():
+    img = _disc_image([(50.3, 60.2), (61.6, 60.9)])  # 11.3 px apart, r 5: they touch
+    xy, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
+    assert len(xy) == 2
+
+
+def test_empty_and_border_frames():
+    blank = np.full((60, 80), 20, np.uint8)
+    xy, _ = detect_blobs(blank, BlobParams(noise_sigma=1.0))
+    assert xy.shape == (0, 2)
+    # a marker moving off the image: no crash, velocities for what is seen
+    frames = [_disc_image([(150 + 4 * t, 60)], size=(120, 160)) for t in range(6)]
+    cands, st = detect_video(frames + [blank[:0].reshape(0, 0)] if False else frames)
+    assert cands.n_frames == 6 and all(len(c) <= 1 for c in cands.frames)
+    frames = [blank] * 3
+    cands, st = detect_video(frames)
+    assert cands.n_frames == 3 and st.detections == 0
+
+
+def test_velocities_lk_and_nn():
+    frames = [_disc_image([(30 + 2.5 * t, 40 + 1.0 * t), (100 - 1.5 * t, 80)]) for t in range(8)]
+    for use_lk in (True, False):
+        cands, st = detect_video(frames, blob=BlobParams(noise_sigma=1.0), track=TrackParams(use_lk=use_lk))
+        v = np.concatenate(cands.frames)[:, 2:]
+        exp = np.array([[2.5, 1.0], [-1.5, 0.0]])
+        d = np.min(np.linalg.norm(v[:, None] - exp[None], axis=2), axis=1)
+        assert d.max() < 0.05
+        assert (st.lk_tracked > 0) == use_lk
+
+
+@pytest.fixture(scope="module")
+def noisy_video(tmp_path_factory):
+    d = tmp_path_factory.mktemp("v")
+    code, _, err = run_cli("synth", "--motion", "walk", "--frames", "60", "--azimuth", "45", "--follow",
+                           "--px-per-m", "200", "--noise", "10", "--texture", "--distractors", "10",
+                           "--out", d / "n.mkv")
+    assert code == 0, err
+    return d
+
+
+def test_detect_cli_on_synthetic_video(noisy_video):
+    d = noisy_video
+    code, out, err = run_cli("detect", d / "n.mkv", "--out", d / "c.csv")
+    assert code == 0, err
+    truth = read_truth(d / "n.truth.csv")
+    r = evaluate_detections(read_candidates(d / "c.csv", n_frames=truth.n_frames), truth)
+    assert r["recall"] >= 0.99 and r["position_error_median_px"] <= 0.3
+    assert r["velocity_error_median_px_per_frame"] <= 0.3
+    assert r["spurious_per_frame"] > 3  # the distractors show up as clutter
+    code, out, err = run_cli("eval-detect", "--candidates", d / "c.csv", "--truth", d / "n.truth.csv")
+    assert code == 0 and "recall" in out and "spurious per frame" in out
+
+
+def test_k_sigma_flag_changes_detections(noisy_video):
+    d = noisy_video
+    run_cli("detect", d / "n.mkv", "--out", d / "lo.csv", "--k-sigma", "1", "--min-contrast", "1")
+    run_cli("detect", d / "n.mkv", "--out", d / "hi.csv")
+    assert read_candidates(d / "lo.csv").counts().sum() > 3 * read_candidates(d / "hi.csv").counts().sum()
+
+
+def test_no_markers_gives_empty_valid_file(tmp_path):
+    import cv2
+    w = cv2.VideoWriter(str(tmp_path / "blank.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 30, (64, 48))
+    for _ in range(5):
+        w.write(np.full((48, 64, 3), 30, np.uint8))
+    w.release()
+    code, out, err = run_cli("detect", tmp_path / "blank.mkv", "--out", tmp_path / "c.csv")
+    assert code == 0, err
+    assert (tmp_path / "c.csv").read_text() == "frame,candidate,x,y,vx,vy\n"
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda p: None, "no such file"),
+    (lambda p: p.write_bytes(b""), "zero length"),
+    (lambda p: p.write_text("this is not a video"), "not a readable video"),
+    (lambda p: p.write_bytes(b"\x1aE\xdf\xa3" + bytes(200)), "not a readable video"),
+])
+def test_bad_videos(tmp_path, make, match):
+    f = tmp_path / "v.mkv"
+    make(f)
+    code, out, err = run_cli("detect", f, "--out", tmp_path / "c.csv")
+    assert code == 2 and match in err and "Traceback" not in err and err.count("\n") == 1
+    assert not (tmp_path / "c.csv").exists()
