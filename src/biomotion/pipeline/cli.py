@@ -367,9 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("label", help="label candidates with a model (exact dynamic programming)",
                        description="Label every frame of a candidates CSV: the globally best assignment of "
-                                   "candidates to parts under the model; unchosen candidates are clutter.")
-    p.add_argument("--candidates", required=True, metavar="C.csv")
-    p.add_argument("--model", required=True, metavar="model.json")
+                                   "candidates to parts under the model (each candidate used at most once); "
+                                   "unchosen candidates are clutter. Without --allow-missing a frame with fewer "
+                                   "candidates than parts cannot be labelled: all its parts are written as "
+                                   "missing and a warning counts such frames.")
+    p.add_argument("--candidates", required=True, metavar="C.csv", help="candidates CSV (frame,candidate,x,y,vx,vy)")
+    p.add_argument("--model", required=True, metavar="model.json", help="model written by `biomotion train`")
     p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
     p.add_argument("--allow-missing", action="store_true",
                    help="let any number of parts be labelled missing (paper section 5)")
