@@ -113,7 +113,7 @@ def main():
             a = time.perf_counter()
             cov = r.render(np.concatenate([motion.positions[t], video.distractor_m[t]]), C[t], video.shown[t])
             b = time.perf_counter()
-            img = video.compose(cov)
+            img = video.compose(cov, t)
             c = time.perf_counter()
             wr.write(img)
             d = time.perf_counter()

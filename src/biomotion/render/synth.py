@@ -152,7 +152,11 @@ class SyntheticVideo:
         self.truth = truth
         self.shown = shown
         self.occluded = hidden & ~self.dropped
-        self._rng_pixels = np.random.default_rng([st.seed, 1])
+        # Per-frame pixel randomness drawn up front, so any frame can be rendered on its own
+        # (in any order, in any process) with the same result.
+        rng_px = np.random.default_rng([st.seed, 1])
+        self._noise_index = rng_px.integers(0, 16, T)
+        self._gain = np.maximum(0.0, 1.0 + st.flicker * rng_px.normal(size=T)) if st.flicker > 0 else np.ones(T)
         self._background = None
 
     # ------------------------------------------------------------------ pixels
@@ -172,37 +176,43 @@ class SyntheticVideo:
                             if st.noise > 0 else None)
         self._background = True
 
-    def compose(self, coverage: np.ndarray) -> np.ndarray:
-        """Blend a coverage mask (H, W) uint8 over this frame's background -> (H, W) uint8."""
+    def compose(self, coverage: np.ndarray, t: int) -> np.ndarray:
+        """Blend a coverage mask (H, W) uint8 over frame t's background -> (H, W) uint8."""
         if self._background is None:
             self._prepare_background()
         st = self.settings
-        rng = self._rng_pixels
         bg = self._base
         if self._noise_bank is not None:
-            bg = bg + self._noise_bank[int(rng.integers(len(self._noise_bank)))]
+            bg = bg + self._noise_bank[int(self._noise_index[t])]
         alpha = coverage.astype(np.float32) * np.float32(1 / 255)
         if st.glow_px > 0:
             alpha = cv2.GaussianBlur(alpha, (0, 0), st.glow_px)
         img = bg + alpha * (np.float32(st.marker_level) - bg)
         if st.flicker > 0:
-            img *= np.float32(max(0.0, 1.0 + st.flicker * rng.normal()))
+            img *= np.float32(self._gain[t])
         return np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
 
-    def frames(self, *, progress: bool = False):
-        """Yield each frame as a grey uint8 array (H, W)."""
+    def frames(self, *, progress: bool = False, start: int = 0, stop: int | None = None):
+        """Yield frames start..stop−1 as grey uint8 arrays (H, W)."""
+        stop = self.motion.n_frames if stop is None else stop
+        with self.renderer() as rend:
+            for t in tqdm(range(start, stop), desc="synth", unit="frame", disable=not progress, leave=False):
+                yield self.frame(rend, t)
+            self.program_count = rend.program_count
+
+    def renderer(self):
+        """A `MarkerRenderer` for this video's spheres and camera."""
         from .scene import MarkerRenderer
 
-        T = self.motion.n_frames
-        with MarkerRenderer(self.camera, len(self.sphere_radii_m), self.sphere_radii_m,
-                            msaa=self.settings.msaa) as rend:
-            for t in tqdm(range(T), desc="synth", unit="frame", disable=not progress, leave=False):
-                centres = np.concatenate([self.motion.positions[t], self.distractor_m[t]], 0)
-                shown = self.shown[t]
-                cov = rend.render(centres, self.centres[t], shown) if shown.any() else \
-                    np.zeros((self.camera.height, self.camera.width), np.uint8)
-                yield self.compose(cov)
-            self.program_count = rend.program_count
+        return MarkerRenderer(self.camera, len(self.sphere_radii_m), self.sphere_radii_m, msaa=self.settings.msaa)
+
+    def frame(self, rend, t: int) -> np.ndarray:
+        """Render and compose frame t with renderer ``rend``."""
+        centres = np.concatenate([self.motion.positions[t], self.distractor_m[t]], 0)
+        shown = self.shown[t]
+        cov = rend.render(centres, self.centres[t], shown) if shown.any() else \
+            np.zeros((self.camera.height, self.camera.width), np.uint8)
+        return self.compose(cov, t)
 
     def metadata(self) -> dict:
         return {"biomotion_version": __version__, "camera": self.camera.to_dict(),
