@@ -7,9 +7,8 @@ from biomotion.body import GRAPH_A, GRAPH_B, PART_INDEX, PARTS, Graph, validate_
 from biomotion.camera import OrthoCamera, project_motion
 from biomotion.corrupt import corrupt
 from biomotion.errors import BiomotionError
-from biomotion.label import brute_force, compile_model, dp_frame, fit_model, load_model, save_model, solve_frame
-from biomotion.label.bruteforce import assignment_costs, count_assignments, enumerate_assignments
-from biomotion.label.dp import batch_tables
+from biomotion.label import brute_force, compile_model, fit_model, load_model, save_model, solve_frame
+from biomotion.label.bruteforce import assignment_costs, count_assignments
 from biomotion.label.features import FULL, pattern_matrices, triangle_features
 from biomotion.label.gaussian import fit_gaussian, neg_log_density
 from biomotion.label.run import training_truths

@@ -11,7 +11,7 @@ from biomotion.render.synth import SynthSettings, SyntheticVideo, disc_coverage
 from biomotion.render.video import read_video_frames
 from biomotion.tracks import read_truth
 
-from conftest import mocap_files, run_cli
+from conftest import run_cli
 
 
 def _centroid(img, x, y, r):

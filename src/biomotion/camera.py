@@ -20,11 +20,15 @@ frame; frame 0 uses p(1) − p(0).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import BiomotionError
 from .motion.core import Motion
+
+if TYPE_CHECKING:
+    from .tracks import Truth
 
 __all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion"]
 

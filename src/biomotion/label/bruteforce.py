@@ -35,9 +35,9 @@ def enumerate_assignments(n_parts: int, m: int, *, allow_missing: bool) -> np.nd
         idx = [i for i in range(n_parts) if present[i]]
         if len(idx) > m:
             continue
-        for perm in permutations(range(m), len(idx)):
+        for chosen in permutations(range(m), len(idx)):
             row = np.full(n_parts, -1)
-            row[idx] = perm
+            row[idx] = chosen
             rows.append(row)
     return np.array(rows, dtype=int).reshape(-1, n_parts)
 

@@ -10,9 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
-import numpy as np
 
 from .. import __version__
 from ..errors import BiomotionError
