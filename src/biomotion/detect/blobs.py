@@ -26,7 +26,7 @@ faster but its centroids are worse, and it looks for dark blobs unless blobColor
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -47,9 +47,6 @@ class BlobParams:
     pad: int = 2
     split_ratio: float = 0.6
     split_min_area: int = 40
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def background(grey: np.ndarray, size_px: int) -> np.ndarray:

@@ -15,7 +15,7 @@ it is counted as untracked. Empty frames and empty neighbours are handled before
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -39,9 +39,6 @@ class TrackParams:
     nn_max: float = 12.0
     use_lk: bool = True
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
 
 @dataclass
 class DetectStats:
@@ -53,12 +50,6 @@ class DetectStats:
     seconds_detect: float = 0.0
     seconds_track: float = 0.0
     noise_sigma: float = 0.0
-    per_frame: list = field(default_factory=list)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d.pop("per_frame")
-        return d
 
 
 def _lk(img_a: np.ndarray, img_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
@@ -117,7 +108,7 @@ def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams |
     The noise level is estimated on the first frame unless ``blob.noise_sigma`` is set.
     Returns the candidates (x, y, vx, vy per detection per frame) and statistics.
     """
-    blob = BlobParams(**asdict(blob)) if blob else BlobParams()
+    blob = replace(blob) if blob else BlobParams()  # a copy: noise_sigma may be filled in below
     track = track or TrackParams()
     stats = DetectStats()
     out: list[np.ndarray] = []

@@ -24,10 +24,10 @@ and broadcast-added; no (m, m, m, 10) array is ever built. A candidate may not t
 of one triangle (+inf on the pair tables' diagonals).
 
 Distinct candidates across the whole graph: the DP enforces distinctness only inside each
-triangle, so it is a relaxation whose optimum is a lower bound. When two parts share a
-candidate, a best-first branch and bound splits on "part p does not take candidate c" / "part q
-does not take c" and re-runs the DP with those candidates forbidden; the first distinct
-solution popped is the global optimum (exact, like the brute force it is tested against).
+triangle, so it is a relaxation whose optimum is a lower bound. When parts p_1..p_r share a
+candidate c, a best-first branch and bound makes r children — in child k only p_k may take c —
+and re-runs the DP with the other parts' c forbidden; the first distinct solution popped is the
+global optimum (exact, like the brute force it is tested against).
 """
 
 from __future__ import annotations

@@ -79,6 +79,14 @@ def _say(msg: str) -> None:
     print(msg, flush=True)
 
 
+def _write_json(path: str, obj: dict) -> None:
+    """Write metrics as indented JSON, atomically."""
+    from ..fileio import atomic_write
+
+    with atomic_write(path) as fh:
+        json.dump(obj, fh, indent=1)
+
+
 # ----------------------------------------------------------------------------- commands
 
 def cmd_project(args: argparse.Namespace) -> int:
@@ -187,15 +195,13 @@ def cmd_label(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from ..fileio import atomic_write
     from ..tracks import read_labels, read_truth
     from .evaluate import evaluate_labels, format_report
 
     res = evaluate_labels(read_labels(args.labels), read_truth(args.truth), radius=args.radius)
     _say(format_report(res))
     if args.json:
-        with atomic_write(args.json) as fh:
-            json.dump(res, fh, indent=1)
+        _write_json(args.json, res)
     return 0
 
 
@@ -243,7 +249,6 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_eval_detect(args: argparse.Namespace) -> int:
-    from ..fileio import atomic_write
     from ..tracks import read_candidates, read_truth
     from .evaluate import evaluate_detections, format_detection_report
 
@@ -251,8 +256,7 @@ def cmd_eval_detect(args: argparse.Namespace) -> int:
     res = evaluate_detections(read_candidates(args.candidates, n_frames=truth.n_frames), truth, radius=args.radius)
     _say(format_detection_report(res))
     if args.json:
-        with atomic_write(args.json) as fh:
-            json.dump(res, fh, indent=1)
+        _write_json(args.json, res)
     return 0
 
 

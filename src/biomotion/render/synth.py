@@ -157,7 +157,7 @@ class SyntheticVideo:
         rng_px = np.random.default_rng([st.seed, 1])
         self._noise_index = rng_px.integers(0, 16, T)
         self._gain = np.maximum(0.0, 1.0 + st.flicker * rng_px.normal(size=T)) if st.flicker > 0 else np.ones(T)
-        self._background = None
+        self._base = None  # background and noise bank, made on first use
 
     # ------------------------------------------------------------------ pixels
     def _prepare_background(self) -> None:
@@ -174,11 +174,10 @@ class SyntheticVideo:
         self._base = base
         self._noise_bank = (rng.normal(0, st.noise, (16, cam.height, cam.width)).astype(np.float32)
                             if st.noise > 0 else None)
-        self._background = True
 
     def compose(self, coverage: np.ndarray, t: int) -> np.ndarray:
         """Blend a coverage mask (H, W) uint8 over frame t's background -> (H, W) uint8."""
-        if self._background is None:
+        if self._base is None:
             self._prepare_background()
         st = self.settings
         bg = self._base
