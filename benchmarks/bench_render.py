@@ -8,7 +8,10 @@ For each size (640×480, 1280×720) it times, over the same 16-marker walk (+ di
   * stock pyrender   — OffscreenRenderer, one node per sphere, no fixes (shader cache broken,
                        no MSAA), default shading: a short run, for reference.
 Medians of --repeats runs; ratios are computed inside one run. Also prints where the time of
-the whole path goes (render / compose / encode), from a profile-free per-stage timing.
+the whole path goes (render / compose / encode), timed stage by stage on one thread (the whole
+path overlaps rendering with compose + encode on a writer thread). Note that "render + encode"
+encodes the bare coverage frames (black with white discs), which mp4v encodes much faster than
+the noisy, textured frames of the whole path.
 
 Usage: python benchmarks/bench_render.py [--frames 150] [--repeats 3] [--msaa/--no-msaa]
 """
@@ -102,29 +105,30 @@ def main():
         sfps, programs = stock(cam, motion)
         print(f"{w}x{h:<5} {med['bare']:>12.0f} {med['enc']:>11.0f} {med['whole']:>12.0f} "
               f"{med['enc'] / med['whole']:>14.2f}x {sfps:>9.0f} ({programs} progs)", flush=True)
-    # Where the whole path's time goes, 640x480.
-    cam = OrthoCamera(azimuth=45, px_per_m=200, follow=True)
-    video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, msaa=msaa, seed=1))
-    C = cam.centres(motion)
-    t_render = t_comp = t_enc = 0.0
-    with MarkerRenderer(cam, len(video.sphere_radii_m), video.sphere_radii_m, msaa=msaa) as r, \
-            VideoWriter(tmp / "s.mp4", fps=60, size=(640, 480), codec="mp4v") as wr:
-        for t in range(motion.n_frames):
-            a = time.perf_counter()
-            cov = r.render(np.concatenate([motion.positions[t], video.distractor_m[t]]), C[t], video.shown[t])
-            b = time.perf_counter()
-            img = video.compose(cov, t)
-            c = time.perf_counter()
-            wr.write(img)
-            d = time.perf_counter()
-            t_render += b - a
-            t_comp += c - b
-            t_enc += d - c
-    tot = t_render + t_comp + t_enc
-    print(f"640x480 time per frame: render {t_render / args.frames * 1e3:.2f} ms ({t_render / tot:.0%}), "
-          f"compose {t_comp / args.frames * 1e3:.2f} ms ({t_comp / tot:.0%}), "
-          f"encode {t_enc / args.frames * 1e3:.2f} ms ({t_enc / tot:.0%})")
-
+    # Where the whole path's time goes, stage by stage on one thread.
+    for w, h in ((640, 480), (1280, 720)):
+        cam = OrthoCamera(azimuth=45, px_per_m=200 * h / 480, width=w, height=h, follow=True)
+        video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, msaa=msaa, seed=1))
+        C = cam.centres(motion)
+        t_render = t_comp = t_enc = 0.0
+        video.compose(np.zeros((h, w), np.uint8), 0)  # background prepared outside the timing
+        with MarkerRenderer(cam, len(video.sphere_radii_m), video.sphere_radii_m, msaa=msaa) as r, \
+                VideoWriter(tmp / "s.mp4", fps=60, size=(w, h), codec="mp4v") as wr:
+            for t in range(motion.n_frames):
+                a = time.perf_counter()
+                cov = r.render(np.concatenate([motion.positions[t], video.distractor_m[t]]), C[t], video.shown[t])
+                b = time.perf_counter()
+                img = video.compose(cov, t, boxes=r.last_boxes)
+                c = time.perf_counter()
+                wr.write(img)
+                d = time.perf_counter()
+                t_render += b - a
+                t_comp += c - b
+                t_enc += d - c
+        tot = t_render + t_comp + t_enc
+        print(f"{w}x{h} time per frame: render {t_render / args.frames * 1e3:.2f} ms ({t_render / tot:.0%}), "
+              f"compose {t_comp / args.frames * 1e3:.2f} ms ({t_comp / tot:.0%}), "
+              f"encode {t_enc / args.frames * 1e3:.2f} ms ({t_enc / tot:.0%})")
 
 if __name__ == "__main__":
     main()

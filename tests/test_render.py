@@ -67,6 +67,39 @@ def test_occluded_marker_is_not_visible():
     assert v2.truth.visible[:, PART_INDEX["left_wrist"]].all()
 
 
+def test_sphere_coverage_area_and_antialiasing():
+    """One sphere of radius r px covers pi r^2 pixels (sum of coverage / 255), with soft edges."""
+    from biomotion.render.scene import MarkerRenderer
+
+    cam = OrthoCamera(azimuth=30, px_per_m=200, width=160, height=120)
+    with MarkerRenderer(cam, 2, [0.03, 0.05]) as rend:
+        cov = rend.render(np.array([[0.1, 0.9, 0.0], [-0.1, 0.9, 0.0]]), np.array([0.0, 0.9, 0.0]), np.ones(2, bool))
+        boxes = rend.last_boxes
+    left, right = cov[:, :80].astype(float), cov[:, 80:].astype(float)
+    # azimuth 30 puts x=+0.1 m on the image's right half
+    assert right.sum() / 255 == pytest.approx(np.pi * 6.0 ** 2, rel=0.03)
+    assert left.sum() / 255 == pytest.approx(np.pi * 10.0 ** 2, rel=0.03)
+    edge = (cov > 0) & (cov < 255)
+    assert edge.sum() > 30  # MSAA: partially covered pixels along the silhouettes
+    inside = np.zeros(cov.shape, bool)
+    for x0, y0, x1, y1 in boxes:
+        inside[y0:y1, x0:x1] = True
+    assert cov[~inside].max() == 0 and len(boxes) == 2
+
+
+def test_compose_in_boxes_equals_full_frame():
+    """Blending only inside the renderer's boxes gives the full-frame blend (overlaps, borders)."""
+    m = synthesize("dance", seed=3, n_frames=30)
+    cam = OrthoCamera(azimuth=45, px_per_m=200, width=320, height=400, follow=True)
+    v = SyntheticVideo(m, cam, SynthSettings(noise=6, texture=True, distractors=25, glow_px=1.0, seed=4))
+    worst = 0
+    with v.renderer() as rend:
+        for t in range(30):
+            cov, boxes = v.render_coverage(rend, t)
+            worst = max(worst, int(np.abs(v.compose(cov, t).astype(int) - v.compose(cov, t, boxes=boxes)).max()))
+    assert worst <= 1  # float rounding of the blur on a smaller region
+
+
 def test_disc_coverage_values():
     z = np.zeros(2)
     assert disc_coverage(z, 1.0, z, 1.0) == pytest.approx(1.0)

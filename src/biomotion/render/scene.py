@@ -8,11 +8,15 @@ imported) and works around two pyrender-under-OSMesa problems (../shared/STACK.m
   `_StableProgramCache` keys on the shader files and defines only — each renderer owns exactly
   one context, so that key is unique;
 * OSMesa's platform reports no framebuffer support, so pyrender skips its 4× MSAA framebuffer
-  and draws without anti-aliasing; reporting support enables the MSAA path.
+  and draws without anti-aliasing; reporting support enables the framebuffer path.
 
-For speed the MSAA resolve reads back one colour channel only: pyrender's own readback also
-reads, flips and linearises the depth buffer in numpy (~10 ms a 640×480 frame), and depth from
-an orthographic camera is wrong anyway — occlusion comes from the 3-D geometry (`occlusion`).
+For speed (llvmpipe does all of this on the CPU) the framebuffers are configured here rather than
+by pyrender: one 8-bit red channel instead of RGBA (the marker layer is a coverage mask), a
+multisampled depth buffer only where it is needed, and back faces culled. The MSAA resolve blits
+only the pixel boxes around the spheres into a cleared buffer, and one red channel is read back
+with no depth: pyrender's own readback reads RGBA and depth and linearises the depth in numpy
+(~10 ms a 640×480 frame), and depth from an orthographic camera is wrong anyway — occlusion comes
+from the 3-D geometry (`synth`). Measured at 640×480 with 26 spheres: 16 → 7.4 ms of CPU a frame.
 
 Spheres use ``RenderFlags.FLAT`` with a white float base colour, so a rendered pixel's value is
 exactly the sphere's coverage of that pixel (0–255): the marker layer is an alpha mask that
@@ -111,7 +115,7 @@ class MarkerRenderer:
         self._poses = np.tile(np.eye(4), (n_spheres, 1, 1))
         self._poses[:, [0, 1, 2], [0, 1, 2]] = radii[:, None]
         self._poses[:, :3, 3] = _FAR_AWAY
-        mesh = pyrender.Mesh.from_trimesh(unit, material=material, smooth=False, poses=self._poses.copy())
+        mesh = pyrender.Mesh.from_trimesh(unit, material=material, smooth=True, poses=self._poses.copy())
         self._prim = mesh.primitives[0]
         self.scene.add(mesh)
         self.radii = radii.copy()
@@ -123,25 +127,88 @@ class MarkerRenderer:
             self.renderer = pyrender.OffscreenRenderer(w, h)
         except Exception as exc:  # pragma: no cover - depends on the system GL
             raise BiomotionError(f"cannot create an OSMesa rendering context: {exc}") from None
+        rend = self.renderer._renderer
         # Fix 1: a shader cache that hits under OSMesa.
-        self.renderer._renderer._program_cache = _stable_cache_class(pyrender)()
-        # Fix 2: let pyrender use its MSAA framebuffer under OSMesa.
-        if msaa:
-            self.renderer._platform.supports_framebuffers = lambda: True
-            self.renderer._renderer._read_main_framebuffer = self._read_coverage
-        self.flags = pyrender.RenderFlags.FLAT | pyrender.RenderFlags.SKIP_CULL_FACES
+        rend._program_cache = _stable_cache_class(pyrender)()
+        # Fix 2: let pyrender draw into our framebuffers under OSMesa (MSAA when asked).
+        self.samples = 4 if msaa else 0
+        self.renderer._platform.supports_framebuffers = lambda: True
+        rend._configure_main_framebuffer = self._configure_framebuffers
+        rend._delete_main_framebuffer = self._delete_framebuffers
+        rend._read_main_framebuffer = self._read_coverage
+        self._boxes: list[tuple[int, int, int, int]] = []
+        #: pixel boxes (x0, y0, x1, y1), rows top-down, end-exclusive, outside which the last
+        #: rendered coverage is zero
+        self.last_boxes: list[tuple[int, int, int, int]] = []
+        # FLAT: the colour is the base colour (no lighting); back faces culled (the sphere's
+        # front faces alone cover its silhouette).
+        self.flags = pyrender.RenderFlags.FLAT
         r, u, d = camera.basis()
         self._rot = np.stack([r, u, -d], axis=1)
 
-    def _read_coverage(self, scene, flags):
-        """Resolve the MSAA framebuffer and read its red channel: (H, W) uint8, no depth."""
+    def _configure_framebuffers(self) -> None:
+        """pyrender's framebuffer hook: an R8 (+ depth) multisampled target and an R8 resolve target."""
         from OpenGL import GL
 
         rend = self.renderer._renderer
-        w, h = rend._main_fb_dims[0], rend._main_fb_dims[1]
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb_ms)
+        if rend._main_fb is not None:
+            return
+        w, h = self.camera.width, self.camera.height
+        colour, colour_ms, depth_ms = (int(b) for b in GL.glGenRenderbuffers(3))
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, colour)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_R8, w, h)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, colour_ms)
+        GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, self.samples, GL.GL_R8, w, h)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth_ms)
+        GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, self.samples, GL.GL_DEPTH_COMPONENT24, w, h)
+        fb, fb_ms = (int(b) for b in GL.glGenFramebuffers(2))
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, fb)
+        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, colour)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, fb_ms)
+        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, colour_ms)
+        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, depth_ms)
+        if GL.glCheckFramebufferStatus(GL.GL_DRAW_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:  # pragma: no cover
+            raise BiomotionError("the OSMesa driver cannot make an R8 multisampled framebuffer")
+        rend._main_fb, rend._main_fb_ms = fb, fb_ms
+        rend._main_cb, rend._main_cb_ms, rend._main_db, rend._main_db_ms = colour, colour_ms, None, depth_ms
+        rend._main_fb_dims = (w, h)
+
+    def _delete_framebuffers(self) -> None:
+        from OpenGL import GL
+
+        rend = self.renderer._renderer
+        if rend._main_fb is not None:
+            GL.glDeleteFramebuffers(2, [rend._main_fb, rend._main_fb_ms])
+            GL.glDeleteRenderbuffers(3, [rend._main_cb, rend._main_cb_ms, rend._main_db_ms])
+        rend._main_fb = rend._main_fb_ms = rend._main_cb = rend._main_cb_ms = rend._main_db_ms = None
+
+    def _sphere_boxes(self, centres_m: np.ndarray, view_centre_m: np.ndarray, ok: np.ndarray) -> list:
+        """Pixel boxes (x0, y0, x1, y1), GL's bottom-up rows, that hold each drawn sphere's image."""
+        cam = self.camera
+        r, u, _ = cam.basis()
+        rel = centres_m[ok] - view_centre_m
+        x = cam.width / 2 + (rel @ r) * cam.px_per_m
+        y = cam.height / 2 + (rel @ u) * cam.px_per_m          # bottom-up, as GL counts rows
+        reach = self.radii[ok] * cam.px_per_m + 2.0             # silhouette plus an edge pixel
+        x0 = np.clip(np.floor(x - reach), 0, cam.width).astype(int)
+        x1 = np.clip(np.ceil(x + reach), 0, cam.width).astype(int)
+        y0 = np.clip(np.floor(y - reach), 0, cam.height).astype(int)
+        y1 = np.clip(np.ceil(y + reach), 0, cam.height).astype(int)
+        keep = (x1 > x0) & (y1 > y0)
+        return list(zip(x0[keep].tolist(), y0[keep].tolist(), x1[keep].tolist(), y1[keep].tolist()))
+
+    def _read_coverage(self, scene, flags):
+        """Resolve the sphere boxes of the MSAA framebuffer and read the red channel: (H, W) uint8."""
+        from OpenGL import GL
+
+        rend = self.renderer._renderer
+        w, h = rend._main_fb_dims
         GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, rend._main_fb)
-        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
+        GL.glClearColor(0.0, 0.0, 0.0, 1.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb_ms)
+        for x0, y0, x1, y1 in self._boxes:
+            GL.glBlitFramebuffer(x0, y0, x1, y1, x0, y0, x1, y1, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb)
         GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
         buf = GL.glReadPixels(0, 0, w, h, GL.GL_RED, GL.GL_UNSIGNED_BYTE)
@@ -182,13 +249,16 @@ class MarkerRenderer:
         ok = np.asarray(shown, bool) & np.isfinite(centres_m).all(axis=1)
         self._poses[:, :3, 3] = np.where(ok[:, None], centres_m, _FAR_AWAY)
         self._upload_poses()
+        self._boxes = self._sphere_boxes(centres_m, view_centre_m, ok)
+        h = self.camera.height
+        self.last_boxes = [(x0, h - y1, x1, h - y0) for x0, y0, x1, y1 in self._boxes]
         cam_pose = np.eye(4)
         cam_pose[:3, :3] = self._rot
         _, _, d = self.camera.basis()
         cam_pose[:3, 3] = view_centre_m - CAMERA_DISTANCE_M * d
         self.scene.set_pose(self.cam_node, cam_pose)
-        color, _ = self.renderer.render(self.scene, flags=self.flags)
-        return np.ascontiguousarray(color if color.ndim == 2 else color[:, :, 0])
+        coverage, _ = self.renderer.render(self.scene, flags=self.flags)
+        return np.ascontiguousarray(coverage)
 
     def close(self) -> None:
         if getattr(self, "renderer", None) is not None:

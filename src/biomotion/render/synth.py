@@ -10,7 +10,10 @@ the ``visible`` flags), then rendered frame by frame:
    noise upsampled bicubically), plus Gaussian pixel noise σ (drawn from a seeded bank of
    precomputed noise frames, one chosen at random per frame), times a per-frame brightness
    flicker gain 1 + N(0, flicker²);
-3. frame = gain · (bg + α · (marker_level − bg)), clipped to 0–255.
+3. frame = gain · (bg + α · (marker_level − bg)), clipped to 0–255. The blend is computed only
+   inside the pixel boxes the renderer reports around its spheres (α is exactly 0 elsewhere,
+   where the frame is the precomputed 8-bit background); `write_synthetic_video` renders on the
+   calling thread while a writer thread blends and encodes.
 
 Nuisances, each seeded: moving distractor spheres (in the image plane of the camera, random
 depth within ±0.5 m of the view centre; constant velocity, random speed and lifetime, then
@@ -158,6 +161,8 @@ class SyntheticVideo:
         self._noise_index = rng_px.integers(0, 16, T)
         self._gain = np.maximum(0.0, 1.0 + st.flicker * rng_px.normal(size=T)) if st.flicker > 0 else np.ones(T)
         self._base = None  # background and noise bank, made on first use
+        # the glow kernel's half-width: 4 sigma, OpenCV's own rule for float images
+        self._glow_reach = int(np.ceil(4 * st.glow_px)) if st.glow_px > 0 else 0
 
     # ------------------------------------------------------------------ pixels
     def _prepare_background(self) -> None:
@@ -172,31 +177,88 @@ class SyntheticVideo:
             tex *= st.texture_amplitude / max(float(tex.std()), 1e-6)
             base += tex
         self._base = base
-        self._noise_bank = (rng.normal(0, st.noise, (16, cam.height, cam.width)).astype(np.float32)
-                            if st.noise > 0 else None)
+        self._noise_bank = None
+        if st.noise > 0:
+            self._noise_bank = rng.standard_normal((16, cam.height, cam.width), dtype=np.float32)
+            self._noise_bank *= np.float32(st.noise)
+            self._background_u8 = np.clip(base + self._noise_bank, 0, 255).astype(np.uint8)
+        else:
+            self._background_u8 = np.clip(base, 0, 255).astype(np.uint8)[None].repeat(16, 0)
 
-    def compose(self, coverage: np.ndarray, t: int) -> np.ndarray:
-        """Blend a coverage mask (H, W) uint8 over frame t's background -> (H, W) uint8."""
+    def compose(self, coverage: np.ndarray, t: int, *, boxes=None) -> np.ndarray:
+        """Blend a coverage mask (H, W) uint8 over frame t's background -> (H, W) uint8.
+
+        ``boxes`` (x0, y0, x1, y1 pixel boxes, rows top-down, as `MarkerRenderer.last_boxes`
+        gives) says where the coverage may be non-zero; the blend is then done only there, on
+        the same per-pixel arithmetic, so the frame equals the full-frame blend (to ≤ 1 grey
+        level: float rounding of the blur on smaller regions).
+        """
         if self._base is None:
             self._prepare_background()
         st = self.settings
-        bg = self._base
+        k = int(self._noise_index[t])
+        if boxes is None or st.flicker > 0:
+            return self._blend(coverage, slice(None), slice(None), k, gain=float(self._gain[t]))
+        img = self._background_u8[k].copy()
+        for ys, xs in self._patches(boxes):
+            img[ys, xs] = self._blend(coverage, ys, xs, k)
+        return img
+
+    def _blend(self, coverage, ys: slice, xs: slice, k: int, *, gain: float = 1.0) -> np.ndarray:
+        """gain · (bg + α (marker_level − bg)) on rows ys, columns xs, α = glow-blurred coverage."""
+        st = self.settings
+        bg = self._base[ys, xs]
         if self._noise_bank is not None:
-            bg = bg + self._noise_bank[int(self._noise_index[t])]
-        alpha = coverage.astype(np.float32) * np.float32(1 / 255)
+            bg = bg + self._noise_bank[k, ys, xs]
+        pad = self._glow_reach
         if st.glow_px > 0:
-            alpha = cv2.GaussianBlur(alpha, (0, 0), st.glow_px)
+            # blur a region wider by the kernel's reach, so the kept pixels see all their neighbours
+            h, w = coverage.shape
+            y0, y1 = ys.indices(h)[:2]
+            x0, x1 = xs.indices(w)[:2]
+            Y0, Y1, X0, X1 = max(0, y0 - pad), min(h, y1 + pad), max(0, x0 - pad), min(w, x1 + pad)
+            alpha = coverage[Y0:Y1, X0:X1].astype(np.float32) * np.float32(1 / 255)
+            alpha = cv2.GaussianBlur(alpha, (2 * pad + 1, 2 * pad + 1), st.glow_px,
+                                     borderType=cv2.BORDER_REFLECT_101)[y0 - Y0:y1 - Y0, x0 - X0:x1 - X0]
+        else:
+            alpha = coverage[ys, xs].astype(np.float32) * np.float32(1 / 255)
         img = bg + alpha * (np.float32(st.marker_level) - bg)
-        if st.flicker > 0:
-            img *= np.float32(self._gain[t])
-        return np.clip(img, 0, 255).astype(np.uint8) if img.dtype != np.uint8 else img
+        if gain != 1.0:
+            img *= np.float32(gain)
+        return np.clip(img, 0, 255).astype(np.uint8)
+
+    def _patches(self, boxes):
+        """Disjoint (rows, columns) slices covering every box grown by the glow's reach."""
+        h, w = self.camera.height, self.camera.width
+        pad = self._glow_reach
+        rects = [[max(0, x0 - pad), max(0, y0 - pad), min(w, x1 + pad), min(h, y1 + pad)] for x0, y0, x1, y1 in boxes]
+        merged = True
+        while merged:  # merge overlapping rectangles until none overlap
+            merged = False
+            out: list[list[int]] = []
+            for r in rects:
+                for o in out:
+                    if r[0] < o[2] and o[0] < r[2] and r[1] < o[3] and o[1] < r[3]:
+                        o[:] = [min(o[0], r[0]), min(o[1], r[1]), max(o[2], r[2]), max(o[3], r[3])]
+                        merged = True
+                        break
+                else:
+                    out.append(list(r))
+            rects = out
+        return [(slice(y0, y1), slice(x0, x1)) for x0, y0, x1, y1 in rects if x1 > x0 and y1 > y0]
 
     def frames(self, *, progress: bool = False, start: int = 0, stop: int | None = None):
         """Yield frames start..stop−1 as grey uint8 arrays (H, W)."""
+        for t, coverage, boxes in self.coverages(progress=progress, start=start, stop=stop):
+            yield self.compose(coverage, t, boxes=boxes)
+
+    def coverages(self, *, progress: bool = False, start: int = 0, stop: int | None = None):
+        """Yield (t, coverage, boxes) for frames start..stop−1, before compositing: see
+        `render_coverage`."""
         stop = self.motion.n_frames if stop is None else stop
         with self.renderer() as rend:
             for t in tqdm(range(start, stop), desc="synth", unit="frame", disable=not progress, leave=False):
-                yield self.frame(rend, t)
+                yield (t, *self.render_coverage(rend, t))
             self.program_count = rend.program_count
 
     def renderer(self):
@@ -205,13 +267,19 @@ class SyntheticVideo:
 
         return MarkerRenderer(self.camera, len(self.sphere_radii_m), self.sphere_radii_m, msaa=self.settings.msaa)
 
-    def frame(self, rend, t: int) -> np.ndarray:
-        """Render and compose frame t with renderer ``rend``."""
+    def render_coverage(self, rend, t: int) -> tuple[np.ndarray, list]:
+        """Frame t's marker and distractor coverage mask (H, W) uint8, rendered with ``rend``,
+        and the pixel boxes outside which it is zero (see `compose`)."""
         centres = np.concatenate([self.motion.positions[t], self.distractor_m[t]], 0)
         shown = self.shown[t]
-        cov = rend.render(centres, self.centres[t], shown) if shown.any() else \
-            np.zeros((self.camera.height, self.camera.width), np.uint8)
-        return self.compose(cov, t)
+        if not shown.any():
+            return np.zeros((self.camera.height, self.camera.width), np.uint8), []
+        return rend.render(centres, self.centres[t], shown), rend.last_boxes
+
+    def frame(self, rend, t: int) -> np.ndarray:
+        """Render and compose frame t with renderer ``rend``."""
+        coverage, boxes = self.render_coverage(rend, t)
+        return self.compose(coverage, t, boxes=boxes)
 
     def metadata(self) -> dict:
         return {"biomotion_version": __version__, "camera": self.camera.to_dict(),
@@ -235,9 +303,11 @@ def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str 
     t0 = time.perf_counter()
     cam = video.camera
     with atomic_path(vid_path) as tmp:
-        with ThreadedWriter(VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec)) as w:
-            for img in video.frames(progress=progress):
-                w.write(img)
+        # The main thread renders; the writer thread composites the background and encodes.
+        writer = VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec)
+        with ThreadedWriter(writer, prepare=lambda item: video.compose(item[1], item[0], boxes=item[2])) as w:
+            for item in video.coverages(progress=progress):
+                w.write(item)
         if not tmp.exists() or tmp.stat().st_size == 0:
             raise BiomotionError(f"the video writer produced no data for {out}")
         write_truth(video.truth, truth_path)

@@ -65,14 +65,19 @@ class VideoWriter:
 
 
 class ThreadedWriter:
-    """Encode frames on a background thread (OpenCV releases the GIL while encoding), so
-    rendering the next frame overlaps encoding this one. Errors surface on `close`."""
+    """Encode frames on a background thread (OpenCV and numpy release the GIL while they work),
+    so producing the next frame overlaps encoding this one. Errors surface on `write`/`close`.
 
-    def __init__(self, writer: VideoWriter, *, depth: int = 8):
+    ``prepare``, when given, turns each item passed to `write` into the frame on that thread
+    too (``synth`` composites the background there while the main thread renders).
+    """
+
+    def __init__(self, writer: VideoWriter, *, depth: int = 8, prepare=None):
         import queue
         import threading
 
         self._writer = writer
+        self._prepare = prepare
         self._q: "queue.Queue" = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -85,11 +90,11 @@ class ThreadedWriter:
                 return
             if self._error is None:
                 try:
-                    self._writer.write(frame)
+                    self._writer.write(frame if self._prepare is None else self._prepare(frame))
                 except BaseException as exc:  # pragma: no cover - reported in close()
                     self._error = exc
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, frame) -> None:
         if self._error is not None:
             raise self._error
         self._q.put(frame)
