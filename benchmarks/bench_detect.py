@@ -4,10 +4,13 @@ Renders a 640×480 synthetic video once per codec (lossless FFV1 .mkv and lossy 
 noise σ 10, texture, 10 distractors), then times, median of --repeats:
   * bare decode          — reading every frame (cv2.VideoCapture + grey conversion);
   * detect + track alone — on frames already decoded in memory;
-  * whole                — decode + detect + track;
+  * whole                — decode (on a reader thread) + detect + track, as `biomotion detect`;
 and reports recall / position / velocity error for both codecs (the mp4v − FFV1 difference).
+detect_video runs blob detection on a background thread ahead of the tracking (--single-thread
+turns that off, to see the one-core cost).
 
-Usage: python benchmarks/bench_detect.py [--frames 300] [--repeats 3]
+Usage: python benchmarks/bench_detect.py [--frames 300] [--repeats 3] [--clean]
+                                         [--style walk] [--seed 3] [--single-thread]
 """
 
 from __future__ import annotations
@@ -32,12 +35,19 @@ def main():
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--clean", action="store_true", help="no noise, texture or distractors")
+    ap.add_argument("--style", default="walk")
+    ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--single-thread", action="store_true")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
-    motion = synthesize("walk", seed=3, n_frames=args.frames)
+    motion = synthesize(args.style, seed=args.seed, n_frames=args.frames)
     cam = OrthoCamera(azimuth=45, px_per_m=200, follow=True)
-    settings = SynthSettings(seed=3) if args.clean else SynthSettings(noise=10, texture=True, distractors=10, seed=3)
-    print(f"{args.frames} frames 640x480, {'clean' if args.clean else 'noise 10, texture, 10 distractors'}")
+    settings = SynthSettings(seed=args.seed) if args.clean else \
+        SynthSettings(noise=10, texture=True, distractors=10, seed=args.seed)
+    threaded = not args.single_thread
+    print(f"{args.frames} frames 640x480, {args.style} seed {args.seed}, "
+          f"{'clean' if args.clean else 'noise 10, texture, 10 distractors'}, "
+          f"{'threaded' if threaded else 'single thread'}")
     print(f"{'codec':6s} {'decode fps':>10s} {'detect+track fps':>17s} {'whole fps':>10s} {'whole/decode':>13s} "
           f"{'recall':>8s} {'pos med':>8s} {'pos p95':>8s} {'vel med':>8s} {'spur/fr':>8s} {'merged':>7s}")
     for ext in (".mkv", ".mp4"):
@@ -50,10 +60,10 @@ def main():
             frames = list(read_video_frames(path))
             dec.append(len(frames) / (time.perf_counter() - t0))
             t0 = time.perf_counter()
-            cands, _ = detect_video(frames)
+            cands, _ = detect_video(frames, threaded=threaded)
             det.append(len(frames) / (time.perf_counter() - t0))
             t0 = time.perf_counter()
-            cands, _ = detect_video(read_video_frames(path))
+            cands, _ = detect_video(read_video_frames(path, threaded=threaded), threaded=threaded)
             whole.append(len(frames) / (time.perf_counter() - t0))
         r = evaluate_detections(cands, video.truth)
         d, k, w = (float(np.median(x)) for x in (dec, det, whole))

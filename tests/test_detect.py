@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from biomotion.detect import BlobParams, TrackParams, detect_blobs, detect_video
+from biomotion.detect.blobs import two_disc_moments
 from biomotion.pipeline.evaluate import evaluate_detections
 from biomotion.tracks import read_candidates, read_truth
 
@@ -35,6 +36,75 @@ def test_touching_markers_are_split():
     img = _disc_image([(50.3, 60.2), (61.6, 60.9)])  # 11.3 px apart, r 5: they touch
     xy, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
     assert len(xy) == 2
+
+
+def test_two_disc_moments_match_a_rasterised_union():
+    rho, f1, f2 = two_disc_moments()
+    yy, xx = np.mgrid[-2.0:2.0:0.004, -3.0:3.0:0.004]
+    for p in (0.0, 0.8, 1.5, 2.0, 2.6):
+        m = ((xx - p / 2) ** 2 + yy ** 2 <= 1) | ((xx + p / 2) ** 2 + yy ** 2 <= 1)
+        assert np.interp(p, rho, f1) == pytest.approx((xx[m] ** 2).mean(), rel=2e-3)
+        assert np.interp(p, rho, f2) == pytest.approx((yy[m] ** 2).mean(), rel=2e-3)
+    assert np.interp(2.0, rho, f1 / f2) == pytest.approx(5.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("rho", [0.85, 1.0, 1.3, 1.7, 1.95])
+@pytest.mark.parametrize("r", [4.0, 6.0])
+def test_overlapping_markers_are_both_found(rho, r):
+    """Two discs overlapping in one blob (the far one less than half covered) -> two centres."""
+    rng = np.random.default_rng(int(rho * 100 + r))
+    for _ in range(4):
+        ang = rng.uniform(0, np.pi)
+        c = np.array([80.0, 60.0]) + rng.uniform(0, 1, 2)
+        e = rho * r / 2 * np.array([np.cos(ang), np.sin(ang)])
+        centres = np.array([c + e, c - e])
+        xy, _ = detect_blobs(_disc_image(centres, r=r), BlobParams(noise_sigma=1.0))
+        assert len(xy) == 2
+        d = np.linalg.norm(xy[:, None] - centres[None], axis=2)
+        assert d.min(axis=0).max() < 0.1 and d.min(axis=1).max() < 0.1
+
+
+def test_single_discs_of_any_size_are_not_split():
+    centres = [(30.4, 40.2), (90.7, 35.5), (60.1, 90.9)]
+    for r in (2.5, 4.0, 7.0, 11.0):
+        xy, _ = detect_blobs(_disc_image(centres, r=r), BlobParams(noise_sigma=1.0))
+        assert len(xy) == 3, r
+
+
+def test_three_touching_markers_are_split():
+    centres = np.array([(50.2, 60.1), (60.6, 60.3), (55.5, 69.4)])  # ~10.4 px apart, r 5
+    xy, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0))
+    assert len(xy) == 3
+    assert np.linalg.norm(xy[:, None] - centres[None], axis=2).min(axis=0).max() < 1.0
+
+
+def test_threaded_detection_equals_single_thread():
+    frames = [_disc_image([(30 + 2.5 * t, 40 + 1.0 * t), (100 - 1.5 * t, 80), (60, 20 + 3 * t)]) for t in range(12)]
+    a, _ = detect_video(frames, threaded=True)
+    b, _ = detect_video(frames, threaded=False)
+    assert all(np.array_equal(x, y) for x, y in zip(a.frames, b.frames))
+
+
+def test_prefetch_keeps_order_passes_errors_and_stops():
+    import threading
+
+    from biomotion.threads import prefetch
+
+    assert list(prefetch(range(50), lambda x: x * x, depth=3)) == [x * x for x in range(50)]
+
+    def boom():
+        yield 1
+        raise ValueError("bad frame")
+
+    it = prefetch(boom())
+    assert next(it) == 1
+    with pytest.raises(ValueError, match="bad frame"):
+        next(it)
+    before = threading.active_count()
+    gen = prefetch(iter(range(10 ** 9)), depth=2)
+    assert next(gen) == 0
+    gen.close()  # the producer thread must end, not run through 1e9 items
+    assert threading.active_count() <= before
 
 
 def test_empty_and_border_frames():

@@ -2,36 +2,52 @@
 
 Per frame (grey uint8):
 
-1. local background B = morphological opening of the image with a disc larger than a marker
-   (bright blobs smaller than the disc vanish, smooth texture stays); residual R = I − B;
+1. local background B: a morphological opening with a square of ``background_px`` (larger than
+   a marker: bright blobs smaller than the square vanish, smooth texture stays), computed on
+   the Gaussian pyramid's level 2 (4× smaller) and upsampled bilinearly (0.25 ms a 640×480
+   frame against 0.6 ms at full size; the texture it models is smooth); R = I − B, clipped at 0;
 2. foreground = R > threshold, the threshold being ``k_sigma`` times the noise level σ of the
    residual (estimated robustly, 1.4826 · MAD, from the first frame unless given), and at least
    ``min_contrast`` grey levels;
-3. connected components (cv2.connectedComponentsWithStats, 8-connected) filtered by area;
-4. touching markers: a component at least 1.4× the frame's median blob area whose distance
-   transform has several separated maxima (one per disc, found as local maxima above
-   ``split_ratio`` of the largest) is split, each pixel going to its nearest maximum;
-5. centroid of each (part of a) component: intensity-weighted mean of the residual R above half
-   the threshold over its bounding box grown by ``pad`` pixels — x = Σ w·(u + ½) / Σ w with pixel
-   centres at u + ½ (DESIGN.md §4: the origin is the top-left pixel's corner).
+3. connected components (8-connected); per-component sums over the foreground pixels give, in
+   one vectorised pass, the area, the intensity-weighted centroid and the mask's second moments;
+   components outside [min_area, max_area] are dropped;
+4. centroid of a single blob: intensity-weighted mean over its pixels of w = R − threshold/2,
+   x = Σ w·(u + ½) / Σ w, pixel centres at u + ½ (DESIGN.md §4: the origin is the top-left
+   pixel's corner);
+5. two markers in one blob: a union of two equal discs of radius r whose centres are ρ·r apart
+   has second moments λ1 = r² f1(ρ) along the line of centres and λ2 = r² f2(ρ) across it,
+   with λ1/λ2 rising from 1 (ρ = 0) to 5 (ρ = 2, touching) and 1 + ρ² beyond (apart, glows
+   touching). The moments are those of the blob's light R, which for flat markers is their
+   coverage, so they are sub-pixel exact. A blob whose mask has
+   λ1/λ2 ≥ ``elongation`` (default 1.5, ρ ≈ 0.5; a single disc gives 1.0 ± 0.05) is taken as two
+   markers: ρ is read off λ1/λ2, r² = λ2 / f2(ρ), and the centres are the mask centroid
+   ± ρ·r/2 along the major axis. (A far marker more than half covered, ρ < 0.81, is invisible
+   in the truth; splitting there costs one spurious candidate.) Blobs touching the image
+   border are not split (a cut disc is elongated too);
+6. three or more markers: a blob at least ``multi_area`` times the frame's median blob area,
+   or whose pixel count is under ``multi_fill`` × 4π√det(moments) (a single disc gives ~1.15,
+   three touching discs ~0.85), and whose distance transform has three or more separated
+   maxima is split, each pixel going to its nearest maximum. Tighter clusters of three are
+   not separated (they fall back to steps 4–5).
 
-The background opening uses a square kernel: OpenCV erodes/dilates rectangles in constant time
-per pixel (0.6 ms a 640×480 frame against 9 ms for a 31 px ellipse), and a square removes every
-blob smaller than itself just as well.
-
-Measured choice (../shared/STACK.md and our bench): threshold + connected components costs about
-1 ms a 640×480 frame and gives ~0.02–0.1 px centroids; SimpleBlobDetector with few thresholds is
-faster but its centroids are worse, and it looks for dark blobs unless blobColor=255.
+Measured choice (../shared/STACK.md and benchmarks/bench_detect.py): threshold + connected
+components with vectorised per-component sums costs well under 1 ms a 640×480 frame and gives
+~0.02–0.04 px centroids; SimpleBlobDetector is slower at equal quality, its centroids are
+unweighted, and it looks for dark blobs unless blobColor=255.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-__all__ = ["BlobParams", "estimate_noise", "detect_blobs", "background"]
+__all__ = ["BlobParams", "estimate_noise", "detect_blobs", "background", "two_disc_moments"]
+
+_BG_SCALE = 4
 
 
 @dataclass
@@ -44,84 +60,177 @@ class BlobParams:
     min_area: int = 3
     max_area: int = 2000
     background_px: int = 31
-    pad: int = 2
+    elongation: float = 1.5
+    split_min_area: int = 20
+    multi_area: float = 2.3
+    multi_fill: float = 1.0
     split_ratio: float = 0.6
-    split_min_area: int = 40
 
 
-def background(grey: np.ndarray, size_px: int) -> np.ndarray:
-    """Morphological opening with a (size_px × size_px) square: the image without small bright blobs."""
-    k = cv2.getStructuringElement(cv2.MORPH_RECT, (size_px, size_px))
-    return cv2.morphologyEx(grey, cv2.MORPH_OPEN, k)
+def background(grey: np.ndarray, size_px: int, *, half: np.ndarray | None = None) -> np.ndarray:
+    """Opening of the image by a (size_px × size_px) square, computed on the image's Gaussian
+    pyramid level 2 (4× smaller) and upsampled bilinearly: (H, W) uint8.
+
+    ``half``: the image's pyramid level 1 (cv2.pyrDown(grey)), when the caller has it already.
+    """
+    h, w = grey.shape
+    if min(h, w) < 8 * _BG_SCALE:
+        k = cv2.getStructuringElement(cv2.MORPH_RECT, (size_px, size_px))
+        return cv2.morphologyEx(grey, cv2.MORPH_OPEN, k)
+    small = cv2.pyrDown(cv2.pyrDown(grey) if half is None else half)
+    ks = max(3, int(round(size_px / _BG_SCALE)))
+    small = cv2.morphologyEx(small, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (ks, ks)))
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def estimate_noise(grey: np.ndarray, *, background_px: int = 31) -> float:
-    """Robust noise σ of the residual I − opening(I) (1.4826 · median absolute deviation)."""
+    """Robust noise σ of the residual I − B (1.4826 · median absolute deviation)."""
     r = grey.astype(np.int16) - background(grey, background_px).astype(np.int16)
     med = np.median(r)
     return float(1.4826 * np.median(np.abs(r - med)))
 
 
-def detect_blobs(grey: np.ndarray, params: BlobParams) -> tuple[np.ndarray, np.ndarray]:
-    """Detect bright blobs in one grey frame.
+@lru_cache(maxsize=1)
+def two_disc_moments(n: int = 601) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ρ, f1(ρ), f2(ρ)) for 0 ≤ ρ ≤ 3: second moments of the union of two unit discs ρ apart,
+    per unit r², along and across the line of centres.
+
+    For x ≥ 0 the union is the disc centred at (ρ/2, 0) (a point nearer the right centre that
+    lies in the left disc lies in the right one), so with h(x) = √(1 − (x − ρ/2)²) on
+    max(0, ρ/2 − 1) ≤ x ≤ ρ/2 + 1: A = 4∫h, f1 = 4∫x²h / A, f2 = (4/3)∫h³ / A. Beyond ρ = 2
+    the discs are apart (f1 = (1 + ρ²)/4, f2 = 1/4), as two markers whose glows just touch are.
+    """
+    rho = np.linspace(0.0, 3.0, n)[:, None]
+    lo = np.maximum(0.0, rho / 2 - 1)
+    u = lo + np.linspace(0.0, 1.0, 4001)[None, :] * (rho / 2 + 1 - lo)  # x samples per ρ
+    h = np.sqrt(np.clip(1.0 - (u - rho / 2) ** 2, 0, None))
+    area = np.trapezoid(h, u, axis=1)
+    f1 = np.trapezoid(u ** 2 * h, u, axis=1) / area
+    f2 = np.trapezoid(h ** 3, u, axis=1) / 3 / area
+    return rho[:, 0], f1, f2
+
+
+def _two_disc_centres(mx, my, cxx, cyy, cxy) -> np.ndarray:
+    """Centres (2, 2) of two equal discs from their union's centroid and central moments."""
+    rho, f1, f2 = two_disc_moments()
+    tr, det = cxx + cyy, cxx * cyy - cxy * cxy
+    disc = np.sqrt(max(tr * tr / 4 - det, 0.0))
+    l1, l2 = tr / 2 + disc, tr / 2 - disc
+    ratio = l1 / max(l2, 1e-9)
+    p = float(np.interp(ratio, f1 / f2, rho))
+    r = np.sqrt(max(l2, 0.0) / float(np.interp(p, rho, f2)))
+    ang = 0.5 * np.arctan2(2 * cxy, cxx - cyy)  # major axis
+    e = np.array([np.cos(ang), np.sin(ang)]) * (p * r / 2)
+    return np.array([[mx, my]]) + np.array([[1.0], [-1.0]]) * e
+
+
+def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Detect bright blobs in one grey frame (``half``: cv2.pyrDown(grey), if already made).
 
     Returns
     -------
     xy : ndarray (n, 2) float64, sub-pixel centroids in pixels
-    area : ndarray (n,) int, component areas in pixels
+    area : ndarray (n,) int, areas in pixels of the blobs they came from
     """
     if grey.ndim != 2:
         raise ValueError("detect_blobs needs a single-channel image")
-    bg = background(grey, params.background_px)
-    resid = cv2.subtract(grey, bg)  # saturating uint8: R clipped at 0
-    sigma = params.noise_sigma if params.noise_sigma is not None else estimate_noise(grey, background_px=params.background_px)
-    thr = max(params.k_sigma * sigma, params.min_contrast)
-    _, mask = cv2.threshold(resid, thr, 255, cv2.THRESH_BINARY)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     h, w = grey.shape
-    out, areas = [], []
-    sizes = stats[1:, cv2.CC_STAT_AREA]
-    sizes = sizes[(sizes >= params.min_area) & (sizes <= params.max_area)]
-    # only blobs clearly larger than a typical one in this frame can be several markers
-    split_from = max(params.split_min_area, 1.4 * float(np.median(sizes))) if len(sizes) >= 3 \
-        else params.split_min_area
-    for i in range(1, n):
-        x0, y0, bw, bh, area = stats[i]
-        if area < params.min_area or area > params.max_area:
-            continue
-        xa, ya = max(x0 - params.pad, 0), max(y0 - params.pad, 0)
-        xb, yb = min(x0 + bw + params.pad, w), min(y0 + bh + params.pad, h)
-        roi = resid[ya:yb, xa:xb].astype(np.float64)
-        wts = np.clip(roi - 0.5 * thr, 0, None)  # the blob's own light above the noise
-        comp = labels[ya:yb, xa:xb] == i
-        for part_w in _split(comp, wts, params) if area >= split_from else [wts * comp]:
-            s = part_w.sum()
-            if s <= 0:
-                continue
-            cx = (part_w.sum(0) @ (np.arange(xa, xb) + 0.5)) / s
-            cy = (part_w.sum(1) @ (np.arange(ya, yb) + 0.5)) / s
-            out.append((cx, cy))
-            areas.append(int(area))
-    return np.array(out, dtype=np.float64).reshape(-1, 2), np.array(areas, dtype=int)
+    sigma = params.noise_sigma if params.noise_sigma is not None else \
+        estimate_noise(grey, background_px=params.background_px)
+    thr = max(params.k_sigma * sigma, params.min_contrast)
+    found = _foreground(grey, thr, params.background_px, half)
+    if found is None:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    px, py, lab, n, res = found
+    x = px + 0.5
+    y = py + 0.5
+    wt = res - 0.5 * thr
+
+    def total(v=None):
+        return np.bincount(lab, v, minlength=n)
+
+    area = total()
+    keep = (area >= params.min_area) & (area <= params.max_area)
+    keep[0] = False
+    ids = np.flatnonzero(keep)
+    if len(ids) == 0:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    sw = total(wt)
+    cx, cy = total(wt * x)[ids] / sw[ids], total(wt * y)[ids] / sw[ids]
+    # second moments of the blob's light (R over its pixels: its coverage, for flat markers)
+    lum = res
+    a = total(lum)[ids]
+    mx, my = total(lum * x)[ids] / a, total(lum * y)[ids] / a
+    cxx = total(lum * x * x)[ids] / a - mx * mx
+    cyy = total(lum * y * y)[ids] / a - my * my
+    cxy = total(lum * x * y)[ids] / a - mx * my
+    tr, det = cxx + cyy, cxx * cyy - cxy * cxy
+    disc = np.sqrt(np.clip(tr * tr / 4 - det, 0, None))
+    ratio = (tr / 2 + disc) / np.maximum(tr / 2 - disc, 1e-9)
+    edge = (px == 0) | (py == 0) | (px == w - 1) | (py == h - 1)
+    at_border = total(edge.astype(np.float64))[ids] > 0
+    n_pix = area[ids]
+    big = n_pix >= params.split_min_area
+    pair = big & (ratio >= params.elongation) & ~at_border
+    single = ~pair
+    med = float(np.median(n_pix[single & big])) if (single & big).sum() >= 3 else float("inf")
+    # a single disc's pixel count is ~1.15 × 4π√det of its light's moments; a cluster of
+    # discs spreads its light further for its area (three touching discs: ~0.85)
+    fill = n_pix / (4 * np.pi * np.sqrt(np.maximum(det, 1e-9)))
+    multi = big & ((n_pix >= params.multi_area * med) | (fill < params.multi_fill))
+
+    out = [np.stack([cx[single & ~multi], cy[single & ~multi]], 1)]
+    areas = [area[ids][single & ~multi]]
+    for k in np.flatnonzero(pair | multi):
+        parts = _split_multi(lab == ids[k], px, py, wt, params) if multi[k] else None
+        if parts is None and pair[k]:
+            parts = _two_disc_centres(mx[k], my[k], cxx[k], cyy[k], cxy[k])
+        if parts is None:
+            parts = np.array([[cx[k], cy[k]]])
+        out.append(parts)
+        areas.append(np.full(len(parts), area[ids[k]]))
+    return np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
 
 
-def _split(comp: np.ndarray, wts: np.ndarray, params: BlobParams) -> list[np.ndarray]:
-    """Split a component mask into discs at the maxima of its distance transform."""
-    dist = cv2.distanceTransform(comp.astype(np.uint8), cv2.DIST_L2, 5)
+def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):
+    """Foreground pixels (R > thr) and their 8-connected blob labels: (x, y, label, n_labels, R)
+    per pixel — x, y int column and row, R float — or None when there is none."""
+    resid = cv2.subtract(grey, background(grey, background_px, half=half))  # saturating: R >= 0
+    _, mask = cv2.threshold(resid, thr, 255, cv2.THRESH_BINARY)
+    pix = cv2.findNonZero(mask)
+    if pix is None:
+        return None
+    n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+    pix = pix.reshape(-1, 2)
+    px, py = pix[:, 0], pix[:, 1]
+    return px, py, labels[py, px], n, resid[py, px].astype(np.float64)
+
+
+def _split_multi(sel: np.ndarray, px, py, wt, params: BlobParams) -> np.ndarray | None:
+    """Centroids of the discs of a blob of several markers, split at its distance-transform
+    maxima; None when it has fewer than three separated maxima (then: one or two discs)."""
+    xs, ys, ws = px[sel], py[sel], wt[sel]
+    x0, y0 = xs.min() - 1, ys.min() - 1
+    comp = np.zeros((ys.max() - y0 + 2, xs.max() - x0 + 2), np.uint8)
+    comp[ys - y0, xs - x0] = 1
+    dist = cv2.distanceTransform(comp, cv2.DIST_L2, 5)
     peak = (dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist >= params.split_ratio * dist.max())
     n, lab = cv2.connectedComponents(peak.astype(np.uint8), connectivity=8)
-    if n <= 2:
-        return [wts * comp]
-    seeds = np.array([np.argwhere(lab == k).mean(0) for k in range(1, n)])  # (k, 2) row, col
-    # seeds closer than the disc radius belong to one disc (a plateau broken by pixel noise)
-    r = dist.max()
-    keep = []
-    for s_ in seeds:
-        if all(np.hypot(*(s_ - k_)) >= r for k_ in keep):
-            keep.append(s_)
-    if len(keep) < 2:
-        return [wts * comp]
-    rr, cc = np.mgrid[0:comp.shape[0], 0:comp.shape[1]]
-    d2 = np.stack([(rr - sr) ** 2 + (cc - sc) ** 2 for sr, sc in keep])
-    owner = d2.argmin(0)
-    return [wts * comp * (owner == k) for k in range(len(keep))]
+    seeds = [np.argwhere(lab == k).mean(0) for k in range(1, n)]  # (row, col)
+    keep: list[np.ndarray] = []
+    r = dist.max()  # seeds closer than a disc radius belong to one disc
+    for s in seeds:
+        if all(np.hypot(*(s - k)) >= r for k in keep):
+            keep.append(s)
+    if len(keep) < 3:
+        return None
+    seeds_xy = np.array(keep)[:, ::-1] + [x0, y0]
+    owner = np.argmin(((xs[:, None] - seeds_xy[None, :, 0]) ** 2 + (ys[:, None] - seeds_xy[None, :, 1]) ** 2), 1)
+    out = []
+    for k in range(len(keep)):
+        m = owner == k
+        s = ws[m].sum()
+        if s > 0:
+            out.append(((ws[m] * (xs[m] + 0.5)).sum() / s, (ws[m] * (ys[m] + 0.5)).sum() / s))
+    return np.array(out).reshape(-1, 2)

@@ -5,7 +5,11 @@ Velocity (DESIGN.md §4): v(t) = p(t) − p(t−1) in pixels per frame; frame 0 
 For each detection p in frame t, LK (cv2.calcOpticalFlowPyrLK, float32 points shaped (N, 1, 2))
 tracks p back into frame t−1 giving q, then q forward into t giving p′. The track is accepted
 when both passes succeed, q lies inside the image, and |p′ − p| ≤ ``fb_max`` px (forward-backward
-consistency). If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel centroid
+consistency). LK runs from the Gaussian pyramid's level 1 up (cv2.pyrDown of each frame, made
+once per frame and shared with the background estimate): markers are several pixels across, a
+``window``-pixel window there spans twice as many full-size pixels, and each LK call costs about
+a quarter — a full-resolution pass would only refine q, which the snap below replaces anyway.
+A pyrDown sample j sits at full-size pixel centre 2j, so u = 2·u_half. If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel centroid
 replaces q (more accurate than LK's own estimate). A detection whose track fails takes the
 nearest detection of frame t−1 within ``nn_max`` px instead; failing that its velocity is 0 and
 it is counted as untracked. Empty frames and empty neighbours are handled before calling LK
@@ -22,6 +26,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
+from ..threads import prefetch
 from ..tracks import Candidates
 from .blobs import BlobParams, detect_blobs, estimate_noise
 
@@ -32,8 +37,8 @@ __all__ = ["TrackParams", "velocities", "detect_video", "DetectStats"]
 class TrackParams:
     """Lucas-Kanade and fallback settings (pixels)."""
 
-    window: int = 15
-    levels: int = 2
+    window: int = 9
+    levels: int = 1
     fb_max: float = 0.5
     snap_px: float = 1.5
     nn_max: float = 12.0
@@ -52,24 +57,43 @@ class DetectStats:
     noise_sigma: float = 0.0
 
 
-def _lk(img_a: np.ndarray, img_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
-    p0 = pts.astype(np.float32).reshape(-1, 1, 2)
+def _lk(half_a: np.ndarray, half_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
+    """Track full-size pixel-centre points ``pts`` (n, 2) from image a to b on their pyramid
+    level-1 images; returns q (n, 2) in full-size pixel-centre coordinates and the accept mask."""
+    p0 = (pts / 2).astype(np.float32).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
     kw = dict(winSize=(tp.window, tp.window), maxLevel=tp.levels, criteria=crit)
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(img_a, img_b, p0, None, **kw)
-    p2, st2, _ = cv2.calcOpticalFlowPyrLK(img_b, img_a, p1, None, **kw)
-    q = p1.reshape(-1, 2).astype(np.float64)
-    back = p2.reshape(-1, 2).astype(np.float64)
-    h, w = img_a.shape
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(half_a, half_b, p0, None, **kw)
+    p2, st2, _ = cv2.calcOpticalFlowPyrLK(half_b, half_a, p1, None, **kw)
+    q = 2.0 * p1.reshape(-1, 2).astype(np.float64)
+    back = 2.0 * p2.reshape(-1, 2).astype(np.float64)
+    h, w = 2 * half_a.shape[0], 2 * half_a.shape[1]
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (np.linalg.norm(back - pts, axis=1) <= tp.fb_max)
-    ok &= (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+    ok &= (q[:, 0] >= -0.5) & (q[:, 0] < w - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] < h - 0.5)
     return q, ok
+
+
+def _nearest_fn(ref: np.ndarray):
+    """A function giving (distance, index) of the nearest of ``ref`` (m, 2) for query points;
+    None when ref is empty. Brute force for small sets (faster than building a k-d tree)."""
+    if len(ref) == 0:
+        return None
+    if len(ref) > 200:
+        return cKDTree(ref).query
+
+    def query(p: np.ndarray):
+        d2 = ((p[:, None, :] - ref[None, :, :]) ** 2).sum(-1)
+        j = d2.argmin(1)
+        return np.sqrt(d2[np.arange(len(p)), j]), j
+
+    return query
 
 
 def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: np.ndarray,
                tp: TrackParams, *, sign: float = 1.0) -> tuple[np.ndarray, dict]:
     """Velocity of each point of frame t relative to the other frame o (t−1, or t+1 for frame 0).
 
+    ``img_t``, ``img_o`` are the frames' pyramid level-1 images (cv2.pyrDown of the frames).
     Returns v (n, 2) = sign · (p_t − p_o), and counts of LK / nearest-neighbour / untracked.
     (Pixel coordinates here are centre-of-pixel based for OpenCV: the caller converts.)
     """
@@ -79,19 +103,19 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
     if n == 0:
         return v, counts
     matched = np.zeros(n, bool)
-    tree = cKDTree(pts_o) if len(pts_o) else None
+    nearest = _nearest_fn(pts_o)
     if tp.use_lk:
         q, ok = _lk(img_t, img_o, pts_t, tp)
-        if tree is not None:
-            d, j = tree.query(q)
+        if nearest is not None:
+            d, j = nearest(q)
             snap = ok & (d <= tp.snap_px)
             q[snap] = pts_o[j[snap]]
         v[ok] = sign * (pts_t[ok] - q[ok])
         matched = ok
         counts["lk"] = int(ok.sum())
     rest = np.flatnonzero(~matched)
-    if len(rest) and tree is not None:
-        d, j = tree.query(pts_t[rest])
+    if len(rest) and nearest is not None:
+        d, j = nearest(pts_t[rest])
         good = d <= tp.nn_max
         v[rest[good]] = sign * (pts_t[rest[good]] - pts_o[j[good]])
         counts["nn"] = int(good.sum())
@@ -102,25 +126,36 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
 
 
 def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
-                 n_frames: int | None = None, progress: bool = False) -> tuple[Candidates, DetectStats]:
+                 n_frames: int | None = None, progress: bool = False,
+                 threaded: bool = True) -> tuple[Candidates, DetectStats]:
     """Detect and track candidates in a sequence of grey frames (an iterable of (H, W) uint8).
 
-    The noise level is estimated on the first frame unless ``blob.noise_sigma`` is set.
+    The noise level is estimated on the first frame unless ``blob.noise_sigma`` is set. With
+    ``threaded`` (the default) blob detection runs on a background thread, a few frames ahead
+    of the tracking on this one (and pulls the frames, so a decoding iterable decodes there
+    too); the result is the same either way.
     Returns the candidates (x, y, vx, vy per detection per frame) and statistics.
     """
     blob = replace(blob) if blob else BlobParams()  # a copy: noise_sigma may be filled in below
     track = track or TrackParams()
     stats = DetectStats()
+
+    def detect(frame: np.ndarray):
+        if blob.noise_sigma is None:
+            blob.noise_sigma = estimate_noise(frame, background_px=blob.background_px)
+            stats.noise_sigma = blob.noise_sigma
+        t0 = time.perf_counter()
+        half = cv2.pyrDown(frame)  # pyramid level 1: for LK and for the background estimate
+        xy, _ = detect_blobs(frame, blob, half=half)
+        stats.seconds_detect += time.perf_counter() - t0
+        return half, xy
+
     out: list[np.ndarray] = []
     prev_img = prev_pts = None
     pending = None  # frame 0 waits for frame 1
     bar = tqdm(total=n_frames, desc="detect", unit="frame", disable=not progress, leave=False)
-    for t, img in enumerate(frames):
-        if blob.noise_sigma is None:
-            blob.noise_sigma = estimate_noise(img, background_px=blob.background_px)
-            stats.noise_sigma = blob.noise_sigma
-        t0 = time.perf_counter()
-        xy, _ = detect_blobs(img, blob)
+    detected = prefetch(frames, detect, depth=4) if threaded else map(detect, frames)
+    for t, (img, xy) in enumerate(detected):
         pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
         t1 = time.perf_counter()
         if t == 0:
@@ -135,9 +170,7 @@ def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams |
             v, c = velocities(img, pts, prev_img, prev_pts, track)
             out.append(np.concatenate([xy, v], 1))
             _count(stats, c, len(pts))
-        t2 = time.perf_counter()
-        stats.seconds_detect += t1 - t0
-        stats.seconds_track += t2 - t1
+        stats.seconds_track += time.perf_counter() - t1
         prev_img, prev_pts = img, pts
         stats.frames += 1
         bar.update(1)

@@ -235,7 +235,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
         raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
     track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
-    cands, st = detect_video(read_video_frames(args.video), blob=blob, track=track, n_frames=info["frames"] or None,
+    cands, st = detect_video(read_video_frames(args.video, threaded=True), blob=blob, track=track, n_frames=info["frames"] or None,
                              progress=sys.stderr.isatty())
     write_candidates(cands, args.out)
     n = max(st.frames, 1)

@@ -135,9 +135,15 @@ def video_info(path: str | Path) -> dict:
         cap.release()
 
 
-def read_video_frames(path: str | Path):
-    """Yield the frames of a video as grey uint8 arrays (H, W)."""
+def read_video_frames(path: str | Path, *, threaded: bool = False):
+    """Yield the frames of a video as grey uint8 arrays (H, W); with ``threaded`` they are
+    decoded on a background thread, a few frames ahead of the caller."""
     video_info(path)
+    if threaded:
+        from ..threads import prefetch
+
+        yield from prefetch(read_video_frames(path), depth=8)
+        return
     cap = cv2.VideoCapture(str(path))
     try:
         while True:
