@@ -67,9 +67,22 @@ class BlobParams:
     split_ratio: float = 0.6
 
 
+def _opening_small(level2: np.ndarray, size_px: int) -> np.ndarray:
+    """The background opening on pyramid level 2, (⌈⌈H/2⌉/2⌉, ⌈⌈W/2⌉/2⌉) uint8."""
+    ks = max(3, int(round(size_px / _BG_SCALE)))
+    return cv2.morphologyEx(level2, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (ks, ks)))
+
+
+def _upsample(small: np.ndarray, x0: int, y0: int, x1: int, y1: int, w: int, h: int) -> np.ndarray:
+    """Rows y0..y1, columns x0..x1 (level-2 pixels) of ``small`` upsampled 4× bilinearly and
+    cropped to the image (w, h): the same values as upsampling all of it, away from the cut."""
+    out = cv2.resize(small[y0:y1, x0:x1], (4 * (x1 - x0), 4 * (y1 - y0)), interpolation=cv2.INTER_LINEAR)
+    return out[:h - 4 * y0, :w - 4 * x0]
+
+
 def background(grey: np.ndarray, size_px: int, *, half: np.ndarray | None = None) -> np.ndarray:
     """Opening of the image by a (size_px × size_px) square, computed on the image's Gaussian
-    pyramid level 2 (4× smaller) and upsampled bilinearly: (H, W) uint8.
+    pyramid level 2 (4× smaller) and upsampled 4× bilinearly: (H, W) uint8.
 
     ``half``: the image's pyramid level 1 (cv2.pyrDown(grey)), when the caller has it already.
     """
@@ -77,10 +90,8 @@ def background(grey: np.ndarray, size_px: int, *, half: np.ndarray | None = None
     if min(h, w) < 8 * _BG_SCALE:
         k = cv2.getStructuringElement(cv2.MORPH_RECT, (size_px, size_px))
         return cv2.morphologyEx(grey, cv2.MORPH_OPEN, k)
-    small = cv2.pyrDown(cv2.pyrDown(grey) if half is None else half)
-    ks = max(3, int(round(size_px / _BG_SCALE)))
-    small = cv2.morphologyEx(small, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (ks, ks)))
-    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+    small = _opening_small(cv2.pyrDown(cv2.pyrDown(grey) if half is None else half), size_px)
+    return _upsample(small, 0, 0, small.shape[1], small.shape[0], w, h)
 
 
 def estimate_noise(grey: np.ndarray, *, background_px: int = 31) -> float:
@@ -195,8 +206,32 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):
     """Foreground pixels (R > thr) and their 8-connected blob labels: (x, y, label, n_labels, R)
-    per pixel — x, y int column and row, R float — or None when there is none."""
-    resid = cv2.subtract(grey, background(grey, background_px, half=half))  # saturating: R >= 0
+    per pixel — x, y int column and row, R float — or None when there is none.
+
+    The full-size work (residual, threshold, labelling) is confined to the box around every
+    level-2 pixel whose residual exceeds thr/4 (any blob of a few pixels shows there; a lone
+    noise pixel need not), grown by 12 px — or to the whole frame when that box covers most
+    of it. A single walker in a 640×480 frame needs about a tenth of the frame.
+    """
+    h, w = grey.shape
+    if min(h, w) < 8 * _BG_SCALE:  # tiny image: no pyramid
+        x0 = y0 = 0
+        resid = cv2.subtract(grey, background(grey, background_px))
+    else:
+        q = cv2.pyrDown(cv2.pyrDown(grey) if half is None else half)
+        small = _opening_small(q, background_px)
+        sh, sw = small.shape
+        _, hot = cv2.threshold(cv2.subtract(q, small), 0.25 * thr, 255, cv2.THRESH_BINARY)
+        pts = cv2.findNonZero(hot)
+        if pts is None:
+            return None
+        bx, by, bw, bh = cv2.boundingRect(pts)
+        qx0, qy0, qx1, qy1 = max(0, bx - 3), max(0, by - 3), min(sw, bx + bw + 3), min(sh, by + bh + 3)
+        if (qx1 - qx0) * (qy1 - qy0) > 0.6 * sw * sh:
+            qx0, qy0, qx1, qy1 = 0, 0, sw, sh
+        x0, y0 = 4 * qx0, 4 * qy0
+        bg = _upsample(small, qx0, qy0, qx1, qy1, w, h)
+        resid = cv2.subtract(grey[y0:y0 + bg.shape[0], x0:x0 + bg.shape[1]], bg)  # saturating: R >= 0
     _, mask = cv2.threshold(resid, thr, 255, cv2.THRESH_BINARY)
     pix = cv2.findNonZero(mask)
     if pix is None:
@@ -204,7 +239,7 @@ def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarr
     n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
     pix = pix.reshape(-1, 2)
     px, py = pix[:, 0], pix[:, 1]
-    return px, py, labels[py, px], n, resid[py, px].astype(np.float64)
+    return px + x0, py + y0, labels[py, px], n, resid[py, px].astype(np.float64)
 
 
 def _split_multi(sel: np.ndarray, px, py, wt, params: BlobParams) -> np.ndarray | None:

@@ -59,15 +59,26 @@ class DetectStats:
 
 def _lk(half_a: np.ndarray, half_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
     """Track full-size pixel-centre points ``pts`` (n, 2) from image a to b on their pyramid
-    level-1 images; returns q (n, 2) in full-size pixel-centre coordinates and the accept mask."""
-    p0 = (pts / 2).astype(np.float32).reshape(-1, 1, 2)
+    level-1 images; returns q (n, 2) in full-size pixel-centre coordinates and the accept mask.
+
+    Both images are cropped to the points' bounding box grown by what LK can reach (its window
+    at its coarsest level, plus ``nn_max``): the same tracks, at a fraction of the cost when the
+    markers fill a small part of the frame."""
+    hh, hw = half_a.shape
+    p0 = pts / 2
+    reach = int(np.ceil(tp.window * 2 ** tp.levels + tp.nn_max / 2)) + 2
+    x0, y0 = (max(0, int(np.floor(v)) - reach) for v in p0.min(0))
+    x1, y1 = min(hw, int(np.ceil(p0[:, 0].max())) + reach + 1), min(hh, int(np.ceil(p0[:, 1].max())) + reach + 1)
+    a, b = half_a[y0:y1, x0:x1], half_b[y0:y1, x0:x1]
+    off = np.array([x0, y0], np.float64)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
     kw = dict(winSize=(tp.window, tp.window), maxLevel=tp.levels, criteria=crit)
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(half_a, half_b, p0, None, **kw)
-    p2, st2, _ = cv2.calcOpticalFlowPyrLK(half_b, half_a, p1, None, **kw)
-    q = 2.0 * p1.reshape(-1, 2).astype(np.float64)
-    back = 2.0 * p2.reshape(-1, 2).astype(np.float64)
-    h, w = 2 * half_a.shape[0], 2 * half_a.shape[1]
+    start = (p0 - off).astype(np.float32).reshape(-1, 1, 2)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, start, None, **kw)
+    p2, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **kw)
+    q = 2.0 * (p1.reshape(-1, 2).astype(np.float64) + off)
+    back = 2.0 * (p2.reshape(-1, 2).astype(np.float64) + off)
+    h, w = 2 * hh, 2 * hw
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (np.linalg.norm(back - pts, axis=1) <= tp.fb_max)
     ok &= (q[:, 0] >= -0.5) & (q[:, 0] < w - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] < h - 0.5)
     return q, ok
