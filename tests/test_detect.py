@@ -161,6 +161,18 @@ def test_k_sigma_flag_changes_detections(noisy_video):
     assert read_candidates(d / "lo.csv").counts().sum() > 3 * read_candidates(d / "hi.csv").counts().sum()
 
 
+def test_elongation_flag_turns_pair_splitting_off(tmp_path):
+    import cv2
+    w = cv2.VideoWriter(str(tmp_path / "pair.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 30, (160, 120))
+    for t in range(6):  # two discs of radius 5, 6 px apart (overlapping), drifting right
+        w.write(cv2.cvtColor(_disc_image([(60 + t, 60.3), (66 + t, 61.1)]), cv2.COLOR_GRAY2BGR))
+    w.release()
+    for flag, per_frame in ((), 2), (("--elongation", "0"), 1):
+        code, _, err = run_cli("detect", tmp_path / "pair.mkv", "--out", tmp_path / "c.csv", *flag)
+        assert code == 0, err
+        assert (read_candidates(tmp_path / "c.csv").counts() == per_frame).all(), flag
+
+
 def test_no_markers_gives_empty_valid_file(tmp_path):
     import cv2
     w = cv2.VideoWriter(str(tmp_path / "blank.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 30, (64, 48))

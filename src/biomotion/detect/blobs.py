@@ -159,40 +159,45 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     wt = res - 0.5 * thr
 
     def total(v=None):
-        return np.bincount(lab, v, minlength=n)
+        return np.bincount(lab, v, minlength=n)[ids]
 
-    area = total()
-    keep = (area >= params.min_area) & (area <= params.max_area)
+    area_all = np.bincount(lab, minlength=n)
+    keep = (area_all >= params.min_area) & (area_all <= params.max_area)
     keep[0] = False
     ids = np.flatnonzero(keep)
     if len(ids) == 0:
         return np.zeros((0, 2)), np.zeros(0, int)
-    sw = total(wt)
-    cx, cy = total(wt * x)[ids] / sw[ids], total(wt * y)[ids] / sw[ids]
-    # second moments of the blob's light (R over its pixels: its coverage, for flat markers)
+    area = area_all[ids]
+    # sums of the blob's light R (its coverage, for flat markers): moments up to the second
     lum = res
-    a = total(lum)[ids]
-    mx, my = total(lum * x)[ids] / a, total(lum * y)[ids] / a
-    cxx = total(lum * x * x)[ids] / a - mx * mx
-    cyy = total(lum * y * y)[ids] / a - my * my
-    cxy = total(lum * x * y)[ids] / a - mx * my
+    a, sx, sy = total(lum), total(x), total(y)
+    lx, ly = lum * x, lum * y
+    mx, my = total(lx) / a, total(ly) / a
+    cxx = total(lx * x) / a - mx * mx
+    cyy = total(ly * y) / a - my * my
+    cxy = total(lx * y) / a - mx * my
+    # the weighted centroid with w = R − thr/2: Σw·x = Σ R·x − (thr/2) Σx
+    sw = a - 0.5 * thr * area
+    cx, cy = (mx * a - 0.5 * thr * sx) / sw, (my * a - 0.5 * thr * sy) / sw
     tr, det = cxx + cyy, cxx * cyy - cxy * cxy
     disc = np.sqrt(np.clip(tr * tr / 4 - det, 0, None))
     ratio = (tr / 2 + disc) / np.maximum(tr / 2 - disc, 1e-9)
-    edge = (px == 0) | (py == 0) | (px == w - 1) | (py == h - 1)
-    at_border = total(edge.astype(np.float64))[ids] > 0
-    n_pix = area[ids]
+    touching = np.zeros(n, bool)
+    touching[lab[(px == 0) | (py == 0) | (px == w - 1) | (py == h - 1)]] = True
+    at_border = touching[ids]
+    n_pix = area
     big = n_pix >= params.split_min_area
     pair = big & (ratio >= params.elongation) & ~at_border
     single = ~pair
-    med = float(np.median(n_pix[single & big])) if (single & big).sum() >= 3 else float("inf")
+    sizes = np.sort(n_pix[single & big])
+    med = float(sizes[len(sizes) // 2]) if len(sizes) >= 3 else float("inf")
     # a single disc's pixel count is ~1.15 × 4π√det of its light's moments; a cluster of
     # discs spreads its light further for its area (three touching discs: ~0.85)
     fill = n_pix / (4 * np.pi * np.sqrt(np.maximum(det, 1e-9)))
     multi = big & ((n_pix >= params.multi_area * med) | (fill < params.multi_fill))
 
     out = [np.stack([cx[single & ~multi], cy[single & ~multi]], 1)]
-    areas = [area[ids][single & ~multi]]
+    areas = [area[single & ~multi]]
     for k in np.flatnonzero(pair | multi):
         parts = _split_multi(lab == ids[k], px, py, wt, params) if multi[k] else None
         if parts is None and pair[k]:
@@ -200,7 +205,7 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
         if parts is None:
             parts = np.array([[cx[k], cy[k]]])
         out.append(parts)
-        areas.append(np.full(len(parts), area[ids[k]]))
+        areas.append(np.full(len(parts), area[k]))
     return np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
 
 

@@ -231,7 +231,8 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
     info = video_info(args.video)
     blob = BlobParams(k_sigma=args.k_sigma, min_contrast=args.min_contrast, noise_sigma=args.noise_sigma,
-                      min_area=args.min_area, max_area=args.max_area, background_px=args.background_px)
+                      min_area=args.min_area, max_area=args.max_area, background_px=args.background_px,
+                      elongation=args.elongation if args.elongation > 0 else float("inf"))
     if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
         raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
     track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
@@ -317,8 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("detect", help="find bright markers in a video and give them velocities",
                        description="Detect bright blobs (background-subtracted threshold, connected components, "
-                                   "intensity-weighted sub-pixel centroids) and measure each one's velocity by "
-                                   "pyramidal Lucas-Kanade back to the previous frame; writes a candidates CSV.")
+                                   "intensity-weighted sub-pixel centroids; two markers merged in one blob are "
+                                   "separated by a two-disc moment model) and measure each one's velocity by "
+                                   "pyramidal Lucas-Kanade back to the previous frame, with a forward-backward "
+                                   "check and a nearest-neighbour fallback; writes a candidates CSV.")
     p.add_argument("video", metavar="VIDEO")
     p.add_argument("--out", required=True, metavar="candidates.csv")
     p.add_argument("--k-sigma", type=float, default=5.0, help="threshold in noise sigmas above the local background (default 5)")
@@ -327,6 +330,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-area", type=int, default=3, help="smallest blob, pixels (default 3)")
     p.add_argument("--max-area", type=int, default=2000, help="largest blob, pixels (default 2000)")
     p.add_argument("--background-px", type=int, default=31, help="size of the background opening, px (default 31)")
+    p.add_argument("--elongation", type=float, default=1.5,
+                   help="split a blob into two markers when the ratio of its major to minor second moment is at "
+                        "least this (default 1.5; one disc gives 1.0; 0 or less: never split pairs)")
     p.add_argument("--no-lk", action="store_true", help="velocities by nearest neighbour only (no Lucas-Kanade)")
     p.add_argument("--fb-max", type=float, default=0.5, help="forward-backward LK error allowed, px (default 0.5)")
     p.add_argument("--nn-max", type=float, default=12.0, help="nearest-neighbour fallback gate, px (default 12)")
