@@ -188,3 +188,20 @@ def test_synth_without_osmesa(tmp_path, monkeypatch):
     code, out, err = run_cli("synth", "--motion", "walk", "--frames", "3", "--azimuth", "0", "--out", tmp_path / "x.mp4")
     assert code == 2 and "libOSMesa" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_failure_mid_render_leaves_no_files(tmp_path, monkeypatch):
+    from biomotion.render.synth import write_synthetic_video
+
+    v = SyntheticVideo(synthesize("walk", n_frames=20), OrthoCamera(azimuth=45, follow=True), SynthSettings())
+    real = SyntheticVideo.render_coverage
+
+    def failing(self, rend, t):
+        if t == 5:
+            raise RuntimeError("renderer died")
+        return real(self, rend, t)
+
+    monkeypatch.setattr(SyntheticVideo, "render_coverage", failing)
+    with pytest.raises(RuntimeError, match="renderer died"):
+        write_synthetic_video(v, tmp_path / "x.mp4", progress=False)
+    assert list(tmp_path.iterdir()) == []

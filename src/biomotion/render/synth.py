@@ -30,6 +30,7 @@ import json
 import os
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -165,6 +166,11 @@ class SyntheticVideo:
         self._glow_reach = int(np.ceil(4 * st.glow_px)) if st.glow_px > 0 else 0
 
     # ------------------------------------------------------------------ pixels
+    def prepare_background(self) -> None:
+        """Make the background and noise bank now (else on the first `compose`)."""
+        if self._base is None:
+            self._prepare_background()
+
     def _prepare_background(self) -> None:
         st, cam = self.settings, self.camera
         rng = np.random.default_rng([st.seed, 2])
@@ -176,7 +182,6 @@ class SyntheticVideo:
             tex = cv2.resize(low, (cam.width, cam.height), interpolation=cv2.INTER_CUBIC)
             tex *= st.texture_amplitude / max(float(tex.std()), 1e-6)
             base += tex
-        self._base = base
         self._noise_bank = None
         if st.noise > 0:
             self._noise_bank = rng.standard_normal((16, cam.height, cam.width), dtype=np.float32)
@@ -184,6 +189,7 @@ class SyntheticVideo:
             self._background_u8 = np.clip(base + self._noise_bank, 0, 255).astype(np.uint8)
         else:
             self._background_u8 = np.clip(base, 0, 255).astype(np.uint8)[None].repeat(16, 0)
+        self._base = base  # last: marks the background ready
 
     def compose(self, coverage: np.ndarray, t: int, *, boxes=None) -> np.ndarray:
         """Blend a coverage mask (H, W) uint8 over frame t's background -> (H, W) uint8.
@@ -302,15 +308,19 @@ def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str 
     progress = sys.stderr.isatty() if progress is None else progress
     t0 = time.perf_counter()
     cam = video.camera
-    with atomic_path(vid_path) as tmp:
-        # The main thread renders; the writer thread composites the background and encodes.
+    with atomic_path(vid_path) as tmp, atomic_path(truth_path) as tmp_truth, \
+            ThreadPoolExecutor(1) as pool:
+        # The main thread renders; the writer thread prepares the background (while the first
+        # frame's shaders compile), then composites and encodes; the truth CSV is written beside.
+        truth_done = pool.submit(write_truth, video.truth, tmp_truth)
         writer = VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec)
-        with ThreadedWriter(writer, prepare=lambda item: video.compose(item[1], item[0], boxes=item[2])) as w:
+        with ThreadedWriter(writer, prepare=lambda item: video.compose(item[1], item[0], boxes=item[2]),
+                            setup=video.prepare_background) as w:
             for item in video.coverages(progress=progress):
                 w.write(item)
+        truth_done.result()
         if not tmp.exists() or tmp.stat().st_size == 0:
             raise BiomotionError(f"the video writer produced no data for {out}")
-        write_truth(video.truth, truth_path)
     dt = time.perf_counter() - t0
     meta = video.metadata()
     meta.update(command=command, codec=codec, video=str(vid_path), truth=str(truth_path),

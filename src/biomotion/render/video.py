@@ -69,21 +69,29 @@ class ThreadedWriter:
     so producing the next frame overlaps encoding this one. Errors surface on `write`/`close`.
 
     ``prepare``, when given, turns each item passed to `write` into the frame on that thread
-    too (``synth`` composites the background there while the main thread renders).
+    too (``synth`` composites the background there while the main thread renders); ``setup``
+    is called once on that thread before the first item (to get ready while the caller makes
+    its first frame).
     """
 
-    def __init__(self, writer: VideoWriter, *, depth: int = 8, prepare=None):
+    def __init__(self, writer: VideoWriter, *, depth: int = 8, prepare=None, setup=None):
         import queue
         import threading
 
         self._writer = writer
         self._prepare = prepare
+        self._setup = setup
         self._q: "queue.Queue" = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
 
     def _run(self) -> None:
+        if self._setup is not None:
+            try:
+                self._setup()
+            except BaseException as exc:  # pragma: no cover - reported in write()/close()
+                self._error = exc
         while True:
             frame = self._q.get()
             if frame is None:
