@@ -165,7 +165,7 @@ def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams |
     prev_img = prev_pts = None
     pending = None  # frame 0 waits for frame 1
     bar = tqdm(total=n_frames, desc="detect", unit="frame", disable=not progress, leave=False)
-    detected = prefetch(frames, detect, depth=4) if threaded else map(detect, frames)
+    detected = prefetch(frames, detect, depth=8) if threaded else map(detect, frames)
     for t, (img, xy) in enumerate(detected):
         pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
         t1 = time.perf_counter()

@@ -137,22 +137,45 @@ def video_info(path: str | Path) -> dict:
         ok, frame = cap.read()
         if not ok or frame is None:
             raise BiomotionError(f"{path}: not a readable video file (no decodable frame)")
+        code = int(cap.get(cv2.CAP_PROP_FOURCC))
+        fourcc = "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4)).strip("\x00 ")
         return {"frames": int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), "fps": float(cap.get(cv2.CAP_PROP_FPS)) or 0.0,
-                "width": frame.shape[1], "height": frame.shape[0]}
+                "width": frame.shape[1], "height": frame.shape[0], "fourcc": fourcc}
     finally:
         cap.release()
 
 
+def _open_capture(path: str | Path, *, decoder_threads: int | None = None) -> cv2.VideoCapture:
+    """cv2.VideoCapture, with FFmpeg's decoder limited to ``decoder_threads`` when given."""
+    if decoder_threads is not None and hasattr(cv2, "CAP_PROP_N_THREADS"):
+        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, int(decoder_threads)])
+        if cap.isOpened():
+            return cap
+        cap.release()
+    return cv2.VideoCapture(str(path))
+
+
 def read_video_frames(path: str | Path, *, threaded: bool = False):
-    """Yield the frames of a video as grey uint8 arrays (H, W); with ``threaded`` they are
-    decoded on a background thread, a few frames ahead of the caller."""
-    video_info(path)
+    """Yield the frames of a video as grey uint8 arrays (H, W).
+
+    With ``threaded`` they are decoded on a background thread, a few frames ahead of the caller.
+    There a fast codec (mp4v) gets a single-threaded decoder — the caller's work runs beside it
+    and FFmpeg's frame threads on top of that oversubscribe the cores (a noisy 640×480 mp4v
+    video with detection running: 400 → 476 frames/s) — while FFV1, whose decoding is the slow
+    stage (~6 ms a frame), keeps FFmpeg's threads (1.8× slower without them).
+    """
+    info = video_info(path)
     if threaded:
         from ..threads import prefetch
 
-        yield from prefetch(read_video_frames(path), depth=8)
+        threads = None if info["fourcc"].upper() == "FFV1" else 1
+        yield from prefetch(_frames(path, decoder_threads=threads), depth=8)
         return
-    cap = cv2.VideoCapture(str(path))
+    yield from _frames(path)
+
+
+def _frames(path: str | Path, *, decoder_threads: int | None = None):
+    cap = _open_capture(path, decoder_threads=decoder_threads)
     try:
         while True:
             ok, frame = cap.read()
