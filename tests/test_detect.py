@@ -78,6 +78,26 @@ def test_three_touching_markers_are_split():
     assert np.linalg.norm(xy[:, None] - centres[None], axis=2).min(axis=0).max() < 1.0
 
 
+@pytest.mark.parametrize("spacing", [1.0, 1.3, 1.6])
+def test_cluster_fit_separates_a_chain_of_three(spacing):
+    r = 5.0
+    d = spacing * r
+    centres = np.array([(50.3, 60.2), (50.3 + d, 60.6), (50.3 + 2 * d, 61.0 + 0.5 * d)])
+    img = _disc_image(centres, r=r)
+    plain, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
+    fitted, _ = detect_blobs(img, BlobParams(noise_sigma=1.0, cluster_fit=True))
+    assert len(plain) == 2  # the two-disc model alone cannot see the middle one
+    assert len(fitted) == 3
+    assert np.linalg.norm(fitted[:, None] - centres[None], axis=2).min(axis=0).max() < 0.15
+
+
+def test_cluster_fit_leaves_explained_blobs_alone():
+    centres = [(30.4, 40.2), (90.7, 35.5), (60.1, 90.9), (64.0, 93.2)]  # three singles and a pair
+    a, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0))
+    b, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0, cluster_fit=True))
+    assert len(a) == len(b) == 4 and np.allclose(np.sort(a, 0), np.sort(b, 0))
+
+
 def test_threaded_detection_equals_single_thread():
     frames = [_disc_image([(30 + 2.5 * t, 40 + 1.0 * t), (100 - 1.5 * t, 80), (60, 20 + 3 * t)]) for t in range(12)]
     a, _ = detect_video(frames, threaded=True)

@@ -29,7 +29,13 @@ Per frame (grey uint8):
    or whose pixel count is under ``multi_fill`` × 4π√det(moments) (a single disc gives ~1.15,
    three touching discs ~0.85), and whose distance transform has three or more separated
    maxima is split, each pixel going to its nearest maximum. Tighter clusters of three are
-   not separated (they fall back to steps 4–5).
+   not separated (they fall back to steps 4–5);
+7. optionally (``cluster_fit``, off by default: it costs several ms a fitted blob), a blob the
+   one- or two-disc solution does not explain — RMS of its coverage residual R/L − model above
+   ``cluster_rms``, L the frame's marker brightness — gets one more disc, fitted by least
+   squares (analytic Jacobian) to its coverage image, with model coverage
+   max_k clip(r − |p − c_k| + ½, 0, 1); the fit is kept when it cuts the RMS below
+   ``cluster_gain`` of the old one. Chains of three touching markers come out within 0.1 px.
 
 Measured choice (../shared/STACK.md and benchmarks/bench_detect.py): threshold + connected
 components with vectorised per-component sums costs well under 1 ms a 640×480 frame and gives
@@ -64,6 +70,10 @@ class BlobParams:
     split_min_area: int = 20
     multi_area: float = 2.3
     multi_fill: float = 1.0
+    cluster_fit: bool = False
+    cluster_fill: float = 1.06
+    cluster_rms: float = 0.1
+    cluster_gain: float = 0.6
     split_ratio: float = 0.6
 
 
@@ -121,8 +131,9 @@ def two_disc_moments(n: int = 601) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rho[:, 0], f1, f2
 
 
-def _two_disc_centres(mx, my, cxx, cyy, cxy) -> np.ndarray:
-    """Centres (2, 2) of two equal discs from their union's centroid and central moments."""
+def _two_disc_centres(mx, my, cxx, cyy, cxy) -> tuple[np.ndarray, float]:
+    """Centres (2, 2) and radius of two equal discs from their union's centroid and central
+    moments."""
     rho, f1, f2 = two_disc_moments()
     tr, det = cxx + cyy, cxx * cyy - cxy * cxy
     disc = np.sqrt(max(tr * tr / 4 - det, 0.0))
@@ -132,7 +143,7 @@ def _two_disc_centres(mx, my, cxx, cyy, cxy) -> np.ndarray:
     r = np.sqrt(max(l2, 0.0) / float(np.interp(p, rho, f2)))
     ang = 0.5 * np.arctan2(2 * cxy, cxx - cyy)  # major axis
     e = np.array([np.cos(ang), np.sin(ang)]) * (p * r / 2)
-    return np.array([[mx, my]]) + np.array([[1.0], [-1.0]]) * e
+    return np.array([[mx, my]]) + np.array([[1.0], [-1.0]]) * e, float(r)
 
 
 def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | None = None
@@ -196,17 +207,87 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     fill = n_pix / (4 * np.pi * np.sqrt(np.maximum(det, 1e-9)))
     multi = big & ((n_pix >= params.multi_area * med) | (fill < params.multi_fill))
 
-    out = [np.stack([cx[single & ~multi], cy[single & ~multi]], 1)]
-    areas = [area[single & ~multi]]
-    for k in np.flatnonzero(pair | multi):
-        parts = _split_multi(lab == ids[k], px, py, wt, params) if multi[k] else None
+    # marker brightness: a disc of level L has Σ R = L π r² and √det = r²/4
+    simple = single & ~multi & big
+    frame_level = float(np.median((a / (4 * np.pi * np.sqrt(np.maximum(det, 1e-9))))[simple])) \
+        if params.cluster_fit and simple.sum() >= 3 else None
+    check = big & ~at_border & (pair | multi | (fill < params.cluster_fill)) & params.cluster_fit
+    out = [np.stack([cx[single & ~multi & ~check], cy[single & ~multi & ~check]], 1)]
+    areas = [area[single & ~multi & ~check]]
+    for k in np.flatnonzero(pair | multi | check):
+        sel = lab == ids[k]
+        parts = _split_multi(sel, px, py, wt, params) if multi[k] else None
+        r = None
         if parts is None and pair[k]:
-            parts = _two_disc_centres(mx[k], my[k], cxx[k], cyy[k], cxy[k])
+            parts, r = _two_disc_centres(mx[k], my[k], cxx[k], cyy[k], cxy[k])
         if parts is None:
             parts = np.array([[cx[k], cy[k]]])
+        if check[k] and len(parts) < 4:
+            L = frame_level if frame_level is not None else float(np.percentile(res[sel], 90))
+            parts = _refine_cluster(px[sel], py[sel], res[sel] / L, parts, r, params)
         out.append(parts)
         areas.append(np.full(len(parts), area[k]))
     return np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
+
+
+def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, *, jacobian: bool = False):
+    """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, …, xk, yk, r):
+    max over discs of clip(r − distance + ½, 0, 1) (a one-pixel ramp at the edge); with
+    ``jacobian`` also its derivatives (n, 2k + 1) — on the ramp of the disc that gives the max,
+    ∂/∂c = (p − c)/|p − c| and ∂/∂r = 1, else 0."""
+    c = theta[:-1].reshape(-1, 2)
+    dx, dy = gx[None] - c[:, 0, None], gy[None] - c[:, 1, None]
+    d = np.sqrt(dx * dx + dy * dy)
+    u = theta[-1] - d + 0.5
+    best = u.argmax(axis=0)
+    ub = u[best, np.arange(len(gx))]
+    model = np.clip(ub, 0.0, 1.0)
+    if not jacobian:
+        return model
+    ramp = (ub > 0) & (ub < 1)
+    jac = np.zeros((len(gx), len(theta)))
+    i = np.flatnonzero(ramp)
+    k = best[i]
+    dd = np.maximum(d[k, i], 1e-9)
+    jac[i, 2 * k] = dx[k, i] / dd
+    jac[i, 2 * k + 1] = dy[k, i] / dd
+    jac[i, -1] = 1.0
+    return model, jac
+
+
+def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: BlobParams) -> np.ndarray:
+    """Check a blob's disc solution against its light and, when the light is not explained,
+    fit one more disc (least squares on the coverage image).
+
+    cov : (n,) observed coverage R / L of the blob's pixels (column xs, row ys)
+    centres : (k, 2) current solution; r : its disc radius, or None (estimated from the area)
+    Returns the accepted centres: the k-disc solution, or the (k+1)-disc one when it lowers the
+    RMS coverage residual below ``cluster_gain`` times the k-disc one, which itself exceeded
+    ``cluster_rms``.
+    """
+    from scipy.optimize import least_squares
+
+    k = len(centres)
+    x0, y0 = xs.min() - 2, ys.min() - 2
+    obs = np.zeros((ys.max() - y0 + 3, xs.max() - x0 + 3))
+    obs[ys - y0, xs - x0] = np.clip(cov, 0, 1.2)
+    gy, gx = np.mgrid[y0:y0 + obs.shape[0], x0:x0 + obs.shape[1]] + 0.5
+    gx, gy, o = gx.ravel(), gy.ravel(), obs.ravel()
+    if r is None:
+        r = float(np.sqrt(max(cov.sum(), 1.0) / (np.pi * k)))
+    theta = np.append(centres.ravel(), r)
+    model = _disc_model(theta, gx, gy)
+    rms = float(np.sqrt(np.mean((model - o) ** 2)))
+    if rms <= params.cluster_rms:
+        return centres
+    worst = int(np.argmax(o - model))  # the light the solution leaves unexplained
+    start = np.concatenate([centres.ravel(), [gx[worst], gy[worst]], [r * 0.95]])
+    fit = least_squares(lambda t: _disc_model(t, gx, gy) - o, start, method="trf",
+                        jac=lambda t: _disc_model(t, gx, gy, jacobian=True)[1], max_nfev=50)
+    rms_new = float(np.sqrt(np.mean(fit.fun ** 2)))
+    if rms_new < params.cluster_gain * rms:
+        return fit.x[:-1].reshape(-1, 2)
+    return centres
 
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):

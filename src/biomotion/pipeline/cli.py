@@ -232,7 +232,8 @@ def cmd_detect(args: argparse.Namespace) -> int:
     info = video_info(args.video)
     blob = BlobParams(k_sigma=args.k_sigma, min_contrast=args.min_contrast, noise_sigma=args.noise_sigma,
                       min_area=args.min_area, max_area=args.max_area, background_px=args.background_px,
-                      elongation=args.elongation if args.elongation > 0 else float("inf"))
+                      elongation=args.elongation if args.elongation > 0 else float("inf"),
+                      cluster_fit=args.fit_clusters)
     if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
         raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
     track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
@@ -333,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--elongation", type=float, default=1.5,
                    help="split a blob into two markers when the ratio of its major to minor second moment is at "
                         "least this (default 1.5; one disc gives 1.0; 0 or less: never split pairs)")
+    p.add_argument("--fit-clusters", action="store_true",
+                   help="fit one more disc, by least squares, to blobs that one or two discs do not explain "
+                        "(clusters of three markers); better recall on tight clusters, slower on cluttered video")
     p.add_argument("--no-lk", action="store_true", help="velocities by nearest neighbour only (no Lucas-Kanade)")
     p.add_argument("--fb-max", type=float, default=0.5, help="forward-backward LK error allowed, px (default 0.5)")
     p.add_argument("--nn-max", type=float, default=12.0, help="nearest-neighbour fallback gate, px (default 12)")

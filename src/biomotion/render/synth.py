@@ -13,7 +13,7 @@ the ``visible`` flags), then rendered frame by frame:
 3. frame = gain · (bg + α · (marker_level − bg)), clipped to 0–255. The blend is computed only
    inside the pixel boxes the renderer reports around its spheres (α is exactly 0 elsewhere,
    where the frame is the precomputed 8-bit background); `write_synthetic_video` renders on the
-   calling thread while a writer thread blends and encodes.
+   calling thread while a writer thread blends and encodes (large frames: one thread each).
 
 Nuisances, each seeded: moving distractor spheres (in the image plane of the camera, random
 depth within ±0.5 m of the view centre; constant velocity, random speed and lifetime, then
@@ -310,10 +310,14 @@ def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str 
     cam = video.camera
     with atomic_path(vid_path) as tmp, atomic_path(truth_path) as tmp_truth, \
             ThreadPoolExecutor(1) as pool:
-        # The main thread renders; the writer thread prepares the background (while the first
-        # frame's shaders compile), then composites and encodes; the truth CSV is written beside.
+        # The main thread renders; a writer thread prepares the background (while the first
+        # frame's shaders compile), then blends and encodes each frame — on frames larger than
+        # 0.6 Mpx the encoding gets a thread of its own (1280×720: 49 → 54 frames/s; at 640×480
+        # the extra hand-off costs more than it gains: 122 → 114); the truth CSV is written beside.
         truth_done = pool.submit(write_truth, video.truth, tmp_truth)
         writer = VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec)
+        if cam.width * cam.height > 600_000:
+            writer = ThreadedWriter(writer)
         with ThreadedWriter(writer, prepare=lambda item: video.compose(item[1], item[0], boxes=item[2]),
                             setup=video.prepare_background) as w:
             for item in video.coverages(progress=progress):

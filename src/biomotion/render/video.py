@@ -67,6 +67,8 @@ class VideoWriter:
 class ThreadedWriter:
     """Encode frames on a background thread (OpenCV and numpy release the GIL while they work),
     so producing the next frame overlaps encoding this one. Errors surface on `write`/`close`.
+    ``writer`` is anything with ``write(frame)`` and ``close()`` — another ThreadedWriter makes
+    a chain of stages.
 
     ``prepare``, when given, turns each item passed to `write` into the frame on that thread
     too (``synth`` composites the background there while the main thread renders); ``setup``
@@ -74,7 +76,7 @@ class ThreadedWriter:
     its first frame).
     """
 
-    def __init__(self, writer: VideoWriter, *, depth: int = 8, prepare=None, setup=None):
+    def __init__(self, writer, *, depth: int = 8, prepare=None, setup=None):
         import queue
         import threading
 
