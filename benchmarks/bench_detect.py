@@ -10,7 +10,7 @@ detect_video runs blob detection on a background thread ahead of the tracking (-
 turns that off, to see the one-core cost).
 
 Usage: python benchmarks/bench_detect.py [--frames 300] [--repeats 3] [--clean]
-                                         [--style walk] [--seed 3] [--single-thread]
+                                         [--style walk] [--seed 3] [--single-thread] [--fit-clusters]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from biomotion.camera import OrthoCamera
-from biomotion.detect import detect_video
+from biomotion.detect import BlobParams, detect_video
 from biomotion.motion import synthesize
 from biomotion.pipeline.evaluate import evaluate_detections
 from biomotion.render.synth import SynthSettings, SyntheticVideo, write_synthetic_video
@@ -38,6 +38,7 @@ def main():
     ap.add_argument("--style", default="walk")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--single-thread", action="store_true")
+    ap.add_argument("--fit-clusters", action="store_true", help="as `biomotion detect --fit-clusters`")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
     motion = synthesize(args.style, seed=args.seed, n_frames=args.frames)
@@ -45,9 +46,10 @@ def main():
     settings = SynthSettings(seed=args.seed) if args.clean else \
         SynthSettings(noise=10, texture=True, distractors=10, seed=args.seed)
     threaded = not args.single_thread
+    blob = BlobParams(cluster_fit=args.fit_clusters)
     print(f"{args.frames} frames 640x480, {args.style} seed {args.seed}, "
           f"{'clean' if args.clean else 'noise 10, texture, 10 distractors'}, "
-          f"{'threaded' if threaded else 'single thread'}")
+          f"{'threaded' if threaded else 'single thread'}{', cluster fit' if args.fit_clusters else ''}")
     print(f"{'codec':6s} {'decode fps':>10s} {'detect+track fps':>17s} {'whole fps':>10s} {'whole/decode':>13s} "
           f"{'recall':>8s} {'pos med':>8s} {'pos p95':>8s} {'vel med':>8s} {'spur/fr':>8s} {'merged':>7s}")
     for ext in (".mkv", ".mp4"):
@@ -60,10 +62,10 @@ def main():
             frames = list(read_video_frames(path))
             dec.append(len(frames) / (time.perf_counter() - t0))
             t0 = time.perf_counter()
-            cands, _ = detect_video(frames, threaded=threaded)
+            cands, _ = detect_video(frames, blob=blob, threaded=threaded)
             det.append(len(frames) / (time.perf_counter() - t0))
             t0 = time.perf_counter()
-            cands, _ = detect_video(read_video_frames(path, threaded=threaded), threaded=threaded)
+            cands, _ = detect_video(read_video_frames(path, threaded=threaded), blob=blob, threaded=threaded)
             whole.append(len(frames) / (time.perf_counter() - t0))
         r = evaluate_detections(cands, video.truth)
         d, k, w = (float(np.median(x)) for x in (dec, det, whole))

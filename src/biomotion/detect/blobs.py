@@ -33,7 +33,7 @@ Per frame (grey uint8):
 7. optionally (``cluster_fit``, off by default: it costs several ms a fitted blob), a blob the
    one- or two-disc solution does not explain — RMS of its coverage residual R/L − model above
    ``cluster_rms``, L the frame's marker brightness — gets one more disc, fitted by least
-   squares (analytic Jacobian) to its coverage image, with model coverage
+   squares (Levenberg-Marquardt, analytic Jacobian) to its coverage image, with model coverage
    max_k clip(r − |p − c_k| + ½, 0, 1); the fit is kept when it cuts the RMS below
    ``cluster_gain`` of the old one. Chains of three touching markers come out within 0.1 px.
 
@@ -112,7 +112,7 @@ def estimate_noise(grey: np.ndarray, *, background_px: int = 31) -> float:
 
 
 @lru_cache(maxsize=1)
-def two_disc_moments(n: int = 601) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def two_disc_moments(n: int = 301) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(ρ, f1(ρ), f2(ρ)) for 0 ≤ ρ ≤ 3: second moments of the union of two unit discs ρ apart,
     per unit r², along and across the line of centres.
 
@@ -123,7 +123,7 @@ def two_disc_moments(n: int = 601) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     rho = np.linspace(0.0, 3.0, n)[:, None]
     lo = np.maximum(0.0, rho / 2 - 1)
-    u = lo + np.linspace(0.0, 1.0, 4001)[None, :] * (rho / 2 + 1 - lo)  # x samples per ρ
+    u = lo + np.linspace(0.0, 1.0, 2001)[None, :] * (rho / 2 + 1 - lo)  # x samples per ρ
     h = np.sqrt(np.clip(1.0 - (u - rho / 2) ** 2, 0, None))
     area = np.trapezoid(h, u, axis=1)
     f1 = np.trapezoid(u ** 2 * h, u, axis=1) / area
@@ -265,8 +265,6 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
     RMS coverage residual below ``cluster_gain`` times the k-disc one, which itself exceeded
     ``cluster_rms``.
     """
-    from scipy.optimize import least_squares
-
     k = len(centres)
     x0, y0 = xs.min() - 2, ys.min() - 2
     obs = np.zeros((ys.max() - y0 + 3, xs.max() - x0 + 3))
@@ -282,12 +280,42 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
         return centres
     worst = int(np.argmax(o - model))  # the light the solution leaves unexplained
     start = np.concatenate([centres.ravel(), [gx[worst], gy[worst]], [r * 0.95]])
-    fit = least_squares(lambda t: _disc_model(t, gx, gy) - o, start, method="trf",
-                        jac=lambda t: _disc_model(t, gx, gy, jacobian=True)[1], max_nfev=50)
-    rms_new = float(np.sqrt(np.mean(fit.fun ** 2)))
+    theta, rms_new = _levenberg_marquardt(start, gx, gy, o)
     if rms_new < params.cluster_gain * rms:
-        return fit.x[:-1].reshape(-1, 2)
+        return theta[:-1].reshape(-1, 2)
     return centres
+
+
+def _levenberg_marquardt(theta: np.ndarray, gx, gy, obs, *, iterations: int = 15) -> tuple[np.ndarray, float]:
+    """Least-squares fit of `_disc_model` to ``obs`` from ``theta``: damped Gauss-Newton steps
+    (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀ f, λ shrunk after a step that lowers the cost and grown after
+    one that does not. Returns (θ, RMS residual)."""
+    model, jac = _disc_model(theta, gx, gy, jacobian=True)
+    f = model - obs
+    cost = float(f @ f)
+    lam = 1e-2
+    for _ in range(iterations):
+        jtj = jac.T @ jac
+        g = jac.T @ f
+        a = jtj + lam * np.diag(np.diag(jtj) + 1e-9)
+        try:
+            step = np.linalg.solve(a, -g)
+        except np.linalg.LinAlgError:
+            break
+        cand = theta + step
+        m2, j2 = _disc_model(cand, gx, gy, jacobian=True)
+        f2 = m2 - obs
+        c2 = float(f2 @ f2)
+        if c2 < cost:
+            small = cost - c2 < 1e-6 * cost
+            theta, jac, f, cost, lam = cand, j2, f2, c2, lam / 3
+            if small:
+                break
+        else:
+            lam *= 4
+            if lam > 1e6:
+                break
+    return theta, float(np.sqrt(cost / len(obs)))
 
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):
