@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 
 from .. import __version__
@@ -237,14 +238,17 @@ def cmd_detect(args: argparse.Namespace) -> int:
     if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
         raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
     track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
+    t0 = time.perf_counter()
     cands, st = detect_video(read_video_frames(args.video, threaded=True), blob=blob, track=track, n_frames=info["frames"] or None,
                              progress=sys.stderr.isatty())
+    wall = time.perf_counter() - t0
     write_candidates(cands, args.out)
     n = max(st.frames, 1)
     _say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
          f"sigma {st.noise_sigma:.2f}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
-         f"neighbour, {st.untracked} untracked (v=0); detect {st.seconds_detect / n * 1e3:.2f} ms + track "
-         f"{st.seconds_track / n * 1e3:.2f} ms a frame -> {args.out}")
+         f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
+         f"decoding, detection and tracking on three threads (busy {st.seconds_detect / n * 1e3:.2f} ms "
+         f"detecting, {st.seconds_track / n * 1e3:.2f} ms tracking a frame) -> {args.out}")
     if st.frames == 0:
         raise BiomotionError(f"{args.video}: no frames could be decoded")
     return 0
