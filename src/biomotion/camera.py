@@ -20,6 +20,7 @@ frame; frame 0 uses p(1) − p(0).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -67,7 +68,12 @@ class OrthoCamera:
         return asdict(self)
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Unit vectors (right, up, view direction), each shape (3,)."""
+        """Unit vectors (right, up, view direction), each shape (3,) (fresh copies)."""
+        return tuple(v.copy() for v in self._basis)
+
+    @cached_property
+    def _basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # computed once per camera: np.cross makes this ~0.1 ms, and renderers ask every frame
         a, e = np.deg2rad(self.azimuth), np.deg2rad(self.elevation)
         c = np.array([np.cos(e) * np.sin(a), np.sin(e), np.cos(e) * np.cos(a)])
         d = -c

@@ -77,6 +77,11 @@ class BlobParams:
     split_ratio: float = 0.6
 
 
+def _level2(grey: np.ndarray, half: np.ndarray | None) -> np.ndarray:
+    """The image's Gaussian pyramid level 2, from level 1 (``half``) when given."""
+    return cv2.pyrDown(cv2.pyrDown(grey) if half is None else half)
+
+
 def _opening_small(level2: np.ndarray, size_px: int) -> np.ndarray:
     """The background opening on pyramid level 2, (⌈⌈H/2⌉/2⌉, ⌈⌈W/2⌉/2⌉) uint8."""
     ks = max(3, int(round(size_px / _BG_SCALE)))
@@ -100,7 +105,7 @@ def background(grey: np.ndarray, size_px: int, *, half: np.ndarray | None = None
     if min(h, w) < 8 * _BG_SCALE:
         k = cv2.getStructuringElement(cv2.MORPH_RECT, (size_px, size_px))
         return cv2.morphologyEx(grey, cv2.MORPH_OPEN, k)
-    small = _opening_small(cv2.pyrDown(cv2.pyrDown(grey) if half is None else half), size_px)
+    small = _opening_small(_level2(grey, half), size_px)
     return _upsample(small, 0, 0, small.shape[1], small.shape[0], w, h)
 
 
@@ -131,14 +136,10 @@ def two_disc_moments(n: int = 301) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rho[:, 0], f1, f2
 
 
-def _two_disc_centres(mx, my, cxx, cyy, cxy) -> tuple[np.ndarray, float]:
-    """Centres (2, 2) and radius of two equal discs from their union's centroid and central
-    moments."""
+def _two_disc_centres(mx, my, ratio, l2, cxx, cyy, cxy) -> tuple[np.ndarray, float]:
+    """Centres (2, 2) and radius of two equal discs from their union's centroid, central
+    moments, minor eigenvalue l2 and eigenvalue ratio λ1/λ2."""
     rho, f1, f2 = two_disc_moments()
-    tr, det = cxx + cyy, cxx * cyy - cxy * cxy
-    disc = np.sqrt(max(tr * tr / 4 - det, 0.0))
-    l1, l2 = tr / 2 + disc, tr / 2 - disc
-    ratio = l1 / max(l2, 1e-9)
     p = float(np.interp(ratio, f1 / f2, rho))
     r = np.sqrt(max(l2, 0.0) / float(np.interp(p, rho, f2)))
     ang = 0.5 * np.arctan2(2 * cxy, cxx - cyy)  # major axis
@@ -192,34 +193,34 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     cx, cy = (mx * a - 0.5 * thr * sx) / sw, (my * a - 0.5 * thr * sy) / sw
     tr, det = cxx + cyy, cxx * cyy - cxy * cxy
     disc = np.sqrt(np.clip(tr * tr / 4 - det, 0, None))
-    ratio = (tr / 2 + disc) / np.maximum(tr / 2 - disc, 1e-9)
+    l2 = tr / 2 - disc
+    ratio = (tr / 2 + disc) / np.maximum(l2, 1e-9)
     touching = np.zeros(n, bool)
     touching[lab[(px == 0) | (py == 0) | (px == w - 1) | (py == h - 1)]] = True
     at_border = touching[ids]
-    n_pix = area
-    big = n_pix >= params.split_min_area
+    big = area >= params.split_min_area
     pair = big & (ratio >= params.elongation) & ~at_border
     single = ~pair
-    sizes = np.sort(n_pix[single & big])
+    sizes = np.sort(area[single & big])
     med = float(sizes[len(sizes) // 2]) if len(sizes) >= 3 else float("inf")
     # a single disc's pixel count is ~1.15 × 4π√det of its light's moments; a cluster of
     # discs spreads its light further for its area (three touching discs: ~0.85)
-    fill = n_pix / (4 * np.pi * np.sqrt(np.maximum(det, 1e-9)))
-    multi = big & ((n_pix >= params.multi_area * med) | (fill < params.multi_fill))
+    disc_area = 4 * np.pi * np.sqrt(np.maximum(det, 1e-9))  # πr² of a disc with these moments
+    fill = area / disc_area
+    multi = big & ((area >= params.multi_area * med) | (fill < params.multi_fill))
 
-    # marker brightness: a disc of level L has Σ R = L π r² and √det = r²/4
+    # marker brightness: a disc of level L has Σ R = L π r²
     simple = single & ~multi & big
-    frame_level = float(np.median((a / (4 * np.pi * np.sqrt(np.maximum(det, 1e-9))))[simple])) \
-        if params.cluster_fit and simple.sum() >= 3 else None
+    frame_level = float(np.median((a / disc_area)[simple])) if params.cluster_fit and simple.sum() >= 3 else None
     check = big & ~at_border & (pair | multi | (fill < params.cluster_fill)) & params.cluster_fit
     out = [np.stack([cx[single & ~multi & ~check], cy[single & ~multi & ~check]], 1)]
     areas = [area[single & ~multi & ~check]]
     for k in np.flatnonzero(pair | multi | check):
-        sel = lab == ids[k]
+        sel = lab == ids[k] if multi[k] or check[k] else None  # this blob's pixels, when needed
         parts = _split_multi(sel, px, py, wt, params) if multi[k] else None
         r = None
         if parts is None and pair[k]:
-            parts, r = _two_disc_centres(mx[k], my[k], cxx[k], cyy[k], cxy[k])
+            parts, r = _two_disc_centres(mx[k], my[k], ratio[k], l2[k], cxx[k], cyy[k], cxy[k])
         if parts is None:
             parts = np.array([[cx[k], cy[k]]])
         if check[k] and len(parts) < 4:
@@ -332,7 +333,7 @@ def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarr
         x0 = y0 = 0
         resid = cv2.subtract(grey, background(grey, background_px))
     else:
-        q = cv2.pyrDown(cv2.pyrDown(grey) if half is None else half)
+        q = _level2(grey, half)
         small = _opening_small(q, background_px)
         sh, sw = small.shape
         _, hot = cv2.threshold(cv2.subtract(q, small), 0.25 * thr, 255, cv2.THRESH_BINARY)

@@ -9,8 +9,10 @@ consistency). LK runs from the Gaussian pyramid's level 1 up (cv2.pyrDown of eac
 once per frame and shared with the background estimate): markers are several pixels across, a
 ``window``-pixel window there spans twice as many full-size pixels, and each LK call costs about
 a quarter — a full-resolution pass would only refine q, which the snap below replaces anyway.
-A pyrDown sample j sits at full-size pixel centre 2j, so u = 2·u_half. If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel centroid
-replaces q (more accurate than LK's own estimate). A detection whose track fails takes the
+A pyrDown sample j sits at full-size pixel centre 2j, so u = 2·u_half.
+
+If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel centroid replaces q
+(more accurate than LK's own estimate). A detection whose track fails takes the
 nearest detection of frame t−1 within ``nn_max`` px instead; failing that its velocity is 0 and
 it is counted as untracked. Empty frames and empty neighbours are handled before calling LK
 (which fails on empty input).
@@ -67,8 +69,8 @@ def _lk(half_a: np.ndarray, half_b: np.ndarray, pts: np.ndarray, tp: TrackParams
     hh, hw = half_a.shape
     p0 = pts / 2
     reach = int(np.ceil(tp.window * 2 ** tp.levels + tp.nn_max / 2)) + 2
-    x0, y0 = (max(0, int(np.floor(v)) - reach) for v in p0.min(0))
-    x1, y1 = min(hw, int(np.ceil(p0[:, 0].max())) + reach + 1), min(hh, int(np.ceil(p0[:, 1].max())) + reach + 1)
+    x0, y0 = np.maximum(0, np.floor(p0.min(0)).astype(int) - reach)
+    x1, y1 = np.minimum([hw, hh], np.ceil(p0.max(0)).astype(int) + reach + 1)
     a, b = half_a[y0:y1, x0:x1], half_b[y0:y1, x0:x1]
     off = np.array([x0, y0], np.float64)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)

@@ -103,7 +103,6 @@ class MarkerRenderer:
         import trimesh
 
         self.camera = camera
-        self._pr = pyrender
         radii = np.broadcast_to(np.asarray(radii_m, dtype=float), (n_spheres,))
         if (radii <= 0).any() or not np.isfinite(radii).all():
             raise BiomotionError("sphere radius must be positive")
@@ -136,7 +135,6 @@ class MarkerRenderer:
         rend._configure_main_framebuffer = self._configure_framebuffers
         rend._delete_main_framebuffer = self._delete_framebuffers
         rend._read_main_framebuffer = self._read_coverage
-        self._boxes: list[tuple[int, int, int, int]] = []
         #: pixel boxes (x0, y0, x1, y1), rows top-down, end-exclusive, outside which the last
         #: rendered coverage is zero
         self.last_boxes: list[tuple[int, int, int, int]] = []
@@ -183,12 +181,11 @@ class MarkerRenderer:
         rend._main_fb = rend._main_fb_ms = rend._main_cb = rend._main_cb_ms = rend._main_db_ms = None
 
     def _sphere_boxes(self, centres_m: np.ndarray, view_centre_m: np.ndarray, ok: np.ndarray) -> list:
-        """Pixel boxes (x0, y0, x1, y1), GL's bottom-up rows, that hold each drawn sphere's image."""
+        """Pixel boxes (x0, y0, x1, y1), rows top-down, end-exclusive, that hold each drawn
+        sphere's image."""
         cam = self.camera
-        r, u, _ = cam.basis()
-        rel = centres_m[ok] - view_centre_m
-        x = cam.width / 2 + (rel @ r) * cam.px_per_m
-        y = cam.height / 2 + (rel @ u) * cam.px_per_m          # bottom-up, as GL counts rows
+        xy, _ = cam.project_points(centres_m[ok][None], view_centre_m[None])
+        x, y = xy[0, :, 0], xy[0, :, 1]
         reach = self.radii[ok] * cam.px_per_m + 2.0             # silhouette plus an edge pixel
         x0 = np.clip(np.floor(x - reach), 0, cam.width).astype(int)
         x1 = np.clip(np.ceil(x + reach), 0, cam.width).astype(int)
@@ -207,7 +204,8 @@ class MarkerRenderer:
         GL.glClearColor(0.0, 0.0, 0.0, 1.0)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT)
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb_ms)
-        for x0, y0, x1, y1 in self._boxes:
+        for x0, top, x1, bottom in self.last_boxes:  # GL counts rows bottom-up
+            y0, y1 = h - bottom, h - top
             GL.glBlitFramebuffer(x0, y0, x1, y1, x0, y0, x1, y1, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, rend._main_fb)
         GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
@@ -249,9 +247,7 @@ class MarkerRenderer:
         ok = np.asarray(shown, bool) & np.isfinite(centres_m).all(axis=1)
         self._poses[:, :3, 3] = np.where(ok[:, None], centres_m, _FAR_AWAY)
         self._upload_poses()
-        self._boxes = self._sphere_boxes(centres_m, view_centre_m, ok)
-        h = self.camera.height
-        self.last_boxes = [(x0, h - y1, x1, h - y0) for x0, y0, x1, y1 in self._boxes]
+        self.last_boxes = self._sphere_boxes(centres_m, view_centre_m, ok)
         cam_pose = np.eye(4)
         cam_pose[:3, :3] = self._rot
         _, _, d = self.camera.basis()

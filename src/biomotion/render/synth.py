@@ -188,7 +188,7 @@ class SyntheticVideo:
             self._noise_bank *= np.float32(st.noise)
             self._background_u8 = np.clip(base + self._noise_bank, 0, 255).astype(np.uint8)
         else:
-            self._background_u8 = np.clip(base, 0, 255).astype(np.uint8)[None].repeat(16, 0)
+            self._background_u8 = np.clip(base, 0, 255).astype(np.uint8)[None]  # one for every frame
         self._base = base  # last: marks the background ready
 
     def compose(self, coverage: np.ndarray, t: int, *, boxes=None) -> np.ndarray:
@@ -199,13 +199,12 @@ class SyntheticVideo:
         the same per-pixel arithmetic, so the frame equals the full-frame blend (to ≤ 1 grey
         level: float rounding of the blur on smaller regions).
         """
-        if self._base is None:
-            self._prepare_background()
+        self.prepare_background()
         st = self.settings
         k = int(self._noise_index[t])
         if boxes is None or st.flicker > 0:
             return self._blend(coverage, slice(None), slice(None), k, gain=float(self._gain[t]))
-        img = self._background_u8[k].copy()
+        img = self._background_u8[k % len(self._background_u8)].copy()
         for ys, xs in self._patches(boxes):
             img[ys, xs] = self._blend(coverage, ys, xs, k)
         return img
