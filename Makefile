@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: setup osmesa demo test test-fast bench clean
+.PHONY: setup osmesa demo test test-fast bench generalize default-model clean
 
 setup: osmesa $(STAMP)
 
@@ -39,6 +39,15 @@ bench: setup
 	$(BIN)/python benchmarks/bench_label.py
 	$(BIN)/python benchmarks/bench_render.py
 	$(BIN)/python benchmarks/bench_detect.py
+
+# Leave-one-subject-out accuracy from rendered pixels (needs the motion capture: BIOMOTION_MOCAP or ../shared).
+generalize: setup
+	$(BIN)/python benchmarks/generalize.py
+
+# Rebuild the default model shipped in the package (src/biomotion/data/default_model.json) from
+# synthetic gaits and the CMU ASF/AMC motion capture (BIOMOTION_MOCAP or ../shared/data/mocap).
+default-model: setup
+	$(BIN)/python -m biomotion.label.default
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from biomotion.body import get_graph
-from biomotion.camera import OrthoCamera, project_motion
+from biomotion.camera import project_motion, subject_camera
 from biomotion.corrupt import corrupt
 from biomotion.label import compile_model, fit_model
 from biomotion.label.run import label_candidates, training_truths
@@ -45,7 +45,8 @@ def row(name, r, st):
 
 
 def test_truth(motion, az, jitter_seed=0):
-    t = project_motion(motion, OrthoCamera(azimuth=az, follow=True))
+    cam, _ = subject_camera(motion, azimuth=az, follow=True)  # relative to the subject, as training
+    t = project_motion(motion, cam)
     t.visible = ~np.isnan(t.xy[..., 0])
     return t
 

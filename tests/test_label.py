@@ -118,7 +118,7 @@ def _instances(rng, tracks, truth, n_instances):
         n = int(rng.integers(4, 9))
         g = random_graph(rng, n)
         allow_missing = bool(inst % 2)
-        model = fit_model(tracks, g)
+        model = fit_model(tracks, g, features="relative" if inst % 4 >= 2 else "paper")
         cands, src, _ = corrupt(truth, spurious=int(rng.integers(0, 5)), drop=0.25 if allow_missing else 0.0,
                                 jitter=float(rng.uniform(0, 1)), seed=inst)
         t = int(rng.integers(truth.n_frames))
@@ -158,6 +158,52 @@ def test_dp_equals_brute_force(train_tracks, test_truth):
     assert checked >= 500 and unique >= 450 and with_missing >= 200
 
 
+def test_relative_features_ignore_a_common_velocity(train_tracks, test_truth):
+    """Adding one velocity to every candidate (camera motion) changes no cost of relative features."""
+    from biomotion.label.features import features_for_pattern, PATTERNS
+
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=(3, 20, 4)) * 5
+    shift = np.array([0.0, 0.0, 4.0, -2.5])
+    for pat in PATTERNS:
+        a = features_for_pattern(pat, *c, kind="relative")
+        b = features_for_pattern(pat, *(c + shift), kind="relative")
+        np.testing.assert_allclose(a, b, atol=1e-12)
+        assert a.shape[-1] == 4 * (sum(pat) - 1 if any(pat) else 0)
+    assert not np.allclose(features_for_pattern(FULL, *c), features_for_pattern(FULL, *(c + shift)))
+    model = fit_model(train_tracks, GRAPH_A, features="relative")
+    cm = compile_model(model)
+    frame = test_truth.features()[40]
+    for allow in (False, True):
+        r0 = solve_frame(cm, frame, allow_missing=allow)
+        r1 = solve_frame(cm, frame + shift, allow_missing=allow)
+        assert r0.assignment == r1.assignment and abs(r0.cost - r1.cost) < 1e-6
+    # the paper's features do see the camera's motion
+    cmp = compile_model(fit_model(train_tracks, GRAPH_A))
+    assert abs(solve_frame(cmp, frame).cost - solve_frame(cmp, frame + shift * 3).cost) > 1.0
+
+
+@pytest.mark.parametrize("kind", ["paper", "relative"])
+def test_every_pattern_has_the_same_dimension(train_tracks, kind):
+    """Scaling all candidates by s changes every labelling's cost by dims·log s (dimension-consistent)."""
+    from biomotion.label.bruteforce import enumerate_assignments
+
+    rng = np.random.default_rng(4)
+    g = random_graph(rng, 5)
+    model = fit_model(train_tracks, g, features=kind)
+    assert model.dims == 4 * 5 - (2 if kind == "paper" else 4)
+    c = train_tracks[0].features()[30][[PART_INDEX[p] for p in g.parts]]
+    assigns = enumerate_assignments(5, 5, allow_missing=True)[::7]
+    s = 1.7
+    # rescale the model (mean by s, covariance by s²) and the candidates together
+    import copy
+    big = copy.deepcopy(model)
+    for t in big.triangles:
+        t.__init__(t.parts, t.mean * s, t.cov * s * s, t.n_samples, t.presence, mass=t.mass, features=kind)
+    d = assignment_costs(big, c * s, assigns) - assignment_costs(model, c, assigns)
+    np.testing.assert_allclose(d, model.dims * np.log(s), atol=1e-8)
+
+
 def test_batched_equals_single(train_tracks, test_truth):
     from biomotion.label import solve_frames
     model = fit_model(train_tracks, GRAPH_A)
@@ -194,12 +240,22 @@ def test_model_json_round_trip_and_graph_check(tmp_path, train_tracks, test_trut
     model = fit_model(train_tracks, GRAPH_A, provenance={"note": "test"})
     save_model(model, tmp_path / "m.json")
     doc = json.loads((tmp_path / "m.json").read_text())
-    assert doc["version"] == 1 and doc["graph"]["name"] == "a" and len(doc["triangles"]) == 14
-    assert len(doc["triangles"][0]["marginal"]["mean"]) == 6
+    assert doc["version"] == 2 and doc["graph"]["name"] == "a" and len(doc["triangles"]) == 14
+    assert len(doc["triangles"][0]["marginal"]["mean"]) == 6 and doc["features"] == "paper"
     back = load_model(tmp_path / "m.json")
     c = test_truth.features()[3]
     a, b = solve_frame(compile_model(model), c), solve_frame(compile_model(back), c)
     assert a.assignment == b.assignment and np.isclose(a.cost, b.cost, rtol=1e-12)
+    # a version-1 file (no "features" field) reads as paper features
+    doc["version"] = 1
+    del doc["features"]
+    (tmp_path / "v1.json").write_text(json.dumps(doc))
+    assert load_model(tmp_path / "v1.json").features == "paper"
+    rel = fit_model(train_tracks, GRAPH_A, features="relative")
+    save_model(rel, tmp_path / "r.json")
+    back = load_model(tmp_path / "r.json")
+    assert back.features == "relative"
+    assert np.isclose(solve_frame(compile_model(rel), c).cost, solve_frame(compile_model(back), c).cost, rtol=1e-12)
     with pytest.raises(BiomotionError, match="fit for graph 'a'"):
         back.check_graph(GRAPH_B)
 

@@ -33,7 +33,7 @@ def _motion():
 def test_project_known_points(tmp_path, az, el, expect):
     write_motion_csv(_motion(), tmp_path / "m.csv")
     code, out, err = run_cli("project", "--motion", tmp_path / "m.csv", "--azimuth", az, "--elevation", el,
-                             "--px-per-m", S, "--size", f"{W}x{H}", "--out", tmp_path / "t.csv")
+                             "--px-per-m", S, "--size", f"{W}x{H}", "--world-azimuth", "--out", tmp_path / "t.csv")
     assert code == 0, err
     truth = read_truth(tmp_path / "t.csv")
     w = PART_INDEX["left_wrist"]
@@ -101,3 +101,74 @@ def test_corrupt_jitter_and_drop_statistics():
     cands, src, _ = corrupt(truth, spurious=10, seed=2)
     fake = np.concatenate([f[src[t, :len(f)] == -1] for t, f in enumerate(cands.frames)])
     assert 0.5 < fake[:, 2].std() / truth.v[..., 0].std() < 2.0
+
+
+def _rotate(motion, deg):
+    """The motion turned about the vertical by ``deg`` degrees and moved away from the origin."""
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.from_euler("y", deg, degrees=True).as_matrix()
+    pos = motion.positions @ r.T + np.array([5.0, 0.0, -3.0])
+    return Motion(pos, motion.fps, motion.parts, motion.source)
+
+
+@pytest.mark.parametrize("follow", [False, True])
+@pytest.mark.parametrize("deg", [37.0, 90.0, 180.0, 301.5])
+def test_relative_azimuth_is_the_same_view_of_a_rotated_motion(tmp_path, deg, follow):
+    """--azimuth is relative to the subject: turning the whole motion in the world changes nothing."""
+    from biomotion.motion import synthesize
+
+    walk = synthesize("walk", seed=3, n_frames=120)
+    write_motion_csv(walk, tmp_path / "a.csv")
+    write_motion_csv(_rotate(walk, deg), tmp_path / "b.csv")
+    extra = ["--follow"] if follow else []
+    for name in ("a", "b"):
+        code, out, err = run_cli("project", "--motion", tmp_path / f"{name}.csv", "--azimuth", 60, "--px-per-m", 150,
+                                 *extra, "--out", tmp_path / f"{name}.truth.csv")
+        assert code == 0, err
+        assert "relative to the subject facing" in out
+    a, b = read_truth(tmp_path / "a.truth.csv"), read_truth(tmp_path / "b.truth.csv")
+    np.testing.assert_allclose(a.xy, b.xy, atol=1e-3)  # the CSV holds 6 decimals
+    np.testing.assert_allclose(a.v, b.v, atol=1e-3)
+    # and --world-azimuth does see the rotation
+    run_cli("project", "--motion", tmp_path / "b.csv", "--azimuth", 60, "--px-per-m", 150, "--world-azimuth",
+            *extra, "--out", tmp_path / "w.truth.csv")
+    assert np.abs(read_truth(tmp_path / "w.truth.csv").v - a.v).max() > 1.0
+
+
+def test_relative_azimuth_zero_sees_the_right_side():
+    """At relative azimuth 0 the subject's right side faces the camera; at 90 its front."""
+    from biomotion.camera import project_motion, subject_camera
+    from biomotion.motion import synthesize
+
+    for deg in (0.0, 123.0):
+        walk = _rotate(synthesize("walk", seed=2, n_frames=120), deg)
+        for az, near in ((0, "right_hip"), (180, "left_hip"), (90, None)):
+            cam, view = subject_camera(walk, azimuth=az)
+            _, depth = cam.project(walk)
+            li, ri = PART_INDEX["left_hip"], PART_INDEX["right_hip"]
+            if near == "right_hip":
+                assert (depth[:, ri] < depth[:, li]).mean() > 0.95
+            elif near == "left_hip":
+                assert (depth[:, li] < depth[:, ri]).mean() > 0.95
+            else:  # front view: the walker comes towards the camera
+                pelvis = walk.positions[:, [li, ri]].mean(1)
+                d = cam.basis()[2]
+                assert (pelvis[-1] - pelvis[0]) @ d < -0.5
+            assert view["relative"] and np.isfinite(view["world_azimuth_deg"])
+
+
+def test_static_camera_frames_a_path_far_from_the_origin(tmp_path):
+    from biomotion.motion import synthesize
+
+    walk = _rotate(synthesize("walk", seed=2, n_frames=120), 70.0)
+    walk.positions += np.array([40.0, 0.0, 25.0])
+    write_motion_csv(walk, tmp_path / "far.csv")
+    code, out, err = run_cli("project", "--motion", tmp_path / "far.csv", "--azimuth", 0, "--px-per-m", 100,
+                             "--out", tmp_path / "t.csv")
+    assert code == 0, err
+    assert read_truth(tmp_path / "t.csv").visible.mean() > 0.99
+    assert "leaves the frame" not in out
+    code, out, err = run_cli("project", "--motion", tmp_path / "far.csv", "--azimuth", 0, "--px-per-m", 400,
+                             "--out", tmp_path / "t.csv")
+    assert code == 0 and "leaves the frame in" in out

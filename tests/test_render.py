@@ -118,7 +118,10 @@ def test_same_seed_same_files(tmp_path):
     fa, fb = list(read_video_frames(tmp_path / "a.mkv")), list(read_video_frames(tmp_path / "b.mkv"))
     assert len(fa) == 20 and all(np.array_equal(x, y) for x, y in zip(fa, fb))
     meta = json.loads((tmp_path / "a.json").read_text())
-    assert meta["settings"]["seed"] == 4 and meta["camera"]["azimuth"] == 45
+    assert meta["settings"]["seed"] == 4 and meta["view"]["azimuth"] == 45 and meta["view"]["relative"]
+    # the world angle recorded is the relative one turned by the subject's facing (about +X here)
+    assert meta["camera"]["azimuth"] == pytest.approx(45 + meta["view"]["facing_deg"] - 90)
+    assert abs(meta["view"]["facing_deg"] - 90) < 5
     # another seed changes the pixels
     assert run_cli("synth", *args[:2], "--seed", "5", *args[4:], "--out", tmp_path / "c.mkv")[0] == 0
     assert not np.array_equal(list(read_video_frames(tmp_path / "c.mkv"))[0], fa[0])

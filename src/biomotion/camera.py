@@ -11,9 +11,14 @@ pixel's corner)
 
     x = W/2 + s · (P − C)·r,      y = H/2 − s · (P − C)·u,      depth = (P − C)·d,
 
-with s pixels per metre and C the view centre: fixed for a static camera (the mean pelvis
-position, at the body's mid height), or the pelvis of each frame with ``follow`` (its height
-fixed, so vertical bounce stays visible). Image velocity is v(t) = p(t) − p(t−1) in pixels per
+with s pixels per metre and C the view centre: fixed for a static camera (the centre of the
+box around the pelvis's ground path, at the body's mid height, so the whole path is framed
+wherever it lies in the world), or the pelvis of each frame with ``follow`` (its height fixed,
+so vertical bounce stays visible).
+
+``OrthoCamera.azimuth`` is a *world* angle. `subject_camera` turns the angle a user gives —
+relative to the subject's own facing at the first frame (DESIGN.md §4; 0 = right side, 90 =
+front) — into the world angle a = α + φ − 90 (`biomotion.motion.normalise`). Image velocity is v(t) = p(t) − p(t−1) in pixels per
 frame; frame 0 uses p(1) − p(0).
 """
 
@@ -31,7 +36,8 @@ from .motion.core import Motion
 if TYPE_CHECKING:
     from .tracks import Truth
 
-__all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion"]
+__all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion", "subject_camera",
+           "frames_leaving"]
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -98,7 +104,8 @@ class OrthoCamera:
                     c[t] = c[t - 1]
             c[np.isnan(c)] = np.nanmean(pelvis)
         else:
-            c = np.broadcast_to(np.nanmean(pelvis, axis=0), pelvis.shape).copy()
+            mid = (np.nanmin(pelvis, axis=0) + np.nanmax(pelvis, axis=0)) / 2
+            c = np.broadcast_to(mid, pelvis.shape).copy()
         c[:, 1] = mid_y
         return c
 
@@ -123,6 +130,44 @@ class OrthoCamera:
         """True where a pixel position lies inside the image, shape xy.shape[:-1]."""
         with np.errstate(invalid="ignore"):
             return (xy[..., 0] >= 0) & (xy[..., 0] < self.width) & (xy[..., 1] >= 0) & (xy[..., 1] < self.height)
+
+
+def subject_camera(motion: Motion, *, azimuth: float, elevation: float = 0.0, px_per_m: float = 100.0,
+                   width: int = 640, height: int = 480, follow: bool = False,
+                   world: bool = False) -> tuple[OrthoCamera, dict]:
+    """A camera at ``azimuth`` degrees relative to the subject's facing at the first frame.
+
+    Parameters
+    ----------
+    motion : Motion
+    azimuth : float
+        Degrees: 0 sees the subject's right side, 90 its front (paper §4), for any source file.
+        With ``world=True`` it is taken as a world angle instead (0 = camera on +Z).
+    elevation, px_per_m, width, height, follow
+        As `OrthoCamera`.
+
+    Returns
+    -------
+    camera : OrthoCamera, with the world azimuth
+    view : dict with ``azimuth`` (as given), ``relative`` (bool), ``facing_deg`` (φ, the
+        subject's world facing at frame 0) and ``world_azimuth_deg``.
+    """
+    from .motion.normalise import facing_azimuth, world_azimuth
+
+    if not np.isfinite(azimuth):
+        raise BiomotionError("azimuth must be a number")
+    phi = facing_azimuth(motion)
+    world_az = float(azimuth) if world else world_azimuth(float(azimuth), phi)
+    cam = OrthoCamera(azimuth=world_az, elevation=elevation, px_per_m=px_per_m, width=width, height=height,
+                      follow=follow)
+    return cam, {"azimuth": float(azimuth), "relative": not world, "facing_deg": round(phi, 6),
+                 "world_azimuth_deg": round(world_az, 6)}
+
+
+def frames_leaving(truth: "Truth", camera: OrthoCamera) -> int:
+    """Frames in which some part present in 3-D projects outside the image."""
+    present = ~np.isnan(truth.xy[..., 0])
+    return int((present & ~camera.inside(truth.xy)).any(axis=1).sum())
 
 
 def image_velocities(xy: np.ndarray) -> np.ndarray:

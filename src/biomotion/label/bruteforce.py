@@ -58,11 +58,11 @@ def assignment_costs(model: LabelModel, cands: np.ndarray, assignments: np.ndarr
             rows = (present == np.array(pat)).all(1)
             sub = [cv[rows] for cv in cvals]
             mu, cov = tri.pattern_gaussian(pat)
-            cost = neg_log_density(features_for_pattern(pat, *sub), mu, cov) + tri.extra_cost(pat)
+            cost = neg_log_density(features_for_pattern(pat, *sub, tri.features), mu, cov) + tri.extra_cost(pat)
             if t_i < n - 1:
                 mpat = (False, pat[1], pat[2])
                 mmu, mcov = tri.pattern_gaussian(mpat)
-                cost = cost - neg_log_density(features_for_pattern(mpat, *sub), mmu, mcov) \
+                cost = cost - neg_log_density(features_for_pattern(mpat, *sub, tri.features), mmu, mcov) \
                     - tri.extra_cost(mpat, roles=(1, 2))
             total[rows] += cost
     return total

@@ -76,7 +76,7 @@ def _gaussian_terms(mats, mu: np.ndarray, cov: np.ndarray, pattern) -> _Terms:
 
 def _pattern_terms(tri: TriangleModel, pattern) -> _Terms:
     mu, cov = tri.pattern_gaussian(pattern)
-    return _gaussian_terms(pattern_matrices(tuple(pattern)), mu, cov, pattern)
+    return _gaussian_terms(pattern_matrices(tuple(pattern), tri.features), mu, cov, pattern)
 
 
 def _minus(a: _Terms, b: _Terms) -> _Terms:

@@ -29,14 +29,17 @@ from ..body import PART_INDEX, Graph
 from ..errors import BiomotionError
 from ..fileio import atomic_write
 from ..tracks import Truth
-from .features import pattern_projection, role_vectors, triangle_features
+from .features import FEATURE_KINDS, pattern_projection, role_vectors, triangle_features
 from .gaussian import fit_gaussian, log_ellipsoid_volume
 
-__all__ = ["TriangleModel", "LabelModel", "fit_model", "save_model", "load_model", "MODEL_FORMAT",
+__all__ = ["TriangleModel", "LabelModel", "fit_model", "save_model", "load_model", "model_to_dict", "model_from_dict",
+           "READABLE_VERSIONS", "read_model_json", "MODEL_FORMAT",
            "MODEL_VERSION"]
 
 MODEL_FORMAT = "biomotion-label-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
+#: Model file versions this biomotion reads (version 1 had no ``features`` field: paper features).
+READABLE_VERSIONS = (1, 2)
 
 
 @dataclass
@@ -51,8 +54,11 @@ class TriangleModel:
     log_vol4: np.ndarray = field(default=None)  # type: ignore[assignment]
     log_vol2: np.ndarray = field(default=None)  # type: ignore[assignment]
     mass: float = 0.99
+    features: str = "paper"
 
     def __post_init__(self) -> None:
+        if self.features not in FEATURE_KINDS:
+            raise BiomotionError(f"triangle {self.parts}: unknown feature kind {self.features!r}")
         self.mean = np.asarray(self.mean, float)
         self.cov = np.asarray(self.cov, float)
         self.presence = np.asarray(self.presence, float)
@@ -64,7 +70,8 @@ class TriangleModel:
             raise BiomotionError(f"triangle {self.parts}: covariance is not positive definite")
         if not ((self.presence > 0) & (self.presence < 1)).all():
             raise BiomotionError(f"triangle {self.parts}: presence priors must be in (0, 1)")
-        self.log_vol4 = np.array([log_ellipsoid_volume(self.sub_cov(role_vectors(r)), mass=self.mass) for r in range(3)])
+        self.log_vol4 = np.array([log_ellipsoid_volume(self.sub_cov(role_vectors(r, kind=self.features)), mass=self.mass)
+                                  for r in range(3)])
         self.log_vol2 = np.array([log_ellipsoid_volume(self.sub_cov(role_vectors(r, velocity_only=True)), mass=self.mass)
                                   for r in range(3)])
 
@@ -73,7 +80,7 @@ class TriangleModel:
 
     def pattern_gaussian(self, pattern) -> tuple[np.ndarray, np.ndarray]:
         """Mean and covariance of the pattern's feature F_S = B_S X."""
-        b = pattern_projection(tuple(pattern))
+        b = pattern_projection(tuple(pattern), self.features)
         return b @ self.mean, b @ self.cov @ b.T
 
     def extra_cost(self, pattern, *, roles=(0, 1, 2)) -> float:
@@ -81,7 +88,8 @@ class TriangleModel:
 
         Σ over missing members r of log V_r (uniform density over its 99% ellipsoid) − log prior.
         When no member of ``roles`` is present, j (role 1, in both the triangle and the pair) counts only its
-        velocity volume, since absolute position is not modelled (translation invariance): this
+        velocity volume, since absolute position is not modelled (translation invariance); with
+        relative features j counts nothing (absolute velocity is not modelled either). This
         keeps every pattern's density over the same number of dimensions.
         ``roles`` = (1, 2) gives the marginal of the pair (j, k).
         """
@@ -90,7 +98,8 @@ class TriangleModel:
             q = self.presence[r]
             cost += -np.log(q) if pattern[r] else self.log_vol4[r] - np.log1p(-q)
         if not any(pattern[r] for r in roles):
-            cost += self.log_vol2[1] - self.log_vol4[1]  # j: velocity only
+            # j: velocity only (paper), or nothing (relative)
+            cost += (self.log_vol2[1] if self.features == "paper" else 0.0) - self.log_vol4[1]
         return float(cost)
 
     def to_dict(self) -> dict:
@@ -119,10 +128,28 @@ class LabelModel:
         have = [tuple(t.parts) for t in self.triangles]
         if want != have:
             raise BiomotionError(f"model triangles do not match graph {self.graph.name!r}")
+        kinds = {t.features for t in self.triangles}
+        if len(kinds) != 1:
+            raise BiomotionError(f"model triangles mix feature kinds {sorted(kinds)}")
 
     @property
     def parts(self) -> tuple[str, ...]:
         return self.graph.parts
+
+    @property
+    def features(self) -> str:
+        """The feature kind of every triangle: ``"paper"`` or ``"relative"``."""
+        return self.triangles[0].features
+
+    @property
+    def dims(self) -> int:
+        """Dimensions of the labelling density: 4N − 2 (paper features) or 4N − 4 (relative).
+
+        Every labelling (any presence pattern) is a density over this many dimensions, so
+        rescaling all candidates by s changes every cost by the same ``dims · log s``.
+        """
+        n = len(self.parts)
+        return 4 * n - (2 if self.features == "paper" else 4)
 
     def check_graph(self, graph: Graph) -> None:
         """Refuse a graph this model was not fit for."""
@@ -136,7 +163,7 @@ def _presence(visible: np.ndarray, floor: float) -> np.ndarray:
 
 
 def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, presence_floor: float = 0.01,
-              mass: float = 0.99, provenance: dict | None = None) -> LabelModel:
+              mass: float = 0.99, features: str = "paper", provenance: dict | None = None) -> LabelModel:
     """Fit a `LabelModel` on 2-D tracks.
 
     Parameters
@@ -150,7 +177,12 @@ def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, pre
         Presence priors are clipped to [floor, 1 − floor].
     mass : float
         Probability mass of the missing-part ellipsoid (default 0.99).
+    features : {"paper", "relative"}
+        Feature kind (`biomotion.label.features`): the paper's absolute velocities, or velocities
+        relative to a reference part of each triangle (invariant to camera motion).
     """
+    if features not in FEATURE_KINDS:
+        raise BiomotionError(f"unknown feature kind {features!r}; expected one of {', '.join(FEATURE_KINDS)}")
     if not truths:
         raise BiomotionError("no training data")
     feats = np.concatenate([t.features() for t in truths], axis=0)  # (T, 16, 4), NaN = not visible
@@ -164,46 +196,69 @@ def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, pre
                                  f"{int(ok.sum())} frames with all three visible")
         x = triangle_features(feats[ok, idx[0]], feats[ok, idx[1]], feats[ok, idx[2]])
         mu, cov = fit_gaussian(x, var_floor=var_floor)
-        tris.append(TriangleModel((i, j, k), mu, cov, int(ok.sum()), _presence(visible[:, idx], presence_floor), mass=mass))
+        tris.append(TriangleModel((i, j, k), mu, cov, int(ok.sum()), _presence(visible[:, idx], presence_floor), mass=mass,
+                                  features=features))
     prov = dict(provenance or {})
     prov.setdefault("frames", int(feats.shape[0]))
     prov.setdefault("biomotion_version", __version__)
     return LabelModel(graph, tris, var_floor=var_floor, presence_floor=presence_floor, mass=mass, provenance=prov)
 
 
-def save_model(model: LabelModel, path: str | Path) -> None:
-    """Write a model as versioned, human-readable JSON."""
-    doc = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "parts": list(model.parts),
-           "graph": model.graph.to_dict(), "feature": "X = (vx_i,vx_j,vx_k,vy_i,vy_j,vy_k,px_i-px_j,px_k-px_j,py_i-py_j,py_k-py_j)",
+def model_to_dict(model: LabelModel) -> dict:
+    """The JSON document of a model (see `save_model`)."""
+    return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "parts": list(model.parts),
+           "graph": model.graph.to_dict(), "features": model.features, "feature": "X = (vx_i,vx_j,vx_k,vy_i,vy_j,vy_k,px_i-px_j,px_k-px_j,py_i-py_j,py_k-py_j)",
            "var_floor": model.var_floor, "presence_floor": model.presence_floor, "missing_mass": model.mass,
            "provenance": model.provenance, "triangles": [t.to_dict() for t in model.triangles]}
+
+
+def save_model(model: LabelModel, path: str | Path) -> None:
+    """Write a model as versioned, human-readable JSON."""
+    doc = model_to_dict(model)
     with atomic_write(path) as fh:
         json.dump(doc, fh, indent=1)
         fh.write("\n")
 
 
-def load_model(path: str | Path) -> LabelModel:
-    """Read a model JSON; a malformed file or another version raises `BiomotionError`."""
+def read_model_json(path: str | Path):
+    """The parsed JSON of a model file; unreadable or invalid files raise `BiomotionError`."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise BiomotionError(f"cannot read model {path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise BiomotionError(f"cannot read model {path}: {exc}") from None
     except json.JSONDecodeError as exc:
         raise BiomotionError(f"{path}: not a model file (invalid JSON: {exc.msg}, line {exc.lineno})") from None
+    except RecursionError:
+        raise BiomotionError(f"{path}: not a model file (JSON nested too deep)") from None
+
+
+def load_model(path: str | Path) -> LabelModel:
+    """Read a model JSON; a malformed file or another version raises `BiomotionError`."""
+    path = Path(path)
+    doc = read_model_json(path)
     if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
         raise BiomotionError(f"{path}: not a biomotion label model (no format {MODEL_FORMAT!r})")
-    if doc.get("version") != MODEL_VERSION:
-        raise BiomotionError(f"{path}: model version {doc.get('version')!r}; this biomotion reads version {MODEL_VERSION}")
+    if doc.get("version") not in READABLE_VERSIONS:
+        raise BiomotionError(f"{path}: model version {doc.get('version')!r}; this biomotion reads versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}")
+    return model_from_dict(doc, where=str(path))
+
+
+def model_from_dict(doc: dict, *, where: str = "model") -> LabelModel:
+    """Build a `LabelModel` from the parsed JSON of `save_model` (raises `BiomotionError`)."""
     try:
         graph = Graph.from_dict(doc["graph"])
         mass = float(doc.get("missing_mass", 0.99))
+        kind = str(doc.get("features", "paper"))
+        if kind not in FEATURE_KINDS:
+            raise BiomotionError(f"{where}: unknown feature kind {kind!r}")
         tris = [TriangleModel(tuple(t["parts"]), np.array(t["mean"]), np.array(t["cov"]), int(t["n_samples"]),
-                              np.array(t["presence"]), mass=mass) for t in doc["triangles"]]
+                              np.array(t["presence"]), mass=mass, features=kind) for t in doc["triangles"]]
         return LabelModel(graph, tris, var_floor=float(doc["var_floor"]), presence_floor=float(doc["presence_floor"]),
                           mass=mass, provenance=dict(doc.get("provenance", {})))
     except (KeyError, TypeError, ValueError) as exc:
-        raise BiomotionError(f"{path}: malformed model ({type(exc).__name__}: {exc})") from None
+        raise BiomotionError(f"{where}: malformed model ({type(exc).__name__}: {exc})") from None
 

@@ -8,16 +8,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import BiomotionError
 from .asfamc import read_asf_amc
 from .bvh import read_bvh
 from .c3dio import read_c3d
 from .core import Motion, resample
+from .normalise import check_stature, derive_parts, facing_azimuth, infer_unit
 from .csvio import read_motion_csv, write_motion_csv
 from .synthetic import STYLES, synthesize
 
 __all__ = ["Motion", "resample", "synthesize", "STYLES", "read_bvh", "read_asf_amc", "read_c3d",
-           "read_motion_csv", "write_motion_csv", "load_motion"]
+           "read_motion_csv", "write_motion_csv", "load_motion", "facing_azimuth", "infer_unit"]
 
 
 def _find_asf(amc: Path) -> Path:
@@ -51,9 +54,18 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
         Skeleton for an AMC file; marker-to-part mapping JSON for a C3D file.
     amc_fps : float
         Frame rate of an AMC file (not stored in it).
+
+    Notes
+    -----
+    A file's unit is checked against the subject's stature (`biomotion.motion.normalise`):
+    when the format's default gives an implausible one, the unit is inferred; with ``scale``
+    the stature must be plausible. A neck the skeleton lacks is derived from the shoulders.
+    ``meta["unit_note"]`` and ``meta["derived_parts"]`` say what was done.
     """
     if n_frames is not None and n_frames < 1:
         raise BiomotionError(f"--frames must be at least 1, got {n_frames}")
+    if scale is not None and not (np.isfinite(scale) and scale > 0):
+        raise BiomotionError(f"--scale must be a positive number of metres per file unit, got {scale}")
     if source in STYLES:
         m = synthesize(source, seed=seed, n_frames=n_frames or 300, fps=fps or 60.0)
         return m
@@ -77,6 +89,18 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
             m.positions *= scale
     else:
         raise BiomotionError(f"{source}: unknown motion file type {ext!r} (expected .bvh, .amc, .c3d or .csv)")
+    m.meta["derived_parts"] = derive_parts(m)
+    if scale is None:
+        default = {".bvh": m.meta.get("unit_m", 1.0), ".amc": m.meta.get("unit_m", 1.0),
+                   ".c3d": m.meta.get("unit_m", 1.0)}.get(ext, 1.0)
+        factor, note = infer_unit(m, default=default)
+        if factor != 1.0:
+            m.positions *= factor
+        m.meta["unit_scale"] = default * factor
+    else:
+        note = f"--scale {scale:g}, " + check_stature(m)
+        m.meta["unit_scale"] = scale
+    m.meta["unit_note"] = note
     if fps is not None and ext in (".c3d", ".csv"):
         m = resample(m, fps)  # no skeleton: positions interpolated linearly
     if n_frames is not None:

@@ -101,5 +101,5 @@ def read_c3d(path: str | Path, mapping_path: str | Path) -> Motion:
     if not rate > 0:
         raise BiomotionError(f"{path}: bad POINT:RATE {rate}")
     return Motion(out, rate, PARTS, source=str(path),
-                  meta={"format": "c3d", "mapping": str(mapping_path), "units": units, "up": up,
+                  meta={"format": "c3d", "mapping": str(mapping_path), "units": units, "unit_m": UNIT_SCALE[units], "up": up,
                         "lacking_parts": lacking, "source_fps": rate})

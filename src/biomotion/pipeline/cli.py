@@ -12,6 +12,8 @@ import json
 import sys
 import time
 
+import numpy as np
+
 
 from .. import __version__
 from ..errors import BiomotionError
@@ -39,10 +41,14 @@ def _add_motion_args(p: argparse.ArgumentParser, *, required: bool = True) -> No
 def _add_camera_args(p: argparse.ArgumentParser, *, azimuth_list: bool = False) -> None:
     if azimuth_list:
         p.add_argument("--azimuth", default="0", metavar="A[,B,...]",
-                       help="viewing azimuth(s) in degrees, comma separated (default 0: right side)")
+                       help="viewing azimuth(s) in degrees relative to the subject's facing at the first frame, "
+                            "comma separated (default 0: right side; 90: front)")
     else:
         p.add_argument("--azimuth", type=float, required=True, metavar="DEG",
-                       help="viewing azimuth in degrees: 0 sees the right side, 90 the front")
+                       help="viewing azimuth in degrees relative to the subject's facing at the first frame: "
+                            "0 sees the right side, 90 the front (any source file)")
+    p.add_argument("--world-azimuth", action="store_true",
+                   help="take --azimuth as a world angle (0 = camera on the +Z axis) instead of relative to the subject")
     p.add_argument("--elevation", type=float, default=0.0, metavar="DEG",
                    help="camera elevation in degrees (default 0)")
     p.add_argument("--px-per-m", type=float, default=100.0, metavar="S",
@@ -58,12 +64,31 @@ def _motion_from(args: argparse.Namespace):
                        scale=args.scale, asf=args.asf, mapping=args.mapping)
 
 
-def _camera_from(args: argparse.Namespace, azimuth: float | None = None):
-    from ..camera import OrthoCamera, parse_size
+def _camera_from(args: argparse.Namespace, motion):
+    """(camera, view) for the motion: ``--azimuth`` relative to its facing unless --world-azimuth."""
+    from ..camera import parse_size, subject_camera
 
     w, h = parse_size(args.size)
-    return OrthoCamera(azimuth=float(args.azimuth if azimuth is None else azimuth), elevation=args.elevation,
-                       px_per_m=args.px_per_m, width=w, height=h, follow=args.follow)
+    return subject_camera(motion, azimuth=float(args.azimuth), elevation=args.elevation, px_per_m=args.px_per_m,
+                          width=w, height=h, follow=args.follow, world=args.world_azimuth)
+
+
+def _say_motion(motion) -> None:
+    """Tell the user what was inferred about a motion file (unit, derived joints)."""
+    notes = [motion.meta[k] for k in ("unit_note",) if motion.meta.get(k)]
+    if motion.meta.get("derived_parts"):
+        notes.append("derived " + ", ".join(motion.meta["derived_parts"]) + " (midpoint of the shoulders)")
+    if notes:
+        _say(f"{motion.source}: " + "; ".join(notes))
+
+
+def _say_leaving(truth, camera) -> None:
+    from ..camera import frames_leaving
+
+    n = frames_leaving(truth, camera)
+    if n:
+        _say(f"note: the subject leaves the frame in {n} of {truth.n_frames} frames "
+             f"(use --follow, a larger --size or a smaller --px-per-m to keep it in view)")
 
 
 def _parse_azimuths(text: str) -> list[float]:
@@ -95,14 +120,22 @@ def cmd_project(args: argparse.Namespace) -> int:
     from ..tracks import write_truth
 
     motion = _motion_from(args)
-    camera = _camera_from(args)
+    camera, view = _camera_from(args, motion)
     truth = project_motion(motion, camera)
     write_truth(truth, args.out)
-    missing = motion.missing_parts()
+    _say_motion(motion)
     _say(f"projected {motion.n_frames} frames x {len(motion.parts)} parts at {motion.fps:g} Hz "
-         f"(azimuth {camera.azimuth:g}, elevation {camera.elevation:g}, {camera.px_per_m:g} px/m) -> {args.out}; "
-         f"visible {truth.visible.mean():.1%}" + (f"; parts the source lacks: {', '.join(missing)}" if missing else ""))
+         f"(azimuth {_view_text(view)}, elevation {camera.elevation:g}, {camera.px_per_m:g} px/m) -> {args.out}; "
+         f"visible {truth.visible.mean():.1%}")
+    _say_leaving(truth, camera)
     return 0
+
+
+def _view_text(view: dict) -> str:
+    if view["relative"]:
+        return (f"{view['azimuth']:g} relative to the subject facing {view['facing_deg']:.1f} deg; "
+                f"world {view['world_azimuth_deg']:.1f}")
+    return f"{view['azimuth']:g} (world)"
 
 
 def cmd_corrupt(args: argparse.Namespace) -> int:
@@ -134,61 +167,117 @@ def _parse_seeds(text: str) -> list[int]:
 def cmd_train(args: argparse.Namespace) -> int:
     from ..body import get_graph
     from ..label import fit_model, save_model
+    from ..label.mixture import fit_view_mixture, save_mixture
     from ..label.run import training_truths
     from ..motion import STYLES, load_motion
+    from ..motion.augment import augment_motions
     from ..tracks import read_truth
 
     graph = get_graph(args.graph)
     if bool(args.truth) == bool(args.motion):
         raise BiomotionError("give either --truth T.csv ... or --motion SRC ... (not both)")
+    for name in ("augment_bones", "augment_markers", "augment_speed"):
+        v = getattr(args, name)
+        if not (np.isfinite(v) and 0 <= v < 1):
+            raise BiomotionError(f"--{name.replace('_', '-')} must be in [0, 1), got {v}")
+    if args.augment < 0:
+        raise BiomotionError(f"--augment must be 0 or more copies, got {args.augment}")
+    if args.views and args.truth:
+        raise BiomotionError("--views needs --motion (it projects the motion round the circle)")
+    cameras = {"follow": (True,), "static": (False,), "both": (True, False)}[args.camera]
+    motions, sources = [], []
     if args.truth:
         truths = [read_truth(t) for t in args.truth]
         sources = [str(t) for t in args.truth]
     else:
         azimuths = _parse_azimuths(args.azimuth)
-        motions, sources = [], []
         for src in args.motion:
             for seed in (_parse_seeds(args.seeds) if src in STYLES else [0]):
                 m = load_motion(src, seed=seed, n_frames=args.frames, fps=args.fps, scale=args.scale,
                                 asf=args.asf, mapping=args.mapping)
+                if src not in STYLES:
+                    _say_motion(m)
                 motions.append(m)
                 sources.append(f"{src}:seed={seed}" if src in STYLES else src)
-        truths = training_truths(motions, azimuths, elevation=args.elevation, px_per_m=args.px_per_m,
-                                 dropout=args.dropout, seed=args.dropout_seed)
+        motions = augment_motions(motions, copies=args.augment, seed=args.augment_seed, bones=args.augment_bones,
+                                  markers=args.augment_markers, speed=args.augment_speed)
+
+        def project(azs):
+            return [t for follow in cameras
+                    for t in training_truths(motions, azs, elevation=args.elevation, px_per_m=args.px_per_m,
+                                             dropout=args.dropout, seed=args.dropout_seed, follow=follow,
+                                             world=args.world_azimuth)]
+        truths = None if args.views else project(azimuths)
     prov = {"command": "biomotion " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("biomotion") else None,
             "sources": sources}
     if args.motion:
-        prov.update(azimuths=_parse_azimuths(args.azimuth), elevation=args.elevation, px_per_m=args.px_per_m,
-                    fps=args.fps, dropout=args.dropout)
-    model = fit_model(truths, graph, var_floor=args.var_floor, presence_floor=args.presence_floor,
-                      provenance={k: v for k, v in prov.items() if v is not None})
+        prov.update(azimuths=_parse_azimuths(args.azimuth), relative_azimuths=not args.world_azimuth,
+                    elevation=args.elevation, px_per_m=args.px_per_m, fps=args.fps, dropout=args.dropout,
+                    camera=args.camera, augment={"copies": args.augment, "bones": args.augment_bones,
+                                                 "markers": args.augment_markers, "speed": args.augment_speed,
+                                                 "seed": args.augment_seed})
+    fit = dict(var_floor=args.var_floor, presence_floor=args.presence_floor, features=args.features)
+    if args.views:
+        mix = fit_view_mixture(project, graph, views=args.views, spread=_parse_azimuths(args.azimuth),
+                               provenance={k: v for k, v in prov.items() if v is not None}, **fit)
+        save_mixture(mix, args.out)
+        n = sum(c.provenance.get("frames", 0) for c in mix.models)
+        _say(f"trained a {len(mix.models)}-view mixture of graph {graph.name!r} ({args.features} features) on "
+             f"{len(sources)} source(s), {len(motions)} motions with augmentation; views at "
+             f"{', '.join(f'{a:g}' for a in mix.azimuths)} deg ({n} frames in all) -> {args.out}")
+        return 0
+    model = fit_model(truths, graph, provenance={k: v for k, v in prov.items() if v is not None}, **fit)
     save_model(model, args.out)
     n = sum(t.n_frames for t in truths)
-    _say(f"trained graph {graph.name!r} on {n} frames from {len(sources)} source(s) "
+    _say(f"trained graph {graph.name!r} ({args.features} features) on {n} frames from {len(sources)} source(s) "
          f"({len(truths)} tracks); {len(model.triangles)} triangles -> {args.out}")
     return 0
 
 
+def _parse_label_scale(text: str):
+    t = str(text).strip().lower()
+    if t == "auto":
+        return "auto"
+    if t in ("none", "1"):
+        return None
+    try:
+        v = float(t)
+    except ValueError:
+        v = float("nan")
+    if not (np.isfinite(v) and v > 0):
+        raise BiomotionError(f"bad --scale {text!r}: expected auto, none or a positive factor")
+    return v
+
+
 def cmd_label(args: argparse.Namespace) -> int:
     from ..body import get_graph
-    from ..label import compile_model, load_model
+    from ..label import compile_model
+    from ..label.default import default_model_path
+    from ..label.mixture import load_labeller
     from ..label.run import label_candidates
     from ..tracks import read_candidates, write_labels
 
-    model = load_model(args.model)
+    scale = _parse_label_scale(args.scale)
+    path = args.model or default_model_path()
+    labeller = load_labeller(path)
     if args.graph:
-        model.check_graph(get_graph(args.graph))
+        for m in labeller.models:
+            m.check_graph(get_graph(args.graph))
     cands = read_candidates(args.candidates)
     if cands.n_frames == 0:
         raise BiomotionError(f"{args.candidates}: no candidates in any frame")
-    cm = compile_model(model)
-    labels, st = label_candidates(cm, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty())
+    cms = [compile_model(m) for m in labeller.models]
+    labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
+                                  scale=scale, view_azimuths=labeller.azimuths)
     write_labels(labels, args.out)
+    views = sorted({v for v in st["views"] if v is not None})
     _say(f"labelled {st['frames']} frames ({st['mean_candidates']:.1f} candidates per frame) in "
-         f"{st['seconds']:.2f} s ({st['fps']:.0f} frames/s) -> {args.out}")
+         f"{st['seconds']:.2f} s ({st['fps']:.0f} frames/s) with {'the default model' if not args.model else path}"
+         f"; scale x{st['scale_median']:.3g} of the model's" + (" (estimated)" if scale == "auto" else "")
+         + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "") + f" -> {args.out}")
     if st["infeasible_frames"]:
         print(f"biomotion: warning: {st['infeasible_frames']} frame(s) had fewer candidates than the "
-              f"{len(model.parts)} parts and were labelled all missing (use --allow-missing)", file=sys.stderr)
+              f"{len(labeller.parts)} parts and were labelled all missing (use --allow-missing)", file=sys.stderr)
     if st["inexact_frames"]:
         print(f"biomotion: warning: {st['inexact_frames']} frame(s) hit the branch-and-bound limit; "
               "their labels may give a candidate to two parts", file=sys.stderr)
@@ -212,16 +301,19 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
     codec_for(args.out, args.codec)  # check the codec and extension before any work
     motion = _motion_from(args)
-    camera = _camera_from(args)
+    camera, view = _camera_from(args, motion)
+    _say_motion(motion)
     settings = SynthSettings(radius_m=args.radius, noise=args.noise, texture=args.texture,
                              distractors=args.distractors, flicker=args.flicker, dropout=args.dropout,
                              glow_px=args.glow, msaa=not args.no_msaa, seed=args.seed)
     video = SyntheticVideo(motion, camera, settings)
-    meta = write_synthetic_video(video, args.out, codec=args.codec,
+    meta = write_synthetic_video(video, args.out, codec=args.codec, view=view,
                                  command="biomotion " + " ".join(sys.argv[1:]) if args.record_command else None)
     _say(f"rendered {motion.n_frames} frames {camera.width}x{camera.height} at {meta['render_fps']:.0f} frames/s "
-         f"({meta['codec']}) -> {meta['video']}, {meta['truth']}; visible {video.truth.visible.mean():.1%} "
+         f"({meta['codec']}; azimuth {_view_text(view)}) -> {meta['video']}, {meta['truth']}; "
+         f"visible {video.truth.visible.mean():.1%} "
          f"(occluded {int(video.occluded.sum())}, dropped {int(video.dropped.sum())})")
+    _say_leaving(video.truth, camera)
     return 0
 
 
@@ -367,7 +459,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale", type=float, default=None, help="metres per motion-file unit")
     p.add_argument("--asf", default=None, help="ASF skeleton for .amc motions")
     p.add_argument("--mapping", default=None, help="marker mapping JSON for .c3d motions")
-    p.add_argument("--azimuth", default="0", metavar="A[,B,...]", help="azimuths in degrees (default 0)")
+    p.add_argument("--azimuth", default="0", metavar="A[,B,...]",
+                   help="azimuths in degrees relative to each subject's facing (0 right side, 90 front; "
+                        "default 0); with --views, offsets around each view's centre")
+    p.add_argument("--world-azimuth", action="store_true", help="take --azimuth as world angles")
+    p.add_argument("--views", type=int, default=0, metavar="K",
+                   help="fit a mixture of K view models spread round the circle (360 deg), each on the views "
+                        "at its centre plus the --azimuth offsets (default 0: one model at --azimuth)")
+    p.add_argument("--camera", default="follow", choices=["follow", "static", "both"],
+                   help="projection camera for --motion: pelvis-following, static, or both (default follow; "
+                        "with relative features the two give the same features)")
+    p.add_argument("--features", default="relative", choices=["relative", "paper"],
+                   help="relative: velocities relative to a reference part of each triangle, invariant to camera "
+                        "motion (default); paper: the paper's absolute velocities (eq. 2)")
+    p.add_argument("--augment", type=int, default=0, metavar="N",
+                   help="add N varied copies of each motion (bone lengths, marker placement, speed; default 0)")
+    p.add_argument("--augment-bones", type=float, default=0.1, metavar="F",
+                   help="bone lengths vary by up to +-F (default 0.1)")
+    p.add_argument("--augment-markers", type=float, default=0.02, metavar="M",
+                   help="markers sit off the joint by N(0, M^2) metres per axis (default 0.02)")
+    p.add_argument("--augment-speed", type=float, default=0.2, metavar="F",
+                   help="motions play up to 1+F times faster or slower (default 0.2)")
+    p.add_argument("--augment-seed", type=int, default=0)
     p.add_argument("--elevation", type=float, default=0.0, metavar="DEG")
     p.add_argument("--px-per-m", type=float, default=100.0, metavar="S", help="pixels per metre (default 100)")
     p.add_argument("--dropout", type=float, default=0.0, metavar="P",
@@ -388,7 +501,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "candidates than parts cannot be labelled: all its parts are written as "
                                    "missing and a warning counts such frames.")
     p.add_argument("--candidates", required=True, metavar="C.csv", help="candidates CSV (frame,candidate,x,y,vx,vy)")
-    p.add_argument("--model", required=True, metavar="model.json", help="model written by `biomotion train`")
+    p.add_argument("--model", default=None, metavar="model.json",
+                   help="model or view mixture written by `biomotion train` (default: the model shipped with "
+                        "biomotion, a 360-degree view mixture from synthetic gaits and CMU motion capture)")
+    p.add_argument("--scale", default="auto", metavar="auto|none|F",
+                   help="how much larger the person appears than in the model's training data: auto estimates it "
+                        "by likelihood every 240 frames (default), none means 1, or a factor")
     p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
     p.add_argument("--allow-missing", action="store_true",
                    help="let any number of parts be labelled missing (paper section 5)")

@@ -296,10 +296,12 @@ class SyntheticVideo:
 
 
 def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str | None = None,
-                          command: str | None = None, progress: bool | None = None) -> dict:
+                          command: str | None = None, progress: bool | None = None,
+                          view: dict | None = None) -> dict:
     """Render ``video`` to ``out`` (and its truth CSV and metadata JSON), atomically.
 
-    Returns the metadata written, with the render time and rate.
+    ``view`` (from `biomotion.camera.subject_camera`: the subject's facing and the world angle
+    used) is recorded in the metadata. Returns the metadata written, with the render time and rate.
     """
     out = check_output_path(out)
     codec = codec_for(out, codec)
@@ -326,6 +328,8 @@ def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str 
             raise BiomotionError(f"the video writer produced no data for {out}")
     dt = time.perf_counter() - t0
     meta = video.metadata()
+    if view is not None:
+        meta["view"] = view
     meta.update(command=command, codec=codec, video=str(vid_path), truth=str(truth_path),
                 render_seconds=dt, render_fps=video.motion.n_frames / dt if dt > 0 else None,
                 shader_programs=getattr(video, "program_count", None), pid=os.getpid())

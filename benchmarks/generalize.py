@@ -1,0 +1,287 @@
+"""Generalisation to people the model has never seen: leave one subject out, from rendered pixels.
+
+Subjects: the fourteen CMU subjects and the Bandai-Namco actor in the motion-capture folder
+(``$BIOMOTION_MOCAP`` or ../shared/data/mocap), plus one synthetic walker. For each subject
+held out in turn, a model is trained on every other subject's motion (all their files, two
+augmented copies each, plus synthetic walkers seeds 101–108), at 200 px/m, relative features,
+graph (a), at subject-relative azimuths A−10, A, A+10. It labels a clip of the held-out subject
+(``--frames`` frames from the middle of its first file, 60 Hz) rendered at azimuth A (noise 10,
+texture, 10 distractors) and detected from the pixels, with a static and a following camera, at
+100 and 250 px/m, missing parts allowed, scale estimated. The same clips are labelled by the
+default model (which has seen the CMU subjects, not the Bandai actor nor the synthetic one).
+
+Error reported per setting: strict label error from 30° to 150°, modulo a left/right swap at 0,
+15, 165 and 180° (an orthographic side view cannot tell left from right); both are written to
+the JSON. Also: the paper's setting (same person, same view, clean projections) and a scale
+sweep (a model at 200 px/m labelling 80 and 500 px/m videos).
+
+Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+SWAP_AZIMUTHS = (0, 15, 165, 180)
+
+
+def subjects(mocap: Path) -> dict:
+    """name -> list of motion files (first one is the test clip's source)."""
+    out = defaultdict(list)
+    for f in sorted((mocap / "cmu").glob("*.bvh")) + sorted((mocap / "cmu").glob("*.amc")):
+        out["cmu" + f.name.split("_")[0]].append(f)
+    bandai = sorted((mocap / "bandai-namco-1").glob("*.bvh"))
+    if bandai:
+        first = [b for b in bandai if "walk_normal_001" in b.name]
+        out["bandai"] = first + [b for b in bandai if b not in first]
+    return dict(out)
+
+
+def load(src, *, seed=0, frames=None):
+    from biomotion.motion import load_motion
+
+    return load_motion(str(src), seed=seed, fps=60.0, n_frames=frames)
+
+
+def clip(motion, n):
+    start = max(0, (motion.n_frames - n) // 2)
+    return motion.slice(start, start + n)
+
+
+def render_and_detect(job):
+    """Worker: render one test video in memory, detect it; returns (key, candidates frames, truth arrays)."""
+    from biomotion.camera import subject_camera
+    from biomotion.detect import detect_video
+    from biomotion.render.synth import SynthSettings, SyntheticVideo
+
+    key, motion, az, follow, ppm, size = job
+    cam, _ = subject_camera(motion, azimuth=az, px_per_m=ppm, width=size[0], height=size[1], follow=follow)
+    video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, seed=hash(key) % 1000))
+    cands, _ = detect_video(video.frames(), threaded=False)
+    t = video.truth
+    return key, cands.frames, (t.xy, t.v, t.visible)
+
+
+def evaluate(labels, truth):
+    from biomotion.pipeline.evaluate import evaluate_labels
+
+    return evaluate_labels(labels, truth)
+
+
+def score(r, az):
+    return r["label_error_mod_swap"] if az in SWAP_AZIMUTHS else r["label_error"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="azimuths 0, 45, 90, 135, 180; 5 subjects; 60 frames")
+    ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--subjects", default=None, help="comma-separated subset of subject names")
+    ap.add_argument("--out", default="benchmarks/results", help="folder for generalize.json")
+    ap.add_argument("--max-nodes", type=int, default=50, help="branch-and-bound budget per frame (default 50)")
+    ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
+    args = ap.parse_args()
+
+    from biomotion.body import get_graph
+    from biomotion.camera import project_motion, subject_camera
+    from biomotion.label import compile_model, fit_model
+    from biomotion.label.default import default_model_path, find_mocap
+    from biomotion.label.mixture import load_labeller
+    from biomotion.label.run import label_candidates, training_truths
+    from biomotion.motion import synthesize
+    from biomotion.motion.augment import augment_motions
+    from biomotion.tracks import Candidates, Truth
+
+    mocap = find_mocap()
+    if mocap is None:
+        sys.exit("no motion-capture folder: set BIOMOTION_MOCAP or put ../shared/data/mocap beside the repository")
+    subs = subjects(mocap)
+    azimuths = list(range(0, 181, args.step))
+    frames = args.frames or 120
+    if args.quick:
+        azimuths, frames = [0, 45, 90, 135, 180], args.frames or 60
+        subs = {k: subs[k] for k in ("cmu35", "cmu16", "cmu131", "bandai", "cmu02") if k in subs}
+    if args.subjects:
+        subs = {k: subs[k] for k in args.subjects.split(",")}
+    t0 = time.perf_counter()
+    motions = {name: [load(f) for f in files] for name, files in subs.items()}
+    motions["synthetic"] = [synthesize("walk", seed=1, n_frames=max(frames, 300))]
+    synth_train = [synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)]
+    aug = {name: augment_motions(ms, copies=2, seed=i) for i, (name, ms) in enumerate(motions.items())}
+    synth_aug = augment_motions(synth_train, copies=2, seed=99)
+    print(f"{len(motions)} subjects ({', '.join(motions)}); loaded and augmented in {time.perf_counter() - t0:.0f} s; "
+          f"clips of {frames} frames at 60 Hz; azimuths {azimuths}", flush=True)
+
+    # ---- test videos, rendered and detected in worker processes
+    settings = [("static", False, 100, (640, 480)), ("static", False, 250, (1280, 720)),
+                ("follow", True, 100, (640, 480)), ("follow", True, 250, (640, 560))]
+    jobs = []
+    for name, ms in motions.items():
+        c = clip(ms[0], frames)
+        for az in azimuths:
+            for cam_name, follow, ppm, size in settings:
+                jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
+    videos = {}
+    cache = Path(args.out) / f"videos-{frames}.pkl"
+    if cache.exists():  # rendered and detected videos of an earlier run with the same clips
+        import pickle
+
+        with open(cache, "rb") as fh:
+            videos = {k: (Candidates(fr), Truth(*tr)) for k, (fr, tr) in pickle.load(fh).items()}
+    todo = [j for j in jobs if j[0] not in videos]
+    t0 = time.perf_counter()
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        for i, (key, fr, tr) in enumerate(pool.imap_unordered(render_and_detect, todo, chunksize=2)):
+            videos[key] = (Candidates(fr), Truth(*tr))
+            if (i + 1) % 50 == 0:
+                print(f"  rendered and detected {i + 1}/{len(jobs)} videos ({time.perf_counter() - t0:.0f} s)",
+                      flush=True)
+    print(f"rendered and detected {len(todo)} videos in {time.perf_counter() - t0:.0f} s "
+          f"({len(jobs) - len(todo)} from {cache})", flush=True)
+    if todo:
+        import pickle
+
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        with open(cache, "wb") as fh:
+            pickle.dump({k: (c.frames, (t.xy, t.v, t.visible)) for k, (c, t) in videos.items()}, fh)
+
+    # ---- leave one subject out
+    graph = get_graph("a")
+    results = []
+    default = load_labeller(default_model_path()) if default_model_path().exists() else None
+    default_cms = [compile_model(m) for m in default.models] if default else None
+    t0 = time.perf_counter()
+    for name in motions:
+        train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
+        for az in azimuths:
+            model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02),
+                              graph, features="relative")
+            cm = compile_model(model)
+            for cam_name, _, ppm, _ in settings:
+                cands, truth = videos[(name, az, cam_name, ppm)]
+                lab, st = label_candidates(cm, cands, allow_missing=True, scale="auto", max_nodes=args.max_nodes)
+                r = evaluate(lab, truth)
+                row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
+                       "scale": st["scale_median"], **{k: r[k] for k in (
+                           "label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap",
+                           "false_accept_rate", "false_reject_rate", "wrong_label_rate")}}
+                results.append(row)
+                if default_cms:
+                    lab, st = label_candidates(default_cms, cands, allow_missing=True, scale="auto",
+                                               view_azimuths=default.azimuths, max_nodes=args.max_nodes)
+                    r = evaluate(lab, truth)
+                    results.append(dict(row, model="default", scale=st["scale_median"], view=st["views"][0],
+                                        **{k: r[k] for k in ("label_error", "frame_error", "label_error_mod_swap",
+                                                             "frame_error_mod_swap", "false_accept_rate",
+                                                             "false_reject_rate", "wrong_label_rate")}))
+        print(f"  {name}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+    def table(model_name):
+        rows = [r for r in results if r["model"] == model_name]
+        if not rows:
+            return
+        print(f"\n## {model_name} model: label error (strict 30-150 deg, mod L/R at 0/15/165/180), mean over "
+              f"{len({r['subject'] for r in rows})} subjects; FA / FR = false accept / reject rates")
+        cols = [(c, p) for c, _, p, _ in settings]
+        print("| azimuth | " + " | ".join(f"{c} {p} px/m" for c, p in cols) + " | worst subject |")
+        print("|---|" + "---|" * (len(cols) + 1))
+        for az in azimuths:
+            cells, worst = [], (0.0, "")
+            for c, p in cols:
+                sel = [r for r in rows if r["azimuth"] == az and r["camera"] == c and r["px_per_m"] == p]
+                e = np.mean([score(r, az) for r in sel])
+                fa = np.mean([r["false_accept_rate"] for r in sel])
+                fr = np.mean([r["false_reject_rate"] for r in sel])
+                cells.append(f"{e:.2%} (FA {fa:.2%}, FR {fr:.2%})")
+                for r in sel:
+                    if score(r, az) > worst[0]:
+                        worst = (score(r, az), f"{r['subject']} {c} {p}: {score(r, az):.1%}")
+            print(f"| {az} | " + " | ".join(cells) + f" | {worst[1]} |")
+        allv = [score(r, r["azimuth"]) for r in rows]
+        by_setting = defaultdict(list)
+        for r in rows:
+            by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(score(r, r["azimuth"]))
+        print(f"mean {np.mean(allv):.2%}; worst setting (mean over subjects) "
+              f"{max(np.mean(v) for v in by_setting.values()):.2%}; frame error mean "
+              f"{np.mean([r['frame_error'] for r in rows]):.2%}")
+        print("per subject (mean over settings): " + ", ".join(
+            f"{s} {np.mean([score(r, r['azimuth']) for r in rows if r['subject'] == s]):.2%}"
+            for s in dict.fromkeys(r["subject"] for r in rows)))
+        diffs = []
+        for s in {r["subject"] for r in rows}:
+            for az in azimuths:
+                for p in (100, 250):
+                    a = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
+                         == (s, az, p, "static")]
+                    b = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
+                         == (s, az, p, "follow")]
+                    diffs.append(abs(a[0] - b[0]))
+        print(f"static vs following camera, same clip: |difference| median {np.median(diffs):.2%}, "
+              f"mean {np.mean(diffs):.2%}, max {np.max(diffs):.2%}")
+
+    table("loso")
+    table("default")
+
+    # ---- the paper's setting: same person (Bandai actor), same view, clean projections
+    if "bandai" in subs:
+        files = subs["bandai"]
+        tr_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_001.bvh")]
+        te_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_002.bvh")]
+        from biomotion.corrupt import corrupt
+
+        for kind in ("paper", "relative"):
+            model = fit_model(training_truths([load(f) for f in tr_files], [40, 45, 50]), graph, features=kind)
+            cm = compile_model(model)
+            errs, n = [], []
+            for i, f in enumerate(te_files):
+                m = load(f)
+                cam, _ = subject_camera(m, azimuth=45, follow=True)
+                t = project_motion(m, cam)
+                t.visible = ~np.isnan(t.xy[..., 0])
+                cands, _, kept = corrupt(t, seed=i)
+                lab, _ = label_candidates(cm, cands)
+                r = evaluate(lab, kept)
+                errs.append(r["label_error"])
+                n.append(r["frames"])
+            print(f"\nsame person, same view (Bandai: {len(tr_files)} walks train, {len(te_files)} others test, "
+                  f"azimuth 45, clean projections), {kind} features: label error "
+                  f"{np.average(errs, weights=n):.3%}")
+            results.append({"model": "same-person", "features": kind, "label_error": float(np.average(errs, weights=n))})
+
+    # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walker, from pixels)
+    train = synth_aug + [m for name, ms in aug.items() if name != "synthetic" for m in ms]
+    cm = compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=200, dropout=0.02), graph,
+                                 features="relative"))
+    test = clip(motions["synthetic"][0], max(frames, 120))
+    jobs = [((ppm, follow), test, 45, follow, ppm, size) for ppm, size in ((80, (640, 480)), (200, (640, 480)),
+                                                                          (500, (1280, 960)))
+            for follow in (True, False)]
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        out = list(pool.imap_unordered(render_and_detect, jobs))
+    print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
+    for key, fr, tr in sorted(out, key=lambda x: (x[0][0], x[0][1])):
+        lab, st = label_candidates(cm, Candidates(fr), allow_missing=True, scale="auto")
+        r = evaluate(lab, Truth(*tr))
+        print(f"  {key[0]} px/m, {'following' if key[1] else 'static'} camera: label error {r['label_error']:.2%}, "
+              f"frame error {r['frame_error']:.2%}, scale estimated x{st['scale_median']:.3f} "
+              f"(true x{key[0] / 200:.3f})")
+        results.append({"model": "scale", "px_per_m": key[0], "camera": "follow" if key[1] else "static",
+                        "label_error": r["label_error"], "scale": st["scale_median"]})
+
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / ("generalize-quick.json" if args.quick else "generalize.json")).write_text(
+        json.dumps(results, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()

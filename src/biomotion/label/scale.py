@@ -1,0 +1,155 @@
+"""How large the person is in the image: a likelihood search over scale factors.
+
+A model is fit at one image scale (pixels per metre of its training projections); a user's video
+shows the person at another. If all candidates are divided by a factor s (positions and
+velocities alike: both are proportional to pixels per metre), a person shown s times larger
+looks like the training data again. The density of the candidates under the model scaled by s
+is, by the change of variables c → c / s,
+
+    −log p_s(c) = cost(c / s) + D · log s,
+
+with cost the labelling cost of `biomotion.label.dp` and D = `LabelModel.dims` the dimension of
+the labelling density (the same for every labelling and presence pattern, so the correction is
+exact). The scale of a window of frames is the s minimising Σ_frames min(cost_f(s) − min_s
+cost_f(s), clip) over a log-spaced grid, using the DP's relaxed optimum (a lower bound, cheap
+and sharp enough to rank scales); clipping keeps one odd frame from dominating. The coarse grid
+uses the DP with every part present: with the "missing" state, a far too small s would make
+labelling everything missing cheap (the missing-part volumes shrink as s⁴). Forcing every part
+present biases s upwards a little (a part that is not seen takes a clutter point, which a larger
+s makes cheaper), so the fine grid, within one coarse step of the best, allows missing parts,
+and a parabola through the best fine point and its neighbours (in log s) gives the estimate. Frames with fewer candidates than parts are not
+used; a window with none keeps the previous window's scale.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dp import CompiledModel, _dp_full, _dp_missing, batch_tables
+
+__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale"]
+
+
+@dataclass(frozen=True)
+class ScaleSearch:
+    """Settings of the scale search: the factor range [lo, hi], grid sizes, frames sampled per
+    window and the per-frame clip of the cost excess (nats)."""
+
+    lo: float = 0.25
+    hi: float = 4.0
+    coarse: int = 13
+    fine: int = 9
+    sample: int = 12
+    clip: float = 40.0
+
+    def __post_init__(self) -> None:
+        if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
+            raise ValueError(f"scale search range must satisfy 0 < lo < hi, got {self.lo}, {self.hi}")
+        if self.coarse < 2 or self.fine < 1 or self.sample < 1:
+            raise ValueError("scale search needs coarse >= 2, fine >= 1, sample >= 1")
+
+
+def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False) -> np.ndarray:
+    """Cost (nats) of the DP's relaxed optimum for each frame (m_f, 4) -> (F,)."""
+    stack = cm.stacks[allow_missing]
+    dp = _dp_missing if allow_missing else _dp_full
+    out = np.empty(len(frames))
+    counts = np.array([len(f) for f in frames])
+    order = np.argsort(counts, kind="stable")
+    start = 0
+    while start < len(order):
+        size = max(1, min(256, 2 ** 18 // (counts[order[start]] + 2) ** 3))
+        idx = order[start:start + size]
+        start += size
+        batch = batch_tables(stack, [np.asarray(frames[b], float) for b in idx])
+        cost, _ = dp(stack, batch, {})
+        out[idx] = cost
+    return out
+
+
+def _grid_costs(cm: CompiledModel, frames: list, grid: np.ndarray, *, allow_missing: bool = False) -> np.ndarray:
+    """−log p_s of each frame at each scale: (len(grid), len(frames)), NaN where infeasible."""
+    scaled = [f / s for s in grid for f in frames]
+    c = relaxed_costs(cm, scaled, allow_missing=allow_missing).reshape(len(grid), len(frames))
+    c = c + cm.model.dims * np.log(grid)[:, None]
+    return np.where(np.isfinite(c), c, np.nan)
+
+
+def _totals(costs: np.ndarray, clip: float) -> np.ndarray:
+    """Σ_frames min(cost − per-frame minimum, clip) for each row of (rows, frames)."""
+    with np.errstate(invalid="ignore"):
+        excess = np.minimum(costs - np.nanmin(costs, axis=0, keepdims=True), clip)
+    return np.nansum(np.where(np.isnan(excess), clip, excess), axis=1)
+
+
+def _sample(frames: list, n_parts: int, k: int) -> list:
+    usable = [i for i, f in enumerate(frames) if len(f) >= n_parts]
+    if not usable:
+        return []
+    pick = np.unique(np.linspace(0, len(usable) - 1, min(k, len(usable))).round().astype(int))
+    return [np.asarray(frames[usable[i]], float) for i in pick]
+
+
+def _refine(cm: CompiledModel, sample: list, centre: float, step: float, search: "ScaleSearch") -> float:
+    log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
+    total = _totals(_grid_costs(cm, sample, np.exp(log_fine), allow_missing=True), search.clip)
+    k = int(np.argmin(total))
+    if 0 < k < len(log_fine) - 1:
+        y0, y1, y2 = total[k - 1:k + 2]
+        h = log_fine[1] - log_fine[0]
+        curv = y0 - 2 * y1 + y2
+        if curv > 0:
+            return float(np.exp(log_fine[k] + 0.5 * h * (y0 - y2) / curv))
+    return float(np.exp(log_fine[k]))
+
+
+def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None,
+                          search: "ScaleSearch | None" = None) -> tuple[int, float] | None:
+    """The component (view) and scale factor that best explain ``frames``.
+
+    Parameters
+    ----------
+    cms : list of CompiledModel
+        The components of a view mixture (one for a single model).
+    frames : list of ndarray (m_f, 4)
+    scale : float, optional
+        A known scale factor; None searches for it.
+
+    Returns
+    -------
+    (component index, scale) or None when no frame has as many candidates as parts.
+    """
+    search = search or ScaleSearch()
+    sample = _sample(frames, len(cms[0].parts), search.sample)
+    if not sample:
+        return None
+    if scale is not None:
+        if len(cms) == 1:
+            return 0, float(scale)
+        rows = np.concatenate([_grid_costs(cm, sample, np.array([scale]), allow_missing=True) for cm in cms])
+        return int(np.argmin(_totals(rows, search.clip))), float(scale)
+    grid = np.geomspace(search.lo, search.hi, search.coarse)
+    rows = np.concatenate([_grid_costs(cm, sample, grid) for cm in cms])
+    best = int(np.argmin(_totals(rows, search.clip)))
+    k, g = divmod(best, len(grid))
+    return k, _refine(cms[k], sample, float(grid[g]), float(np.log(grid[1] / grid[0])), search)
+
+
+def estimate_scale(cm: CompiledModel, frames: list, *, search: ScaleSearch | None = None) -> float | None:
+    """The scale factor s (image size / model's training size) that best explains ``frames``.
+
+    Parameters
+    ----------
+    cm : CompiledModel
+    frames : list of ndarray (m_f, 4), candidates (x, y, vx, vy) in pixels, pixels/frame
+    search : ScaleSearch, optional
+
+    Returns
+    -------
+    float or None
+        None when no frame has at least as many candidates as the model has parts.
+    """
+    got = choose_view_and_scale([cm], frames, search=search)
+    return None if got is None else got[1]

@@ -1,0 +1,238 @@
+"""New people, real cameras: units, derived joints, augmentation, scale search, camera motion, default model."""
+
+import json
+
+import numpy as np
+import pytest
+
+from biomotion.body import GRAPH_A, PART_INDEX, PARTS
+from biomotion.camera import project_motion, subject_camera
+from biomotion.corrupt import corrupt
+from biomotion.label import compile_model, fit_model
+from biomotion.label.default import default_model_path
+from biomotion.label.mixture import load_labeller
+from biomotion.label.run import label_candidates, training_truths
+from biomotion.label.scale import estimate_scale
+from biomotion.motion import Motion, load_motion, synthesize, write_motion_csv
+from biomotion.motion.augment import BONES, augment_motion
+from biomotion.pipeline.evaluate import evaluate_labels
+from biomotion.tracks import read_labels, read_truth, write_candidates, write_truth
+
+from conftest import run_cli
+
+
+@pytest.fixture(scope="module")
+def walkers():
+    return [synthesize("walk", seed=s, n_frames=240) for s in range(11, 19)]
+
+
+@pytest.fixture(scope="module")
+def relative_model(walkers):
+    return fit_model(training_truths(walkers, [35, 45, 55], px_per_m=200, dropout=0.02), GRAPH_A,
+                     features="relative")
+
+
+def _scaled_csv(tmp_path, factor, *, drop=()):
+    m = synthesize("walk", seed=2, n_frames=60)
+    pos = m.positions * factor
+    for p in drop:
+        pos[:, PART_INDEX[p]] = np.nan
+    path = tmp_path / f"m{factor:g}.csv"
+    write_motion_csv(Motion(pos, m.fps, m.parts, "x"), path)
+    return path
+
+
+@pytest.mark.parametrize("factor,unit", [(1 / 0.0254, "inch"), (100.0, "cm"), (1000.0, "mm")])
+def test_unit_inferred_from_stature(tmp_path, factor, unit):
+    path = _scaled_csv(tmp_path, factor)
+    m = load_motion(str(path))
+    assert 1.5 < m.stature() < 1.8
+    assert unit in m.meta["unit_note"]
+    code, out, err = run_cli("project", "--motion", path, "--azimuth", 45, "--px-per-m", 200, "--out", tmp_path / "t.csv")
+    assert code == 0, err
+    assert f"unit inferred as {unit}" in out
+    assert read_truth(tmp_path / "t.csv").visible.mean() > 0.99
+    # --scale overrides the inference (and must give a plausible person)
+    code, _, err = run_cli("project", "--motion", path, "--azimuth", 45, "--scale", 1.0, "--out", tmp_path / "u.csv")
+    assert code == 2 and "implausible stature" in err and not (tmp_path / "u.csv").exists()
+
+
+@pytest.mark.parametrize("scale", ["0", "-1", "nan", "inf"])
+def test_bad_scale(tmp_path, scale):
+    code, _, err = run_cli("project", "--motion", _scaled_csv(tmp_path, 1.0), "--azimuth", 0, "--scale", scale,
+                           "--out", tmp_path / "t.csv")
+    assert code == 2 and err.count("\n") == 1 and "--scale must be a positive" in err
+    assert not (tmp_path / "t.csv").exists()
+
+
+def test_implausible_stature_refused(tmp_path):
+    code, _, err = run_cli("project", "--motion", _scaled_csv(tmp_path, 7.0), "--azimuth", 0,
+                           "--out", tmp_path / "t.csv")
+    assert code == 2 and "implausible stature" in err and err.count("\n") == 1
+
+
+def test_neck_derived_and_other_parts_refused(tmp_path):
+    code, out, err = run_cli("project", "--motion", _scaled_csv(tmp_path, 1.0, drop=["neck"]), "--azimuth", 0,
+                             "--out", tmp_path / "t.csv")
+    assert code == 0 and "derived neck" in out
+    t = read_truth(tmp_path / "t.csv")
+    n, ls, rs = (PART_INDEX[p] for p in ("neck", "left_shoulder", "right_shoulder"))
+    np.testing.assert_allclose(t.xy[:, n], (t.xy[:, ls] + t.xy[:, rs]) / 2, atol=2e-6)
+    code, _, err = run_cli("project", "--motion", _scaled_csv(tmp_path, 1.0, drop=["left_foot", "neck", "left_shoulder"]),
+                           "--azimuth", 0, "--out", tmp_path / "u.csv")
+    assert code == 2 and "cannot be derived: neck, left_shoulder, left_foot" in err
+
+
+def test_augmented_bones_keep_angles_and_vary_lengths(walkers):
+    m = walkers[0]
+    v = augment_motion(m, seed=3, bones=0.1, markers=0.0, speed=0.0)
+    assert v.n_frames == m.n_frames
+    factors = []
+    for parent, child in BONES:
+        if parent == "pelvis":
+            continue
+        a, b = PART_INDEX[parent], PART_INDEX[child]
+        old = m.positions[:, b] - m.positions[:, a]
+        new = v.positions[:, b] - v.positions[:, a]
+        ratio = np.linalg.norm(new, axis=1) / np.linalg.norm(old, axis=1)
+        assert np.ptp(ratio) < 1e-9  # one factor per bone, for every frame
+        assert 0.9 - 1e-9 <= ratio[0] <= 1.1 + 1e-9
+        np.testing.assert_allclose(new / np.linalg.norm(new, axis=1, keepdims=True),
+                                   old / np.linalg.norm(old, axis=1, keepdims=True), atol=1e-9)  # same direction
+        factors.append(ratio[0])
+    assert np.std(factors) > 0.01
+    # left and right bones of a pair share their factor
+    lk = np.linalg.norm(v.part("left_knee") - v.part("left_hip"), axis=1) / np.linalg.norm(
+        m.part("left_knee") - m.part("left_hip"), axis=1)
+    rk = np.linalg.norm(v.part("right_knee") - v.part("right_hip"), axis=1) / np.linalg.norm(
+        m.part("right_knee") - m.part("right_hip"), axis=1)
+    assert abs(lk[0] - rk[0]) < 1e-9
+    # speed changes the number of frames; markers move by a few centimetres
+    fast = augment_motion(m, seed=4, bones=0.0, markers=0.0, speed=0.25)
+    g = fast.meta["speed_factor"]
+    assert 0.8 <= g <= 1.25 and abs(fast.n_frames - m.n_frames / g) <= 2
+    skin = augment_motion(m, seed=5, bones=0.0, markers=0.02, speed=0.0)
+    d = np.linalg.norm(skin.positions - m.positions, axis=2)
+    assert 0.005 < np.median(d) < 0.06 and d.max() < 0.02 * 2.5 * np.sqrt(3) + 1e-9
+
+
+@pytest.mark.parametrize("ppm", [80.0, 130.0, 320.0, 500.0])
+def test_scale_search_recovers_the_image_scale(relative_model, ppm):
+    cm = compile_model(relative_model)
+    test = synthesize("walk", seed=1, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=45, px_per_m=ppm, follow=True, width=1400, height=1000)
+    cands, _, _ = corrupt(project_motion(test, cam), spurious=8, jitter=0.05, seed=1)
+    s = estimate_scale(cm, cands.frames)
+    assert abs(np.log(s / (ppm / 200))) < 0.03, s
+
+
+def _labelled_error(cm, motion, *, ppm, follow, seed=0, **kw):
+    cam, _ = subject_camera(motion, azimuth=45, px_per_m=ppm, follow=follow, width=4000, height=1000)
+    cands, _, kept = corrupt(project_motion(motion, cam), spurious=8, drop_per_frame=1, jitter=0.05, seed=seed)
+    labels, st = label_candidates(cm, cands, allow_missing=True, **kw)
+    return evaluate_labels(labels, kept), labels, st
+
+
+def test_static_and_following_camera_give_the_same_labels(relative_model):
+    cm = compile_model(relative_model)
+    test = synthesize("walk", seed=1, n_frames=120)
+    a, la, _ = _labelled_error(cm, test, ppm=200, follow=True, scale=None)
+    b, lb, _ = _labelled_error(cm, test, ppm=200, follow=False, scale=None)
+    assert np.array_equal(la.candidate, lb.candidate)
+    assert a["label_error"] < 0.02
+    # the paper's features are not invariant: a static camera breaks a model trained following
+    paper = compile_model(fit_model(training_truths([synthesize("walk", seed=s, n_frames=240) for s in (11, 12, 13)],
+                                                    [35, 45, 55], px_per_m=200), GRAPH_A, features="paper"))
+    c, _, _ = _labelled_error(paper, test, ppm=200, follow=False, scale=None)
+    assert c["label_error"] > 0.3
+
+
+def test_new_scale_labels_well_only_with_the_search(relative_model):
+    cm = compile_model(relative_model)
+    test = synthesize("walk", seed=1, n_frames=120)
+    auto, _, st = _labelled_error(cm, test, ppm=500, follow=True, scale="auto")
+    assert auto["label_error"] < 0.03 and abs(st["scale_median"] - 2.5) < 0.1
+    fixed, _, st = _labelled_error(cm, test, ppm=500, follow=True, scale=2.5)
+    assert fixed["label_error"] < 0.03 and st["scales"] == [2.5]
+
+
+def test_cli_label_scale_flag_changes_the_result(tmp_path, relative_model):
+    from biomotion.label import save_model
+
+    save_model(relative_model, tmp_path / "m.json")
+    test = synthesize("walk", seed=1, n_frames=60)
+    cam, _ = subject_camera(test, azimuth=45, px_per_m=400, follow=True, width=1200, height=900)
+    cands, _, kept = corrupt(project_motion(test, cam), spurious=4, seed=0)
+    write_candidates(cands, tmp_path / "c.csv")
+    write_truth(kept, tmp_path / "t.csv")
+    errs = {}
+    for scale in ("auto", "2", "none"):
+        code, out, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
+                                 "--allow-missing", "--scale", scale, "--out", tmp_path / f"l{scale}.csv")
+        assert code == 0, err
+        errs[scale] = evaluate_labels(read_labels(tmp_path / f"l{scale}.csv"), kept)["label_error"]
+    assert "x2 of the model's" in out.replace("x2.00", "x2") or "scale x" in out
+    assert errs["auto"] < 0.03 and errs["2"] < 0.03 and errs["none"] > 0.3
+    code, _, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
+                           "--scale", "-2", "--out", tmp_path / "bad.csv")
+    assert code == 2 and "bad --scale" in err and not (tmp_path / "bad.csv").exists()
+
+
+def test_train_views_mixture_and_label_with_it(tmp_path):
+    code, out, err = run_cli("train", "--motion", "walk", "--seeds", "11,12,13,14", "--frames", "150", "--views", "6",
+                             "--azimuth=-15,0,15", "--px-per-m", 200, "--augment", 2, "--dropout", 0.02,
+                             "--out", tmp_path / "mix.json")
+    assert code == 0, err
+    assert "6-view mixture" in out
+    mix = load_labeller(tmp_path / "mix.json")
+    assert mix.azimuths == [0.0, 60.0, 120.0, 180.0, 240.0, 300.0] and mix.features == "relative"
+    test = synthesize("walk", seed=1, n_frames=120)
+    # An orthographic view from azimuth a shows the same dots as one from 360 - a with left and
+    # right swapped (the body mirrored through the image plane), so the chosen view is a's
+    # sector or its mirror's, and the labels are right modulo a left/right swap.
+    for az, want in ((125, (120, 240)), (235, (240, 120)), (65, (60, 300))):
+        cam, _ = subject_camera(test, azimuth=az, px_per_m=200, follow=True)
+        cands, _, kept = corrupt(project_motion(test, cam), spurious=6, seed=0)
+        write_candidates(cands, tmp_path / "c.csv")
+        code, out, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "mix.json",
+                                 "--allow-missing", "--out", tmp_path / "l.csv")
+        assert code == 0, err
+        assert any(f"views used: {w:g} deg" in out for w in want), out
+        r = evaluate_labels(read_labels(tmp_path / "l.csv"), kept)
+        assert r["label_error_mod_swap"] < 0.03, (az, r["label_error_mod_swap"])
+
+
+def test_default_model_is_shipped_and_used(tmp_path):
+    path = default_model_path()
+    assert path.is_file() and path.stat().st_size < 3_000_000
+    doc = json.loads(path.read_text())
+    assert doc["format"] == "biomotion-label-mixture" and len(doc["azimuths"]) == 12
+    prov = doc["provenance"]
+    assert "mocap.cs.cmu.edu" in prov["acknowledgement"]
+    assert not any("bandai" in f.lower() or "dataset-1" in f for f in prov["cmu_files"])
+    test = synthesize("walk", seed=1, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=60, px_per_m=130, follow=False, width=1000, height=480)
+    cands, _, kept = corrupt(project_motion(test, cam), spurious=8, drop_per_frame=1, seed=0)
+    write_candidates(cands, tmp_path / "c.csv")
+    code, out, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--allow-missing", "--out", tmp_path / "l.csv")
+    assert code == 0, err
+    assert "with the default model" in out
+    r = evaluate_labels(read_labels(tmp_path / "l.csv"), kept)
+    assert r["label_error"] < 0.05, r["label_error"]
+
+
+def test_every_part_is_labelled(relative_model):
+    assert set(relative_model.parts) == set(PARTS)
+
+
+def test_default_model_command_builds_a_mixture(tmp_path):
+    from biomotion.label.default import build_default_model, find_mocap
+
+    mocap = find_mocap()
+    if mocap is None:
+        pytest.skip("no motion-capture folder: set BIOMOTION_MOCAP or put ../shared/data/mocap beside the repository")
+    prov = build_default_model(tmp_path / "d.json", mocap=str(mocap), say=lambda *_: None,
+                               settings={"views": 2, "augment": 0, "synthetic": {"walk": [101]}, "frames": 120})
+    mix = load_labeller(tmp_path / "d.json")
+    assert mix.azimuths == [0.0, 180.0] and [m.graph.name for m in mix.models] == ["b", "b"]
+    assert prov["cmu_files"] and all(f.endswith(".amc") for f in prov["cmu_files"])
