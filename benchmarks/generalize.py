@@ -171,7 +171,7 @@ def main():
                 lab, st = label_candidates(cm, cands, allow_missing=True, scale="auto", max_nodes=args.max_nodes)
                 r = evaluate(lab, truth)
                 row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
-                       "scale": st["scale_median"], **{k: r[k] for k in (
+                       "scale": st["scale_median"], "inexact": st["inexact_frames"] / st["frames"], **{k: r[k] for k in (
                            "label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap",
                            "false_accept_rate", "false_reject_rate", "wrong_label_rate")}}
                 results.append(row)
@@ -180,10 +180,13 @@ def main():
                                                view_azimuths=default.azimuths, max_nodes=args.max_nodes)
                     r = evaluate(lab, truth)
                     results.append(dict(row, model="default", scale=st["scale_median"], view=st["views"][0],
+                                        inexact=st["inexact_frames"] / st["frames"],
                                         **{k: r[k] for k in ("label_error", "frame_error", "label_error_mod_swap",
                                                              "frame_error_mod_swap", "false_accept_rate",
                                                              "false_reject_rate", "wrong_label_rate")}))
-        print(f"  {name}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
+        mine = [r for r in results if r.get("subject") == name and r["model"] == "loso"]
+        print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
+              f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
 
     def table(model_name):
         rows = [r for r in results if r["model"] == model_name]
@@ -210,6 +213,8 @@ def main():
         by_setting = defaultdict(list)
         for r in rows:
             by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(score(r, r["azimuth"]))
+        print(f"frames where the search stopped at its budget (--max-nodes {args.max_nodes}): "
+              f"{np.mean([r['inexact'] for r in rows]):.2%}")
         print(f"mean {np.mean(allv):.2%}; worst setting (mean over subjects) "
               f"{max(np.mean(v) for v in by_setting.values()):.2%}; frame error mean "
               f"{np.mean([r['frame_error'] for r in rows]):.2%}")

@@ -366,3 +366,24 @@ def test_accuracy_clean_clutter_missing(train_tracks):
     assert errs[("a", "drop1")] <= 0.03
     assert errs[("a", "clutter")] < errs[("b", "clutter")]
     assert errs[("a", "drop1")] < errs[("b", "drop1")]
+
+
+def test_no_candidate_used_twice_when_the_search_runs_out(train_tracks, test_truth):
+    """Past its budget the search still returns a labelling that uses each candidate once."""
+    from biomotion.label import solve_frames
+
+    cm = compile_model(fit_model(train_tracks, GRAPH_A))
+    rng = np.random.default_rng(9)
+    frames = []
+    for t in range(0, 60, 6):
+        f = test_truth.features()[t]
+        f = f[~np.isnan(f[:, 0])]
+        # a few real points and their near copies: many parts want the same few candidates
+        keep = f[rng.choice(len(f), 5, replace=False)]
+        frames.append(np.concatenate([keep + rng.normal(0, 0.3, keep.shape) for _ in range(2)]))
+    res = solve_frames(cm, frames, allow_missing=True, max_nodes=2)
+    assert any(not r.exact for r in res)
+    for r in res:
+        used = [c for c in r.assignment.values() if c >= 0]
+        assert len(used) == len(set(used))
+        assert r.nodes <= 2 * 2 + 16  # bounded: the budget, the dive's budget, one last set of children

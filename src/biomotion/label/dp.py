@@ -463,13 +463,24 @@ def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool,
             return res
         if nodes >= max_nodes:
             # Out of budget: dive greedily from the best open node (always the cheapest child)
-            # to a distinct labelling; it is feasible but not proven optimal.
-            while _conflict(res.assignment) is not None:
+            # to a distinct labelling; it is feasible but not proven optimal. The dive has a
+            # budget of its own; past it, each shared candidate stays with one part and (with
+            # the missing state) the others are labelled missing, so no frame costs more than
+            # about 2·max_nodes DP runs and no candidate is given to two parts.
+            while _conflict(res.assignment) is not None and nodes < 2 * max_nodes:
                 kids = children(forbid, res)
                 nodes += len(kids)
                 if not kids:
                     break
                 forbid, res = min(kids, key=lambda fr: fr[1].cost)
+            if allow_missing and _conflict(res.assignment) is not None:
+                seen: set = set()
+                assign = {}
+                for p, c in res.assignment.items():
+                    assign[p] = -1 if (c >= 0 and c in seen) else c
+                    if c >= 0:
+                        seen.add(c)
+                res = FrameResult(assign, res.cost, nodes, False, True)
             res.exact = False
             res.nodes = nodes
             return res
