@@ -80,6 +80,58 @@ def score(r, az):
     return r["label_error_mod_swap"] if az in SWAP_AZIMUTHS else r["label_error"]
 
 
+def table(results, model_name, azimuths, settings, max_nodes):
+    """Print the error table of one model over the rows of ``results``."""
+    rows = [r for r in results if r["model"] == model_name]
+    if not rows:
+        return
+    print(f"\n## {model_name} model: label error (strict 30-150 deg, mod L/R at 0/15/165/180), mean over "
+          f"{len({r['subject'] for r in rows})} subjects; FA / FR = false accept / reject rates")
+    cols = [(c, p) for c, _, p, _ in settings]
+    print("| azimuth | " + " | ".join(f"{c} {p} px/m" for c, p in cols) + " | worst subject |")
+    print("|---|" + "---|" * (len(cols) + 1))
+    for az in azimuths:
+        cells, worst = [], (0.0, "")
+        for c, p in cols:
+            sel = [r for r in rows if r["azimuth"] == az and r["camera"] == c and r["px_per_m"] == p]
+            e = np.mean([score(r, az) for r in sel])
+            fa = np.mean([r["false_accept_rate"] for r in sel])
+            fr = np.mean([r["false_reject_rate"] for r in sel])
+            cells.append(f"{e:.2%} (FA {fa:.2%}, FR {fr:.2%})")
+            for r in sel:
+                if score(r, az) > worst[0]:
+                    worst = (score(r, az), f"{r['subject']} {c} {p}: {score(r, az):.1%}")
+        print(f"| {az} | " + " | ".join(cells) + f" | {worst[1]} |")
+    allv = [score(r, r["azimuth"]) for r in rows]
+    by_setting = defaultdict(list)
+    for r in rows:
+        by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(score(r, r["azimuth"]))
+    print(f"frames where the search stopped at its budget (--max-nodes {max_nodes}): "
+          f"{np.mean([r['inexact'] for r in rows]):.2%}")
+    print(f"mean {np.mean(allv):.2%}; worst setting (mean over subjects) "
+          f"{max(np.mean(v) for v in by_setting.values()):.2%}; frame error mean "
+          f"{np.mean([r['frame_error'] for r in rows]):.2%}")
+    print("per subject (mean over settings): " + ", ".join(
+        f"{s} {np.mean([score(r, r['azimuth']) for r in rows if r['subject'] == s]):.2%}"
+        for s in dict.fromkeys(r["subject"] for r in rows)))
+    diffs = []
+    for s in {r["subject"] for r in rows}:
+        for az in azimuths:
+            for p in (100, 250):
+                a = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
+                     == (s, az, p, "static")]
+                b = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
+                     == (s, az, p, "follow")]
+                diffs.append(abs(a[0] - b[0]))
+    print(f"static vs following camera, same clip: |difference| median {np.median(diffs):.2%}, "
+          f"mean {np.mean(diffs):.2%}, max {np.max(diffs):.2%}")
+
+
+
+SETTINGS = [("static", False, 100, (640, 480)), ("static", False, 250, (1280, 720)),
+            ("follow", True, 100, (640, 480)), ("follow", True, 250, (640, 560))]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="azimuths 0, 45, 90, 135, 180; 5 subjects; 60 frames")
@@ -89,7 +141,20 @@ def main():
     ap.add_argument("--out", default="benchmarks/results", help="folder for generalize.json")
     ap.add_argument("--max-nodes", type=int, default=50, help="branch-and-bound budget per frame (default 50)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
+    ap.add_argument("--no-extras", action="store_true", help="skip the same-person and scale sections")
+    ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
+                    help="only print the tables of earlier runs' JSON files, merged")
+    ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
     args = ap.parse_args()
+    if args.report:
+        rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
+        azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default")})
+        table(rows, "loso", azs, SETTINGS, args.max_nodes)
+        table(rows, "default", azs, SETTINGS, args.max_nodes)
+        for r in rows:
+            if r.get("model") in ("same-person", "scale"):
+                print(r)
+        return
 
     from biomotion.body import get_graph
     from biomotion.camera import project_motion, subject_camera
@@ -110,8 +175,7 @@ def main():
     if args.quick:
         azimuths, frames = [0, 45, 90, 135, 180], args.frames or 60
         subs = {k: subs[k] for k in ("cmu35", "cmu16", "cmu131", "bandai", "cmu02") if k in subs}
-    if args.subjects:
-        subs = {k: subs[k] for k in args.subjects.split(",")}
+    chosen = args.subjects.split(",") if args.subjects else None  # held out in turn (all others train)
     t0 = time.perf_counter()
     motions = {name: [load(f) for f in files] for name, files in subs.items()}
     motions["synthetic"] = [synthesize("walk", seed=1, n_frames=max(frames, 300))]
@@ -122,11 +186,11 @@ def main():
           f"clips of {frames} frames at 60 Hz; azimuths {azimuths}", flush=True)
 
     # ---- test videos, rendered and detected in worker processes
-    settings = [("static", False, 100, (640, 480)), ("static", False, 250, (1280, 720)),
-                ("follow", True, 100, (640, 480)), ("follow", True, 250, (640, 560))]
+    settings = SETTINGS
     jobs = []
-    for name, ms in motions.items():
-        c = clip(ms[0], frames)
+    held_out = [n for n in motions if chosen is None or n in chosen]
+    for name in held_out:
+        c = clip(motions[name][0], frames)
         for az in azimuths:
             for cam_name, follow, ppm, size in settings:
                 jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
@@ -160,7 +224,7 @@ def main():
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
     t0 = time.perf_counter()
-    for name in motions:
+    for name in held_out:
         train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
         for az in azimuths:
             model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02),
@@ -188,56 +252,11 @@ def main():
         print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
               f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
 
-    def table(model_name):
-        rows = [r for r in results if r["model"] == model_name]
-        if not rows:
-            return
-        print(f"\n## {model_name} model: label error (strict 30-150 deg, mod L/R at 0/15/165/180), mean over "
-              f"{len({r['subject'] for r in rows})} subjects; FA / FR = false accept / reject rates")
-        cols = [(c, p) for c, _, p, _ in settings]
-        print("| azimuth | " + " | ".join(f"{c} {p} px/m" for c, p in cols) + " | worst subject |")
-        print("|---|" + "---|" * (len(cols) + 1))
-        for az in azimuths:
-            cells, worst = [], (0.0, "")
-            for c, p in cols:
-                sel = [r for r in rows if r["azimuth"] == az and r["camera"] == c and r["px_per_m"] == p]
-                e = np.mean([score(r, az) for r in sel])
-                fa = np.mean([r["false_accept_rate"] for r in sel])
-                fr = np.mean([r["false_reject_rate"] for r in sel])
-                cells.append(f"{e:.2%} (FA {fa:.2%}, FR {fr:.2%})")
-                for r in sel:
-                    if score(r, az) > worst[0]:
-                        worst = (score(r, az), f"{r['subject']} {c} {p}: {score(r, az):.1%}")
-            print(f"| {az} | " + " | ".join(cells) + f" | {worst[1]} |")
-        allv = [score(r, r["azimuth"]) for r in rows]
-        by_setting = defaultdict(list)
-        for r in rows:
-            by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(score(r, r["azimuth"]))
-        print(f"frames where the search stopped at its budget (--max-nodes {args.max_nodes}): "
-              f"{np.mean([r['inexact'] for r in rows]):.2%}")
-        print(f"mean {np.mean(allv):.2%}; worst setting (mean over subjects) "
-              f"{max(np.mean(v) for v in by_setting.values()):.2%}; frame error mean "
-              f"{np.mean([r['frame_error'] for r in rows]):.2%}")
-        print("per subject (mean over settings): " + ", ".join(
-            f"{s} {np.mean([score(r, r['azimuth']) for r in rows if r['subject'] == s]):.2%}"
-            for s in dict.fromkeys(r["subject"] for r in rows)))
-        diffs = []
-        for s in {r["subject"] for r in rows}:
-            for az in azimuths:
-                for p in (100, 250):
-                    a = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
-                         == (s, az, p, "static")]
-                    b = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
-                         == (s, az, p, "follow")]
-                    diffs.append(abs(a[0] - b[0]))
-        print(f"static vs following camera, same clip: |difference| median {np.median(diffs):.2%}, "
-              f"mean {np.mean(diffs):.2%}, max {np.max(diffs):.2%}")
-
-    table("loso")
-    table("default")
+    table(results, "loso", azimuths, settings, args.max_nodes)
+    table(results, "default", azimuths, settings, args.max_nodes)
 
     # ---- the paper's setting: same person (Bandai actor), same view, clean projections
-    if "bandai" in subs:
+    if "bandai" in subs and not args.no_extras:
         files = subs["bandai"]
         tr_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_001.bvh")]
         te_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_002.bvh")]
@@ -263,6 +282,8 @@ def main():
             results.append({"model": "same-person", "features": kind, "label_error": float(np.average(errs, weights=n))})
 
     # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walker, from pixels)
+    if args.no_extras:
+        out = []
     train = synth_aug + [m for name, ms in aug.items() if name != "synthetic" for m in ms]
     cm = compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=200, dropout=0.02), graph,
                                  features="relative"))
@@ -270,8 +291,9 @@ def main():
     jobs = [((ppm, follow), test, 45, follow, ppm, size) for ppm, size in ((80, (640, 480)), (200, (640, 480)),
                                                                           (500, (1280, 960)))
             for follow in (True, False)]
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        out = list(pool.imap_unordered(render_and_detect, jobs))
+    if not args.no_extras:
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            out = list(pool.imap_unordered(render_and_detect, jobs))
     print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
     for key, fr, tr in sorted(out, key=lambda x: (x[0][0], x[0][1])):
         lab, st = label_candidates(cm, Candidates(fr), allow_missing=True, scale="auto")
@@ -284,7 +306,7 @@ def main():
 
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / ("generalize-quick.json" if args.quick else "generalize.json")).write_text(
+    (out_dir / (args.name or ("generalize-quick.json" if args.quick else "generalize.json"))).write_text(
         json.dumps(results, indent=1, default=float))
 
 

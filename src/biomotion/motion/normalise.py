@@ -17,6 +17,9 @@
 
 from __future__ import annotations
 
+import warnings
+from contextlib import contextmanager
+
 import numpy as np
 
 from ..body import PARTS
@@ -71,18 +74,12 @@ def infer_unit(motion: Motion, *, default: float = 1.0) -> tuple[float, str]:
     return unit / default, f"unit inferred as {name} ({unit:g} m), stature {s:.2f} m"
 
 
-class _quiet:
-    """Silence numpy's all-NaN warnings inside a block."""
-
-    def __enter__(self):
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
+@contextmanager
+def _quiet():
+    """Silence numpy's all-NaN RuntimeWarnings inside a block."""
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
+        yield
 
 
 def check_stature(motion: Motion) -> str:

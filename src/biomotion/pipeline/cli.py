@@ -499,7 +499,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "candidates to parts under the model (each candidate used at most once); "
                                    "unchosen candidates are clutter. Without --allow-missing a frame with fewer "
                                    "candidates than parts cannot be labelled: all its parts are written as "
-                                   "missing and a warning counts such frames.")
+                                   "missing and a warning counts such frames. With a view mixture (the default "
+                                   "model), each 240-frame window is labelled by the view and scale that explain "
+                                   "it best; the labels are then right modulo a left/right swap (an orthographic "
+                                   "view from azimuth a shows the same dots as one from 360-a, mirrored).")
     p.add_argument("--candidates", required=True, metavar="C.csv", help="candidates CSV (frame,candidate,x,y,vx,vy)")
     p.add_argument("--model", default=None, metavar="model.json",
                    help="model or view mixture written by `biomotion train` (default: the model shipped with "
