@@ -41,7 +41,8 @@ from ..errors import BiomotionError
 from .features import FULL, PATTERNS, pattern_matrices
 from .model import LabelModel, TriangleModel
 
-__all__ = ["CompiledModel", "compile_model", "FrameResult", "solve_frame", "solve_frames", "dp_frame", "batch_tables"]
+__all__ = ["CompiledModel", "compile_model", "FrameResult", "solve_frame", "solve_frames", "dp_frame", "batch_tables",
+           "frame_batches"]
 
 _INF = np.inf
 
@@ -492,6 +493,21 @@ def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool,
     return root
 
 
+def frame_batches(counts: np.ndarray, which: np.ndarray | None = None, *, batch_size: int | None = None):
+    """Yield index arrays of frames to solve together: sorted by candidate count, each batch
+    about 2^18 (m+1)³ cells (so it stays in cache) unless ``batch_size`` is given.
+
+    ``counts`` (F,) candidates per frame; ``which`` the frame indices to batch (default all).
+    """
+    which = np.arange(len(counts)) if which is None else np.asarray(which)
+    order = which[np.argsort(counts[which], kind="stable")]
+    start = 0
+    while start < len(order):
+        size = batch_size or max(1, min(256, 2 ** 18 // (counts[order[start]] + 2) ** 3))
+        yield order[start:start + size]
+        start += size
+
+
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, batch_size: int | None = None,
                  max_nodes: int = 200) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
@@ -509,12 +525,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     ok = np.flatnonzero(counts >= n_parts) if not allow_missing else np.arange(len(frames))
     for b in np.setdiff1d(np.arange(len(frames)), ok):
         results[b] = FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False)
-    order = ok[np.argsort(counts[ok], kind="stable")]
-    start = 0
-    while start < len(order):
-        size = batch_size or max(1, min(256, 2 ** 18 // (counts[order[start]] + 2) ** 3))
-        idx = order[start:start + size]
-        start += size
+    for idx in frame_batches(counts, ok, batch_size=batch_size):
         batch = batch_tables(cm.stacks[allow_missing], [np.asarray(frames[b], float).reshape(-1, 4) for b in idx])
         for pos, res in enumerate(_run(cm, batch, allow_missing)):
             if _conflict(res.assignment) is not None:

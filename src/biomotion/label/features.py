@@ -70,17 +70,12 @@ def pattern_matrices(pattern: tuple[bool, bool, bool], kind: str = "paper"
     if n == 0:
         return tuple(mats)  # type: ignore[return-value]
     row = 0
-    for comp in (_VX, _VY):
-        if kind == "paper":
+    if kind == "paper":  # absolute velocities
+        for comp in (_VX, _VY):
             for r in present:
                 mats[r][row, comp] = 1.0
                 row += 1
-        else:
-            for r in others:
-                mats[r][row, comp] += 1.0
-                mats[ref][row, comp] -= 1.0
-                row += 1
-    for comp in (_PX, _PY):
+    for comp in ((_PX, _PY) if kind == "paper" else (_VX, _VY, _PX, _PY)):  # relative to the reference
         for r in others:
             mats[r][row, comp] += 1.0
             mats[ref][row, comp] -= 1.0

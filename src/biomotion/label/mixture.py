@@ -21,7 +21,7 @@ from typing import Callable
 from ..body import Graph
 from ..errors import BiomotionError
 from ..fileio import atomic_write
-from .model import (MODEL_FORMAT, READABLE_VERSIONS, LabelModel, fit_model, model_from_dict, model_to_dict,
+from .model import (MODEL_FORMAT, LabelModel, fit_model, model_from_dict, model_from_document, model_to_dict,
                     read_model_json)
 
 __all__ = ["MIXTURE_FORMAT", "ViewMixture", "fit_view_mixture", "save_mixture", "load_labeller", "parse_labeller"]
@@ -48,10 +48,6 @@ class ViewMixture:
     @property
     def parts(self) -> tuple[str, ...]:
         return self.models[0].parts
-
-    @property
-    def graph(self) -> Graph:
-        return self.models[0].graph
 
     @property
     def features(self) -> str:
@@ -95,10 +91,7 @@ def parse_labeller(doc, *, where: str) -> ViewMixture:
     if not isinstance(doc, dict):
         raise BiomotionError(f"{where}: not a biomotion label model")
     if doc.get("format") == MODEL_FORMAT:
-        if doc.get("version") not in READABLE_VERSIONS:
-            raise BiomotionError(f"{where}: model version {doc.get('version')!r}; this biomotion reads versions "
-                                 f"{', '.join(map(str, READABLE_VERSIONS))}")
-        return ViewMixture([model_from_dict(doc, where=where)], [None])
+        return ViewMixture([model_from_document(doc, where=where)], [None])
     if doc.get("format") != MIXTURE_FORMAT:
         raise BiomotionError(f"{where}: not a biomotion label model (no format {MODEL_FORMAT!r} or {MIXTURE_FORMAT!r})")
     if doc.get("version") != MIXTURE_VERSION:

@@ -33,6 +33,7 @@ from .features import FEATURE_KINDS, pattern_projection, role_vectors, triangle_
 from .gaussian import fit_gaussian, log_ellipsoid_volume
 
 __all__ = ["TriangleModel", "LabelModel", "fit_model", "save_model", "load_model", "model_to_dict", "model_from_dict",
+           "model_from_document",
            "READABLE_VERSIONS", "read_model_json", "MODEL_FORMAT",
            "MODEL_VERSION"]
 
@@ -237,14 +238,17 @@ def read_model_json(path: str | Path):
 
 def load_model(path: str | Path) -> LabelModel:
     """Read a model JSON; a malformed file or another version raises `BiomotionError`."""
-    path = Path(path)
-    doc = read_model_json(path)
+    return model_from_document(read_model_json(path), where=str(path))
+
+
+def model_from_document(doc, *, where: str) -> LabelModel:
+    """A `LabelModel` from a parsed model file: its format and version checked, then `model_from_dict`."""
     if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
-        raise BiomotionError(f"{path}: not a biomotion label model (no format {MODEL_FORMAT!r})")
+        raise BiomotionError(f"{where}: not a biomotion label model (no format {MODEL_FORMAT!r})")
     if doc.get("version") not in READABLE_VERSIONS:
-        raise BiomotionError(f"{path}: model version {doc.get('version')!r}; this biomotion reads versions "
+        raise BiomotionError(f"{where}: model version {doc.get('version')!r}; this biomotion reads versions "
                              f"{', '.join(map(str, READABLE_VERSIONS))}")
-    return model_from_dict(doc, where=str(path))
+    return model_from_dict(doc, where=where)
 
 
 def model_from_dict(doc: dict, *, where: str = "model") -> LabelModel:

@@ -54,9 +54,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
     """
     cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
     view_azimuths = list(view_azimuths) if view_azimuths is not None else [None] * len(cms)
-    if isinstance(scale, str) and scale != "auto":
-        raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
-    if not isinstance(scale, str) and scale is not None and not (np.isfinite(scale) and scale > 0):
+    if scale not in (None, "auto") and (isinstance(scale, str) or not (np.isfinite(scale) and scale > 0)):
         raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
     T = cands.n_frames
     cand = np.full((T, len(PARTS)), -1, dtype=int)
@@ -110,13 +108,15 @@ def training_truths(motions: list, azimuths: list[float], *, elevation: float = 
     except a random fraction ``dropout`` per part per frame, so presence priors can be learned.
     """
     from ..camera import project_motion, subject_camera
+    from ..motion.normalise import facing_azimuth, world_azimuth
 
     rng = np.random.default_rng(seed)
     out = []
     for motion in motions:
+        phi = None if world else facing_azimuth(motion)  # once per motion, not per azimuth
         for az in azimuths:
-            cam, _ = subject_camera(motion, azimuth=az, elevation=elevation, px_per_m=px_per_m, follow=follow,
-                                    world=world)
+            cam, _ = subject_camera(motion, azimuth=az if world else world_azimuth(az, phi), elevation=elevation,
+                                    px_per_m=px_per_m, follow=follow, world=True)
             truth = project_motion(motion, cam)
             truth.visible = ~np.isnan(truth.xy[..., 0])
             if dropout > 0:

@@ -17,8 +17,9 @@ uses the DP with every part present: with the "missing" state, a far too small s
 labelling everything missing cheap (the missing-part volumes shrink as s⁴). Forcing every part
 present biases s upwards a little (a part that is not seen takes a clutter point, which a larger
 s makes cheaper), so the fine grid, within one coarse step of the best, allows missing parts,
-and a parabola through the best fine point and its neighbours (in log s) gives the estimate. Frames with fewer candidates than parts are not
-used; a window with none keeps the previous window's scale.
+and a parabola through the best fine point and its neighbours (in log s) gives the estimate.
+Frames with fewer candidates than parts are not used; a window with none keeps the previous
+window's scale.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dp import CompiledModel, _dp_full, _dp_missing, batch_tables
+from .dp import CompiledModel, _dp_full, _dp_missing, batch_tables, frame_batches
 
 __all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale"]
 
@@ -56,13 +57,7 @@ def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = Fals
     stack = cm.stacks[allow_missing]
     dp = _dp_missing if allow_missing else _dp_full
     out = np.empty(len(frames))
-    counts = np.array([len(f) for f in frames])
-    order = np.argsort(counts, kind="stable")
-    start = 0
-    while start < len(order):
-        size = max(1, min(256, 2 ** 18 // (counts[order[start]] + 2) ** 3))
-        idx = order[start:start + size]
-        start += size
+    for idx in frame_batches(np.array([len(f) for f in frames], dtype=int)):
         batch = batch_tables(stack, [np.asarray(frames[b], float) for b in idx])
         cost, _ = dp(stack, batch, {})
         out[idx] = cost

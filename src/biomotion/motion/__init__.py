@@ -91,8 +91,7 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
         raise BiomotionError(f"{source}: unknown motion file type {ext!r} (expected .bvh, .amc, .c3d or .csv)")
     m.meta["derived_parts"] = derive_parts(m)
     if scale is None:
-        default = {".bvh": m.meta.get("unit_m", 1.0), ".amc": m.meta.get("unit_m", 1.0),
-                   ".c3d": m.meta.get("unit_m", 1.0)}.get(ext, 1.0)
+        default = m.meta.get("unit_m", 1.0)  # the reader's unit (BVH, AMC, C3D); motion CSV: metres
         factor, note = infer_unit(m, default=default)
         if factor != 1.0:
             m.positions *= factor

@@ -54,7 +54,7 @@ def infer_unit(motion: Motion, *, default: float = 1.0) -> tuple[float, str]:
         measured (no head or feet).
     """
     lo, hi = STATURE_RANGE_M
-    with np.errstate(invalid="ignore"), _quiet():
+    with _quiet():
         stature = motion.stature()
     if not np.isfinite(stature) or stature <= 0:
         raise BiomotionError(f"{motion.source or 'motion'}: cannot measure the subject's stature (no head or feet "

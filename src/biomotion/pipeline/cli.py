@@ -75,7 +75,7 @@ def _camera_from(args: argparse.Namespace, motion):
 
 def _say_motion(motion) -> None:
     """Tell the user what was inferred about a motion file (unit, derived joints)."""
-    notes = [motion.meta[k] for k in ("unit_note",) if motion.meta.get(k)]
+    notes = [motion.meta["unit_note"]] if motion.meta.get("unit_note") else []
     if motion.meta.get("derived_parts"):
         notes.append("derived " + ", ".join(motion.meta["derived_parts"]) + " (midpoint of the shoulders)")
     if notes:
