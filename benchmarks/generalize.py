@@ -1,7 +1,7 @@
 """Generalisation to people the model has never seen: leave one subject out, from rendered pixels.
 
 Subjects: the fourteen CMU subjects and the Bandai-Namco actor in the motion-capture folder
-(``$BIOMOTION_MOCAP`` or ../shared/data/mocap), plus one synthetic walker. For each subject
+(``$BIOMOTION_MOCAP``), plus one synthetic walker. For each subject
 held out in turn, a model is trained on every other subject's motion (all their files, two
 augmented copies each, plus synthetic walkers seeds 101–108), at 200 px/m, relative features,
 graph (a), at subject-relative azimuths A−10, A, A+10. It labels a clip of the held-out subject
@@ -25,6 +25,7 @@ import json
 import multiprocessing as mp
 import sys
 import time
+import zlib
 from collections import defaultdict
 from pathlib import Path
 
@@ -64,7 +65,9 @@ def render_and_detect(job):
 
     key, motion, az, follow, ppm, size = job
     cam, _ = subject_camera(motion, azimuth=az, px_per_m=ppm, width=size[0], height=size[1], follow=follow)
-    video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, seed=hash(key) % 1000))
+    # a seed from the clip's key that is the same in every process (str hashes are randomised)
+    seed = zlib.crc32(repr(key).encode()) % 1000
+    video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, seed=seed))
     cands, _ = detect_video(video.frames(), threaded=False)
     t = video.truth
     return key, cands.frames, (t.xy, t.v, t.visible)
@@ -168,7 +171,7 @@ def main():
 
     mocap = find_mocap()
     if mocap is None:
-        sys.exit("no motion-capture folder: set BIOMOTION_MOCAP or put ../shared/data/mocap beside the repository")
+        sys.exit("no motion-capture folder: set BIOMOTION_MOCAP=DIR (a folder holding cmu/ and bandai-namco-1/)")
     subs = subjects(mocap)
     azimuths = list(range(0, 181, args.step))
     frames = args.frames or 120
@@ -195,7 +198,7 @@ def main():
             for cam_name, follow, ppm, size in settings:
                 jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
     videos = {}
-    cache = Path(args.out) / f"videos-{frames}.pkl"
+    cache = Path(args.out) / f"videos-{frames}-v2.pkl"  # v2: seeds from crc32 of the clip key
     if cache.exists():  # rendered and detected videos of an earlier run with the same clips
         import pickle
 
