@@ -4,7 +4,7 @@ Prints label-by-label / frame-by-frame error (and modulo a left/right swap) for:
   * synthetic walk -> walk (different seeds), graphs (a) and (b), all parts present;
   * the same with 10 spurious candidates a frame; with one random part removed a frame and
     missing parts allowed (false accept / false reject / wrong label reported);
-  * real data from ../shared/data/mocap (train on some Bandai and CMU walks, test on others),
+  * real data from $BIOMOTION_MOCAP (train on some Bandai and CMU walks, test on others),
     when the folder is there.
 
 Usage: python benchmarks/accuracy_label.py [--azimuth 45] [--jitter 0.0] [--quick]
@@ -22,11 +22,12 @@ from biomotion.body import get_graph
 from biomotion.camera import project_motion, subject_camera
 from biomotion.corrupt import corrupt
 from biomotion.label import compile_model, fit_model
+from biomotion.label.default import find_mocap
 from biomotion.label.run import label_candidates, training_truths
 from biomotion.motion import load_motion, synthesize
 from biomotion.pipeline.evaluate import evaluate_labels
 
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
+MOCAP = find_mocap() or Path("/nonexistent")  # $BIOMOTION_MOCAP or the shared folder beside the repository
 
 
 def run_case(model, truth, *, allow_missing=False, seed=0, **corruption):

@@ -5,17 +5,28 @@ import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
+#: The larger motion-capture set (CMU, Bandai-Namco): $BIOMOTION_MOCAP, or the project's shared
+#: folder beside the repository; None when neither exists (the real-data tests then skip).
+NO_MOCAP = "no motion-capture folder: set BIOMOTION_MOCAP=DIR (a folder holding cmu/ and bandai-namco-1/)"
+
+
+def _mocap() -> Path | None:
+    from biomotion.label.default import find_mocap
+
+    return find_mocap()
+
+
+MOCAP = _mocap()
 
 
 def mocap_files(pattern: str) -> list[Path]:
-    return sorted(MOCAP.glob(pattern)) if MOCAP.is_dir() else []
+    return sorted(MOCAP.glob(pattern)) if MOCAP is not None else []
 
 
 @pytest.fixture
 def mocap_dir() -> Path:
-    if not MOCAP.is_dir():
-        pytest.skip("../shared/data/mocap is absent")
+    if MOCAP is None:
+        pytest.skip(NO_MOCAP)
     return MOCAP
 
 

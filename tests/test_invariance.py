@@ -18,7 +18,7 @@ from biomotion.motion.augment import BONES, augment_motion
 from biomotion.pipeline.evaluate import evaluate_labels
 from biomotion.tracks import read_labels, read_truth, write_candidates, write_truth
 
-from conftest import run_cli
+from conftest import NO_MOCAP, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -230,7 +230,7 @@ def test_default_model_command_builds_a_mixture(tmp_path):
 
     mocap = find_mocap()
     if mocap is None:
-        pytest.skip("no motion-capture folder: set BIOMOTION_MOCAP or put ../shared/data/mocap beside the repository")
+        pytest.skip(NO_MOCAP)
     prov = build_default_model(tmp_path / "d.json", mocap=str(mocap), say=lambda *_: None,
                                settings={"views": 2, "augment": 0, "synthetic": {"walk": [101]}, "frames": 120})
     mix = load_labeller(tmp_path / "d.json")

@@ -17,7 +17,7 @@ wherever it lies in the world), or the pelvis of each frame with ``follow`` (its
 so vertical bounce stays visible).
 
 ``OrthoCamera.azimuth`` is a *world* angle. `subject_camera` turns the angle a user gives —
-relative to the subject's own facing at the first frame (DESIGN.md §4; 0 = right side, 90 =
+relative to the subject's own facing at the first frame (paper §4: 0 = right side, 90 =
 front) — into the world angle a = α + φ − 90 (`biomotion.motion.normalise`).
 
 Image velocity is v(t) = p(t) − p(t−1) in pixels per frame; frame 0 uses p(1) − p(0).

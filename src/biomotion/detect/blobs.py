@@ -37,7 +37,7 @@ Per frame (grey uint8):
    max_k clip(r − |p − c_k| + ½, 0, 1); the fit is kept when it cuts the RMS below
    ``cluster_gain`` of the old one. Chains of three touching markers come out within 0.1 px.
 
-Measured choice (../shared/STACK.md and benchmarks/bench_detect.py): threshold + connected
+Measured choice (on 2-core Debian machines; benchmarks/bench_detect.py): threshold + connected
 components with vectorised per-component sums costs well under 1 ms a 640×480 frame and gives
 ~0.02–0.04 px centroids; SimpleBlobDetector is slower at equal quality, its centroids are
 unweighted, and it looks for dark blobs unless blobColor=255.

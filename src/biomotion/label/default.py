@@ -8,7 +8,7 @@ project may redistribute (graph (b) for the two pure side views, 0 and 180°: th
 
 * synthetic gaits: ``walk`` seeds 101–108, ``happy-walk`` seeds 101–104 (300 frames each);
 * the CMU motion capture (mocap.cs.cmu.edu) of the folder given by ``--mocap`` (default
-  ``$BIOMOTION_MOCAP`` or ``../shared/data/mocap``): every ASF/AMC trial under ``cmu/`` (ten
+  ``$BIOMOTION_MOCAP``): every ASF/AMC trial under ``cmu/`` (ten
   subjects: 02, 03, 05, 09, 16, 17, 35, 49, 93, 127), resampled to 60 Hz — never the
   non-commercial Bandai-Namco files. The CMU BVH conversions (subjects 01, 12, 60, 131) are left
   out: their skeletons put the neck, head and shoulders elsewhere (neck 0.30–0.41 m above the
@@ -39,8 +39,8 @@ def default_model_path() -> Path:
 
 
 def find_mocap(explicit: str | None = None) -> Path | None:
-    """The motion-capture folder: ``explicit``, ``$BIOMOTION_MOCAP``, or ``../shared/data/mocap``
-    beside the repository (None when none exists)."""
+    """The motion-capture folder: ``explicit``, else ``$BIOMOTION_MOCAP``, else the developers'
+    shared data folder beside the repository if there is one (None when none exists)."""
     cands = [explicit, os.environ.get("BIOMOTION_MOCAP"),
              str(Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mocap")]
     for c in cands:
@@ -99,8 +99,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(description="Rebuild biomotion's default model (see this module's docstring).")
     p.add_argument("--out", default=str(default_model_path()), help="output JSON (default: the packaged model)")
-    p.add_argument("--mocap", default=None, help="motion-capture folder holding cmu/ (default $BIOMOTION_MOCAP "
-                                                 "or ../shared/data/mocap)")
+    p.add_argument("--mocap", default=None, help="motion-capture folder holding cmu/ (default $BIOMOTION_MOCAP)")
     args = p.parse_args(argv)
     try:
         build_default_model(args.out, mocap=args.mocap)

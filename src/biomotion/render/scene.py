@@ -1,7 +1,7 @@
 """Off-screen rendering of glowing marker spheres with pyrender on OSMesa.
 
 This module is the one place that sets ``PYOPENGL_PLATFORM=osmesa`` (before OpenGL is first
-imported) and works around two pyrender-under-OSMesa problems (../shared/STACK.md):
+imported) and works around two pyrender-under-OSMesa problems (measured; see README.md, "Choices worth knowing"):
 
 * the shader-program cache keys on the current GL context, which OSMesa returns as a new object
   each time, so the cache never hits (a new program per draw: memory grows, frames slow down).
