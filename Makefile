@@ -17,13 +17,13 @@ osmesa:
 	  { echo "error: could not install libosmesa6 (need root and Debian's package registry)"; exit 1; }; \
 	fi
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@$(PYTHON) -c "import ensurepip, venv" 2>/dev/null || { echo "installing python3-venv"; \
 	  (apt-get update -qq && apt-get install -y -qq python3-venv) >/dev/null || \
 	  { echo "error: $(PYTHON) lacks venv/ensurepip and apt-get could not install python3-venv"; exit 1; }; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 demo: setup

@@ -42,7 +42,7 @@ def row(name, r, st):
         extra = (f"  FA {r['false_accept_rate']:.2%} FR {r['false_reject_rate']:.2%} "
                  f"WL {r['wrong_label_rate']:.2%}")
     print(f"{name:44s} {r['label_error']:8.2%} {r['frame_error']:8.2%}   "
-          f"{r['label_error_mod_swap']:8.2%} {r['frame_error_mod_swap']:8.2%}  {st['fps']:7.0f}{extra}", flush=True)
+          f"{r['label_error_mod_swap']:8.2%} {r['frame_error_mod_swap']:8.2%}  {st.fps:7.0f}{extra}", flush=True)
 
 
 def test_truth(motion, az, jitter_seed=0):

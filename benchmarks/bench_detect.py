@@ -27,7 +27,7 @@ from biomotion.detect import BlobParams, detect_video
 from biomotion.motion import synthesize
 from biomotion.pipeline.evaluate import evaluate_detections
 from biomotion.render.synth import SynthSettings, SyntheticVideo, write_synthetic_video
-from biomotion.render.video import read_video_frames
+from biomotion.video import read_video_frames
 
 
 def main():

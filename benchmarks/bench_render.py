@@ -33,7 +33,7 @@ from biomotion.camera import OrthoCamera  # noqa: E402
 from biomotion.motion import synthesize  # noqa: E402
 from biomotion.render.scene import MarkerRenderer  # noqa: E402
 from biomotion.render.synth import SynthSettings, SyntheticVideo, write_synthetic_video  # noqa: E402
-from biomotion.render.video import VideoWriter  # noqa: E402
+from biomotion.video import VideoWriter  # noqa: E402
 
 
 def bare(cam, motion, video, encode_to=None, msaa=True):

@@ -238,7 +238,7 @@ def main():
                 lab, st = label_candidates(cm, cands, allow_missing=True, scale="auto", max_nodes=args.max_nodes)
                 r = evaluate(lab, truth)
                 row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
-                       "scale": st["scale_median"], "inexact": st["inexact_frames"] / st["frames"], **{k: r[k] for k in (
+                       "scale": st.scale_median, "inexact": st.inexact_frames / st.frames, **{k: r[k] for k in (
                            "label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap",
                            "false_accept_rate", "false_reject_rate", "wrong_label_rate")}}
                 results.append(row)
@@ -246,8 +246,8 @@ def main():
                     lab, st = label_candidates(default_cms, cands, allow_missing=True, scale="auto",
                                                view_azimuths=default.azimuths, max_nodes=args.max_nodes)
                     r = evaluate(lab, truth)
-                    results.append(dict(row, model="default", scale=st["scale_median"], view=st["views"][0],
-                                        inexact=st["inexact_frames"] / st["frames"],
+                    results.append(dict(row, model="default", scale=st.scale_median, view=st.views[0],
+                                        inexact=st.inexact_frames / st.frames,
                                         **{k: r[k] for k in ("label_error", "frame_error", "label_error_mod_swap",
                                                              "frame_error_mod_swap", "false_accept_rate",
                                                              "false_reject_rate", "wrong_label_rate")}))
@@ -305,7 +305,7 @@ def main():
               f"frame error {r['frame_error']:.2%}, scale estimated x{st['scale_median']:.3f} "
               f"(true x{key[0] / 200:.3f})")
         results.append({"model": "scale", "px_per_m": key[0], "camera": "follow" if key[1] else "static",
-                        "label_error": r["label_error"], "scale": st["scale_median"]})
+                        "label_error": r["label_error"], "scale": st.scale_median})
 
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)

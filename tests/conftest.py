@@ -5,6 +5,9 @@ import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
+#: The small redistributable CMU sample shipped with the repository (tests/data/README.md).
+SAMPLE = Path(__file__).parent / "data"
+
 #: The larger motion-capture set (CMU, Bandai-Namco): $BIOMOTION_MOCAP, or the project's shared
 #: folder beside the repository; None when neither exists (the real-data tests then skip).
 NO_MOCAP = "no motion-capture folder: set BIOMOTION_MOCAP=DIR (a folder holding cmu/ and bandai-namco-1/)"

@@ -151,9 +151,9 @@ def test_new_scale_labels_well_only_with_the_search(relative_model):
     cm = compile_model(relative_model)
     test = synthesize("walk", seed=1, n_frames=120)
     auto, _, st = _labelled_error(cm, test, ppm=500, follow=True, scale="auto")
-    assert auto["label_error"] < 0.03 and abs(st["scale_median"] - 2.5) < 0.1
+    assert auto["label_error"] < 0.03 and abs(st.scale_median - 2.5) < 0.1
     fixed, _, st = _labelled_error(cm, test, ppm=500, follow=True, scale=2.5)
-    assert fixed["label_error"] < 0.03 and st["scales"] == [2.5]
+    assert fixed["label_error"] < 0.03 and st.scales == [2.5]
 
 
 def test_cli_label_scale_flag_changes_the_result(tmp_path, relative_model):

@@ -318,7 +318,7 @@ def test_cli_allow_missing_changes_result(tmp_path):
 
 @pytest.mark.parametrize("content,match", [
     ("frame,cand,x,y\n0,0,1,2\n", "not a candidates CSV"),
-    ("frame,candidate,x,y,vx,vy\n", "no candidates"),
+    ("frame,candidate,x,y,vx,vy\n", "no frames"),
     ("frame,candidate,x,y,vx,vy\n0,0,1,2,nan,4\n", "NaN"),
     ("", "empty"),
 ])
@@ -387,3 +387,18 @@ def test_no_candidate_used_twice_when_the_search_runs_out(train_tracks, test_tru
         used = [c for c in r.assignment.values() if c >= 0]
         assert len(used) == len(set(used))
         assert r.nodes <= 2 * 2 + 16  # bounded: the budget, the dive's budget, one last set of children
+
+
+def test_frames_without_candidates_are_all_missing():
+    """A batch made only of empty frames (a long stretch with nothing detected) labels them all missing."""
+    from biomotion.label.dp import solve_frames
+    from biomotion.label.run import label_candidates
+    from biomotion.tracks import Candidates
+
+    model = fit_model([project_motion(synthesize("walk", seed=3, n_frames=60), OrthoCamera(azimuth=60, follow=True))],
+                      GRAPH_A)
+    cm = compile_model(model)
+    res = solve_frames(cm, [np.zeros((0, 4))] * 300, allow_missing=True)
+    assert all(r.feasible and r.exact and set(r.assignment.values()) == {-1} and np.isfinite(r.cost) for r in res)
+    labels, st = label_candidates(cm, Candidates([np.zeros((0, 4))] * 5), allow_missing=True, scale="auto")
+    assert (labels.candidate == -1).all() and st.frames == 5

@@ -6,7 +6,7 @@ from biomotion.errors import BiomotionError
 from biomotion.motion import (STYLES, Motion, load_motion, read_motion_csv, resample, synthesize,
                               write_motion_csv)
 
-from conftest import mocap_files, run_cli
+from conftest import SAMPLE, mocap_files, run_cli
 
 
 def bone_lengths(m: Motion, bones=BONES) -> np.ndarray:
@@ -130,7 +130,7 @@ def test_resample_halves_and_keeps_samples():
     np.testing.assert_allclose(u.positions[1], (m.positions[0] + m.positions[1]) / 2, atol=1e-12)
 
 
-BVH_FILES = mocap_files("*/*.bvh")
+BVH_FILES = [SAMPLE / "cmu" / "12_01_240.bvh", *mocap_files("*/*.bvh")]
 
 
 @pytest.mark.parametrize("path", BVH_FILES, ids=[p.name for p in BVH_FILES])
@@ -146,8 +146,8 @@ def test_real_bvh_loads_rigid(path):
     print(f"{path.name}: {m.meta['convention']}, stature {st:.2f} m")
 
 
-def test_real_asf_amc(mocap_dir):
-    m = load_motion(str(mocap_dir / "cmu" / "35_01.amc"))
+def test_real_asf_amc():
+    m = load_motion(str(SAMPLE / "cmu" / "35_01.amc"))  # the sample shipped in tests/data
     assert m.fps == 120.0 and m.n_frames == 358 and not m.missing_parts()
     L = bone_lengths(m, LIMB_BONES)
     assert (L.max(0) - L.min(0)).max() < 1e-3

@@ -8,7 +8,7 @@ from biomotion.body import PART_INDEX
 from biomotion.camera import OrthoCamera
 from biomotion.motion import Motion, synthesize, write_motion_csv
 from biomotion.render.synth import SynthSettings, SyntheticVideo, disc_coverage
-from biomotion.render.video import read_video_frames
+from biomotion.video import read_video_frames
 from biomotion.tracks import read_truth
 
 from conftest import run_cli

@@ -171,7 +171,7 @@ def _graph(name, stages, final) -> Graph:
     return g
 
 
-#: Graph (a), in the spirit of the paper's Fig. 2(a) (DESIGN.md §3).
+#: Graph (a), in the spirit of the paper's Fig. 2(a) (docs/MODEL.md, "Body model").
 GRAPH_A = _graph("a", [
     ("left_wrist", ("left_elbow", "left_shoulder")),
     ("right_wrist", ("right_elbow", "right_shoulder")),

@@ -1,4 +1,4 @@
-"""The orthographic camera shared by `project` and the renderer (DESIGN.md §4).
+"""The orthographic camera shared by `project` and the renderer (docs/FORMATS.md, "Conventions").
 
 The camera looks along direction d towards the subject; ``azimuth`` 0° puts it on the subject's
 right side (+Z at heading 0), 90° in front (+X); ``elevation`` raises it, looking down:
@@ -65,11 +65,11 @@ class OrthoCamera:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.px_per_m) and self.px_per_m > 0):
-            raise BiomotionError(f"--px-per-m must be positive, got {self.px_per_m}")
+            raise BiomotionError(f"px_per_m must be positive, got {self.px_per_m}", params=("px_per_m",))
         if not (-89.0 <= self.elevation <= 89.0):
-            raise BiomotionError(f"--elevation must be within ±89 degrees, got {self.elevation}")
+            raise BiomotionError(f"elevation must be within ±89 degrees, got {self.elevation}", params=("elevation",))
         if not np.isfinite(self.azimuth):
-            raise BiomotionError("--azimuth must be a number")
+            raise BiomotionError("azimuth must be a number", params=("azimuth",))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -44,11 +44,11 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
         The input truth with dropped parts marked not visible (what the labeller should find).
     """
     if spurious < 0 or drop_per_frame < 0:
-        raise BiomotionError("--spurious and --drop-per-frame must be >= 0")
+        raise BiomotionError("spurious and drop_per_frame must be >= 0", params=("spurious", "drop_per_frame"))
     if not 0.0 <= drop <= 1.0:
-        raise BiomotionError(f"--drop must be a probability in [0, 1], got {drop}")
+        raise BiomotionError(f"drop must be a probability in [0, 1], got {drop}", params=("drop",))
     if not jitter >= 0:
-        raise BiomotionError(f"--jitter must be >= 0, got {jitter}")
+        raise BiomotionError(f"jitter must be >= 0, got {jitter}", params=("jitter",))
     rng = np.random.default_rng(seed)
     T, N = truth.visible.shape
     noise = rng.normal(0.0, jitter, size=(T, N, 2)) if jitter > 0 else np.zeros((T, N, 2))

@@ -1,13 +1,16 @@
-"""2-D data between stages and their CSV files (DESIGN.md §5): truth, candidates, labels.
+"""2-D data between stages and their CSV files (docs/FORMATS.md): truth, candidates, labels.
 
 * truth CSV ``frame,part,x,y,vx,vy,visible`` — `Truth`: positions (T, N, 2) px, velocities
   (T, N, 2) px/frame, ``visible`` (T, N) bool; a part with no row in a frame is NaN, not visible.
 * candidates CSV ``frame,candidate,x,y,vx,vy`` — `Candidates`: one (m_t, 4) array per frame of
-  (x, y, vx, vy); ``candidate`` numbers run 0..m_t−1 within a frame.
+  (x, y, vx, vy); ``candidate`` numbers run 0..m_t−1 within a frame. A frame with no
+  candidates is written as one row with only its frame number (``t,,,,,``), so that empty
+  frames, trailing ones included, survive a round trip.
 * labels CSV ``frame,part,candidate,x,y,vx,vy`` — `Labels`: (T, N) candidate index (−1 =
   missing) and the chosen (x, y, vx, vy), NaN when missing.
 
-Numbers are written with 6 decimals; every writer is atomic (`biomotion.fileio`).
+Numbers are written with 6 decimals; every writer is atomic (`biomotion.fileio`). The formats
+are documented for users in docs/FORMATS.md.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from .fileio import atomic_write
 
 __all__ = ["Truth", "Candidates", "Labels", "read_truth", "write_truth", "read_candidates",
            "write_candidates", "read_labels", "write_labels", "TRUTH_COLUMNS", "CANDIDATE_COLUMNS",
-           "LABEL_COLUMNS"]
+           "LABEL_COLUMNS", "candidate_rows", "label_rows"]
 
 TRUTH_COLUMNS = ("frame", "part", "x", "y", "vx", "vy", "visible")
 CANDIDATE_COLUMNS = ("frame", "candidate", "x", "y", "vx", "vy")
@@ -183,30 +186,55 @@ def read_truth(path: str | Path) -> Truth:
     return Truth(xy, v, visible)
 
 
+def candidate_rows(t: int, arr: np.ndarray):
+    """The CSV rows of frame ``t``'s candidates ((m, 4) array); one marker row when m = 0."""
+    if len(arr) == 0:
+        yield (t, "", "", "", "", "")
+        return
+    for c, (x, y, vx, vy) in enumerate(arr):
+        yield (t, c, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy))
+
+
 def write_candidates(cands: Candidates, path: str | Path) -> None:
-    """Write a candidates CSV."""
+    """Write a candidates CSV (every frame appears, an empty one as a ``t,,,,,`` row)."""
     with atomic_write(path) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(CANDIDATE_COLUMNS)
         for t, arr in enumerate(cands.frames):
-            for c, (x, y, vx, vy) in enumerate(arr):
-                w.writerow((t, c, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy)))
+            w.writerows(candidate_rows(t, arr))
 
 
 def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candidates:
-    """Read a candidates CSV; frames with no rows are empty (``n_frames`` pads the end)."""
+    """Read a candidates CSV; frames with no rows (or only a ``t,,,,,`` row) are empty;
+    ``n_frames`` pads the end."""
     path, rows = _open_rows(path, CANDIDATE_COLUMNS, "candidates")
     recs = []
     for i, r in enumerate(rows, start=2):
         if len(r) != 6:
             raise BiomotionError(f"{path}:{i}: expected 6 values, got {len(r)}")
+        if r[1].strip() == "" and all(v.strip() == "" for v in r[2:6]):  # an empty frame
+            recs.append((_frame(path, i, r[0]),))
+            continue
         recs.append((_frame(path, i, r[0]), *(_float(path, i, v) for v in r[2:6])))
     T = max([r[0] + 1 for r in recs], default=0)
     T = max(T, n_frames or 0)
     per: list[list] = [[] for _ in range(T)]
     for f, *vals in recs:
-        per[f].append(vals)
+        if vals:
+            per[f].append(vals)
     return Candidates([np.array(p, dtype=np.float64).reshape(-1, 4) for p in per])
+
+
+def label_rows(t: int, candidate: np.ndarray, values: np.ndarray, labelled: np.ndarray, parts=PARTS):
+    """The CSV rows of frame ``t``'s labels: ``candidate`` (N,) int, ``values`` (N, 4)."""
+    for n, part in enumerate(parts):
+        if not labelled[n]:
+            continue
+        c = int(candidate[n])
+        if c < 0:
+            yield (t, part, "", "", "", "", "")
+        else:
+            yield (t, part, c, *(_fmt(v) for v in values[n]))
 
 
 def write_labels(labels: Labels, path: str | Path) -> None:
@@ -215,14 +243,7 @@ def write_labels(labels: Labels, path: str | Path) -> None:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(LABEL_COLUMNS)
         for t in range(labels.n_frames):
-            for n, part in enumerate(labels.parts):
-                if not labels.labelled[n]:
-                    continue
-                c = int(labels.candidate[t, n])
-                if c < 0:
-                    w.writerow((t, part, "", "", "", "", ""))
-                else:
-                    w.writerow((t, part, c, *(_fmt(v) for v in labels.values[t, n])))
+            w.writerows(label_rows(t, labels.candidate[t], labels.values[t], labels.labelled, labels.parts))
 
 
 def read_labels(path: str | Path) -> Labels:

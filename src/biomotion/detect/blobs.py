@@ -13,7 +13,7 @@ Per frame (grey uint8):
    one vectorised pass, the area, the intensity-weighted centroid and the mask's second moments;
    components outside [min_area, max_area] are dropped;
 4. centroid of a single blob: intensity-weighted mean over its pixels of w = R − threshold/2,
-   x = Σ w·(u + ½) / Σ w, pixel centres at u + ½ (DESIGN.md §4: the origin is the top-left
+   x = Σ w·(u + ½) / Σ w, pixel centres at u + ½ (docs/FORMATS.md, "Conventions": the origin is the top-left
    pixel's corner);
 5. two markers in one blob: a union of two equal discs of radius r whose centres are ρ·r apart
    has second moments λ1 = r² f1(ρ) along the line of centres and λ2 = r² f2(ρ) across it,

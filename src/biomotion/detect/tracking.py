@@ -1,6 +1,6 @@
 """Velocities of detections by pyramidal Lucas-Kanade, and the detection pipeline over a video.
 
-Velocity (DESIGN.md §4): v(t) = p(t) − p(t−1) in pixels per frame; frame 0 uses p(1) − p(0).
+Velocity (docs/FORMATS.md, "Conventions"): v(t) = p(t) − p(t−1) in pixels per frame; frame 0 uses p(1) − p(0).
 
 For each detection p in frame t, LK (cv2.calcOpticalFlowPyrLK, float32 points shaped (N, 1, 2))
 tracks p back into frame t−1 giving q, then q forward into t giving p′. The track is accepted
@@ -32,7 +32,7 @@ from ..threads import prefetch
 from ..tracks import Candidates
 from .blobs import BlobParams, detect_blobs, estimate_noise
 
-__all__ = ["TrackParams", "velocities", "detect_video", "DetectStats"]
+__all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "DetectStats"]
 
 
 @dataclass
@@ -138,20 +138,21 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
     return v, counts
 
 
-def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
-                 n_frames: int | None = None, progress: bool = False,
-                 threaded: bool = True) -> tuple[Candidates, DetectStats]:
-    """Detect and track candidates in a sequence of grey frames (an iterable of (H, W) uint8).
+def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
+                    stats: DetectStats | None = None, threaded: bool = True):
+    """Detect and track candidates frame by frame: yield one (m_t, 4) array of (x, y, vx, vy)
+    per frame of ``frames`` (an iterable of (H, W) uint8 grey images), in order.
 
-    The noise level is estimated on the first frame unless ``blob.noise_sigma`` is set. With
-    ``threaded`` (the default) blob detection runs on a background thread, a few frames ahead
-    of the tracking on this one (and pulls the frames, so a decoding iterable decodes there
-    too); the result is the same either way.
-    Returns the candidates (x, y, vx, vy per detection per frame) and statistics.
+    Frame t is yielded once frame t+1 has been seen (frame 0 needs frame 1 for its velocity),
+    so memory does not grow with the video. The noise level is estimated on the first frame
+    unless ``blob.noise_sigma`` is set. With ``threaded`` (the default) blob detection runs on
+    a background thread, a few frames ahead of the tracking on this one (and pulls the frames,
+    so a decoding iterable decodes there too); the result is the same either way. ``stats``,
+    when given, is filled in as frames go by.
     """
     blob = replace(blob) if blob else BlobParams()  # a copy: noise_sigma may be filled in below
     track = track or TrackParams()
-    stats = DetectStats()
+    stats = stats if stats is not None else DetectStats()
 
     def detect(frame: np.ndarray):
         if blob.noise_sigma is None:
@@ -163,37 +164,50 @@ def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams |
         stats.seconds_detect += time.perf_counter() - t0
         return half, xy
 
-    out: list[np.ndarray] = []
     prev_img = prev_pts = None
     pending = None  # frame 0 waits for frame 1
-    bar = tqdm(total=n_frames, desc="detect", unit="frame", disable=not progress, leave=False)
     detected = prefetch(frames, detect, depth=8) if threaded else map(detect, frames)
     for t, (img, xy) in enumerate(detected):
         pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
         t1 = time.perf_counter()
+        ready = []
         if t == 0:
             pending = (img, pts, xy)
         else:
             if pending is not None:  # frame 0: v = p(1) − p(0), tracking forward
                 img0, pts0, xy0 = pending
                 v0, c0 = velocities(img0, pts0, img, pts, track, sign=-1.0)
-                out.append(np.concatenate([xy0, v0], 1))
+                ready.append(np.concatenate([xy0, v0], 1).reshape(-1, 4))
                 _count(stats, c0, len(pts0))
                 pending = None
             v, c = velocities(img, pts, prev_img, prev_pts, track)
-            out.append(np.concatenate([xy, v], 1))
+            ready.append(np.concatenate([xy, v], 1).reshape(-1, 4))
             _count(stats, c, len(pts))
         stats.seconds_track += time.perf_counter() - t1
         prev_img, prev_pts = img, pts
         stats.frames += 1
-        bar.update(1)
-    bar.close()
+        yield from ready
     if pending is not None:  # a single-frame video: no velocity available
         _, pts0, xy0 = pending
-        out.append(np.concatenate([xy0, np.zeros_like(xy0)], 1))
         stats.untracked += len(xy0)
         stats.detections += len(xy0)
-    return Candidates([o.reshape(-1, 4) for o in out]), stats
+        yield np.concatenate([xy0, np.zeros_like(xy0)], 1).reshape(-1, 4)
+
+
+def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
+                 n_frames: int | None = None, progress: bool = False,
+                 threaded: bool = True) -> tuple[Candidates, DetectStats]:
+    """Detect and track candidates in a sequence of grey frames (all of them, `iter_candidates`).
+
+    Returns the candidates (x, y, vx, vy per detection per frame) and statistics.
+    """
+    stats = DetectStats()
+    out = []
+    with tqdm(total=n_frames, desc="detect", unit="frame", disable=not progress, leave=False) as bar:
+        for arr in iter_candidates(frames, blob=blob, track=track, stats=stats, threaded=threaded):
+            out.append(arr)
+            bar.update(1)
+    return Candidates(out), stats
 
 
 def _count(stats: DetectStats, c: dict, n: int) -> None:

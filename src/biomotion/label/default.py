@@ -67,7 +67,7 @@ def build_default_model(out: str | Path, *, mocap: str | None = None, settings: 
     st = dict(DEFAULT_SETTINGS, **(settings or {}))
     folder = find_mocap(mocap)
     if folder is None:
-        raise BiomotionError("no motion-capture folder (pass --mocap DIR or set BIOMOTION_MOCAP)")
+        raise BiomotionError("no motion-capture folder (pass mocap=DIR or set BIOMOTION_MOCAP)", params=("mocap",))
     files = cmu_files(folder)
     if not files:
         raise BiomotionError(f"{folder}/cmu holds no .amc files")

@@ -13,7 +13,7 @@ each p the Gaussian of the triangle's presence pattern times the missing-part an
 adds the message to the edge (a, b), then minimises the final triangle and backtracks. This is
 O(N·m³) for N parts and m candidates (+1 "missing" state with ``allow_missing``).
 
-Speed (DESIGN.md §6): a Gaussian exponent is a quadratic form in X, and X is linear in the
+Speed (docs/MODEL.md, "Labelling"): a Gaussian exponent is a quadratic form in X, and X is linear in the
 candidates' 4-vectors, so a triangle's cost splits exactly into per-candidate and per-pair terms,
 
     cost(a, b, c) = U_i(a) + U_j(b) + U_k(c) + P_ij(a, b) + P_ik(a, c) + P_jk(b, c) + const,
@@ -197,7 +197,8 @@ def batch_tables(stack: _Stack, frames: list) -> _Batch:
     triangle) and in the rows/columns of padding; unary tables are +inf for padding.
     """
     counts = np.array([len(f) for f in frames], dtype=int)
-    big_m = int(counts.max()) if len(counts) else 0
+    # at least one (padding) slot: a batch of frames that are all empty still has tables
+    big_m = max(1, int(counts.max()) if len(counts) else 0)
     c = np.zeros((len(frames), big_m, 4))
     for b, f in enumerate(frames):
         if len(f):
@@ -417,7 +418,8 @@ def _solve_one(cm, batch, allow_missing, forbid):
     k = batch.m + 1 if allow_missing else batch.m
     res = _run(cm, batch, allow_missing, _penalties(forbid or {}, k))[0]
     if not np.isfinite(res.cost):
-        raise BiomotionError("no feasible labelling (fewer candidates than parts; use --allow-missing)")
+        raise BiomotionError("no feasible labelling (fewer candidates than parts; use allow_missing)",
+                             params=("allow_missing",))
     return res
 
 
@@ -539,5 +541,6 @@ def solve_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = F
     """Globally optimal labelling of one frame; raises `BiomotionError` when infeasible."""
     res = solve_frames(cm, [cands], allow_missing=allow_missing, batch_size=1, max_nodes=max_nodes)[0]
     if not res.feasible:
-        raise BiomotionError(f"{len(cands)} candidates for {len(cm.parts)} parts: cannot label without --allow-missing")
+        raise BiomotionError(f"{len(cands)} candidates for {len(cm.parts)} parts: cannot label without allow_missing",
+                             params=("allow_missing",))
     return res

@@ -65,7 +65,7 @@ def fit_view_mixture(project: Callable[[list[float]], list], graph: Graph, *, vi
     side view graph (a), whose arms and legs meet only at the hips, lets the legs swap alone.
     """
     if not 1 <= views <= 72:
-        raise BiomotionError(f"--views must be between 1 and 72, got {views}")
+        raise BiomotionError(f"views must be between 1 and 72, got {views}", params=("views",))
     models, azimuths = [], []
     for k in range(views):
         centre = 360.0 * k / views

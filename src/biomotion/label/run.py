@@ -1,8 +1,17 @@
-"""Labelling whole sequences: candidates in, `Labels` out (and training tracks from motion)."""
+"""Labelling whole sequences: candidates in, `Labels` out (and training tracks from motion).
+
+`SequenceLabeller` is the streaming form: it takes frames a window at a time (``chunk``
+frames, 240 by default), picks the view component and scale that explain each window best
+(`biomotion.label.scale.choose_view_and_scale`), solves every frame exactly
+(`biomotion.label.dp.solve_frames`) and keeps running `LabelStats`. `label_candidates` is the
+one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
+come out of detection, so memory stays bounded by one window.
+"""
 
 from __future__ import annotations
 
 import time
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from tqdm import tqdm
@@ -13,88 +22,200 @@ from ..errors import BiomotionError
 from .dp import CompiledModel, solve_frames
 from .scale import ScaleSearch, choose_view_and_scale
 
-__all__ = ["label_candidates", "training_truths"]
+__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
 
 
-def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missing: bool = False,
-                     progress: bool = False, chunk: int = 240, scale: float | str | None = None,
-                     search: ScaleSearch | None = None, view_azimuths: list | None = None,
-                     max_nodes: int = 200) -> tuple[Labels, dict]:
-    """Label every frame of ``cands``.
+#: Frames labelled together (sharing one view component and one scale estimate).
+DEFAULT_CHUNK = 240
+#: Branch-and-bound budget per frame, in DP runs (`biomotion.label.dp.solve_frames`).
+DEFAULT_MAX_NODES = 200
+
+
+@dataclass
+class LabelStats:
+    """What a labelling run did (filled in window by window).
+
+    Attributes
+    ----------
+    frames : int
+    seconds : float            wall time spent labelling
+    candidates : int           candidates seen, all frames
+    infeasible_frames : int    fewer candidates than parts without ``allow_missing`` (all missing)
+    inexact_frames : int       branch and bound stopped at its node budget
+    dp_runs : int              DP solutions computed (1 per frame when no candidate is contested)
+    scales : list of float     scale factor of each window
+    views : list               azimuth (deg) of the component chosen for each window (None: unknown)
+    """
+
+    frames: int = 0
+    seconds: float = 0.0
+    candidates: int = 0
+    infeasible_frames: int = 0
+    inexact_frames: int = 0
+    dp_runs: int = 0
+    scales: list = field(default_factory=list)
+    views: list = field(default_factory=list)
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else float("inf")
+
+    @property
+    def mean_candidates(self) -> float:
+        return self.candidates / self.frames if self.frames else 0.0
+
+    @property
+    def scale_median(self) -> float:
+        return float(np.median(self.scales)) if self.scales else 1.0
+
+    @property
+    def dp_runs_per_frame(self) -> float:
+        return self.dp_runs / max(self.frames, 1)
+
+    def to_dict(self) -> dict:
+        """Plain-data form (for run.json), with the derived rates."""
+        return {**asdict(self), "fps": self.fps, "mean_candidates": self.mean_candidates,
+                "scale_median": self.scale_median, "dp_runs_per_frame": self.dp_runs_per_frame}
+
+
+@dataclass
+class LabelledWindow:
+    """The labels of consecutive frames.
+
+    Attributes
+    ----------
+    candidate : ndarray (n, 16) int      chosen candidate per part, −1 = missing or not in the graph
+    values : ndarray (n, 16, 4)          the chosen (x, y, vx, vy), NaN where missing
+    cost : ndarray (n,)                  the labelling's cost, nats (−log likelihood; inf: infeasible)
+    exact : ndarray (n,) bool            solved exactly (within the branch-and-bound budget)
+    view : float or None                 azimuth of the component used, degrees
+    scale : float                        scale factor used
+    """
+
+    candidate: np.ndarray
+    values: np.ndarray
+    cost: np.ndarray
+    exact: np.ndarray
+    view: float | None
+    scale: float
+
+
+class SequenceLabeller:
+    """Label a sequence window by window (the state: compiled components and running stats).
 
     Parameters
     ----------
     cm : CompiledModel, or a list of them (the components of a view mixture)
-        With several components, each chunk is labelled by the one (and at the scale) that
-        best explains it (`biomotion.label.scale.choose_view_and_scale`).
-    cands : Candidates
     allow_missing : bool
         Let parts be labelled missing.
-    chunk : int
-        Frames labelled together (and, with ``scale="auto"``, sharing one scale estimate).
     scale : float, "auto" or None
         How much larger the person appears than in the model's training data: candidates are
-        divided by it before labelling. ``"auto"`` estimates it for each chunk by likelihood
-        (`biomotion.label.scale`); None means 1.
+        divided by it before labelling. ``"auto"`` estimates it for each window by likelihood;
+        None means 1.
     search : ScaleSearch, optional
-        Settings of the automatic search.
+        Settings of the automatic scale search.
     view_azimuths : list, optional
-        The components' azimuths, reported in ``stats["views"]``.
+        The components' azimuths (degrees), reported per window.
     max_nodes : int
         Branch-and-bound budget per frame (DP runs), as `solve_frames`.
+    """
+
+    def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
+                 search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES):
+        self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
+        if not self.cms:
+            raise BiomotionError("no model components to label with")
+        self.view_azimuths = list(view_azimuths) if view_azimuths is not None else [None] * len(self.cms)
+        if len(self.view_azimuths) != len(self.cms):
+            raise BiomotionError(f"view_azimuths has {len(self.view_azimuths)} entries for {len(self.cms)} components")
+        if scale not in (None, "auto") and (isinstance(scale, str) or not (np.isfinite(scale) and scale > 0)):
+            raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
+        if int(max_nodes) < 1:
+            raise BiomotionError(f"max_nodes must be at least 1, got {max_nodes!r}")
+        self.allow_missing = bool(allow_missing)
+        self.scale = scale
+        self.search = search
+        self.max_nodes = int(max_nodes)
+        self.cols = [PART_INDEX[p] for p in self.cms[0].parts]
+        self.labelled = np.zeros(len(PARTS), bool)
+        self.labelled[self.cols] = True
+        self.stats = LabelStats()
+        self._k = 0
+        self._s = 1.0 if scale in (None, "auto") else float(scale)
+
+    def label_window(self, frames: list) -> LabelledWindow:
+        """Label consecutive frames (a list of (m_t, 4) candidate arrays) sharing one view and scale."""
+        t0 = time.perf_counter()
+        if frames and (self.scale == "auto" or len(self.cms) > 1):
+            got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
+                                        search=self.search)
+            if got is not None:  # else keep the previous window's view and scale
+                self._k, self._s = got
+        k, s = self._k, self._s
+        n = len(frames)
+        cand = np.full((n, len(PARTS)), -1, dtype=int)
+        vals = np.full((n, len(PARTS), 4), np.nan)
+        cost = np.full(n, np.inf)
+        exact = np.ones(n, bool)
+        shown = frames if s == 1.0 else [f / s for f in frames]
+        st = self.stats
+        for t, res in enumerate(solve_frames(self.cms[k], shown, allow_missing=self.allow_missing,
+                                             max_nodes=self.max_nodes)):
+            st.infeasible_frames += not res.feasible
+            st.inexact_frames += not res.exact
+            st.dp_runs += res.nodes
+            cost[t], exact[t] = res.cost, res.exact
+            for part, c in res.assignment.items():
+                if c >= 0:
+                    cand[t, PART_INDEX[part]] = c
+                    vals[t, PART_INDEX[part]] = frames[t][c]
+        if n:
+            st.scales.append(s)
+            st.views.append(self.view_azimuths[k])
+        st.frames += n
+        st.candidates += int(sum(len(f) for f in frames))
+        st.seconds += time.perf_counter() - t0
+        return LabelledWindow(cand, vals, cost, exact, self.view_azimuths[k], s)
+
+
+def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missing: bool = False,
+                     progress: bool = False, chunk: int = DEFAULT_CHUNK, scale: float | str | None = None,
+                     search: ScaleSearch | None = None, view_azimuths: list | None = None,
+                     max_nodes: int = DEFAULT_MAX_NODES) -> tuple[Labels, LabelStats]:
+    """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
+
+    Parameters
+    ----------
+    cm : CompiledModel, or a list of them (the components of a view mixture)
+        With several components, each window is labelled by the one (and at the scale) that
+        best explains it (`biomotion.label.scale.choose_view_and_scale`).
+    cands : Candidates
+    allow_missing, scale, search, view_azimuths, max_nodes
+        As `SequenceLabeller`.
+    chunk : int
+        Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
+    progress : bool
+        Show a progress bar on stderr.
 
     Returns
     -------
     labels : Labels over the 16 parts (those outside the model's graph are not labelled)
-    stats : dict with frames, seconds, frames per second, infeasible frames (fewer candidates
-        than parts without ``allow_missing``: every part labelled missing), inexact frames
-        (branch and bound stopped at its node limit), mean DP runs per frame, the scale
-        factors used (``scales``, one per chunk; ``scale_median``) and the components chosen
-        (``views``: their azimuths, one per chunk).
+    stats : LabelStats
     """
-    cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
-    view_azimuths = list(view_azimuths) if view_azimuths is not None else [None] * len(cms)
-    if scale not in (None, "auto") and (isinstance(scale, str) or not (np.isfinite(scale) and scale > 0)):
-        raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
+    if int(chunk) < 1:
+        raise BiomotionError(f"chunk must be at least 1 frame, got {chunk!r}")
+    seq = SequenceLabeller(cm, allow_missing=allow_missing, scale=scale, search=search,
+                           view_azimuths=view_azimuths, max_nodes=max_nodes)
     T = cands.n_frames
     cand = np.full((T, len(PARTS)), -1, dtype=int)
     vals = np.full((T, len(PARTS), 4), np.nan)
-    labelled = np.zeros(len(PARTS), bool)
-    cols = [PART_INDEX[p] for p in cms[0].parts]
-    labelled[cols] = True
-    infeasible, inexact, nodes = 0, 0, 0
-    t0 = time.perf_counter()
-    bar = tqdm(total=T, desc="label", unit="frame", disable=not progress, leave=False)
-    scales, views = [], []
-    s = 1.0 if scale in (None, "auto") else float(scale)
-    k = 0
-    for start in range(0, T, chunk):
-        frames = cands.frames[start:start + chunk]
-        if scale == "auto" or len(cms) > 1:
-            got = choose_view_and_scale(cms, frames, scale=None if scale == "auto" else s, search=search)
-            if got is not None:
-                k, s = got
-        scales.append(s)
-        views.append(view_azimuths[k])
-        shown = frames if s == 1.0 else [f / s for f in frames]
-        for off, res in enumerate(solve_frames(cms[k], shown, allow_missing=allow_missing, max_nodes=max_nodes)):
-            t = start + off
-            infeasible += not res.feasible
-            inexact += not res.exact
-            nodes += res.nodes
-            for part, c in res.assignment.items():
-                if c >= 0:
-                    cand[t, PART_INDEX[part]] = c
-                    vals[t, PART_INDEX[part]] = cands.frames[t][c]
-        bar.update(len(frames))
-    bar.close()
-    dt = time.perf_counter() - t0
-    stats = {"frames": T, "seconds": dt, "fps": T / dt if dt > 0 else float("inf"),
-             "infeasible_frames": infeasible, "inexact_frames": inexact,
-             "dp_runs_per_frame": nodes / max(T, 1),
-             "mean_candidates": float(cands.counts().mean()) if T else 0.0,
-             "scales": scales, "scale_median": float(np.median(scales)) if scales else 1.0, "views": views}
-    return Labels(cand, vals, labelled=labelled), stats
+    with tqdm(total=T, desc="label", unit="frame", disable=not progress, leave=False) as bar:
+        for start in range(0, T, int(chunk)):
+            win = seq.label_window(cands.frames[start:start + int(chunk)])
+            cand[start:start + len(win.cost)] = win.candidate
+            vals[start:start + len(win.cost)] = win.values
+            bar.update(len(win.cost))
+    return Labels(cand, vals, labelled=seq.labelled.copy()), seq.stats
 
 
 def training_truths(motions: list, azimuths: list[float], *, elevation: float = 0.0,

@@ -63,9 +63,10 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
     ``meta["unit_note"]`` and ``meta["derived_parts"]`` say what was done.
     """
     if n_frames is not None and n_frames < 1:
-        raise BiomotionError(f"--frames must be at least 1, got {n_frames}")
+        raise BiomotionError(f"n_frames must be at least 1, got {n_frames}", params=("n_frames",))
     if scale is not None and not (np.isfinite(scale) and scale > 0):
-        raise BiomotionError(f"--scale must be a positive number of metres per file unit, got {scale}")
+        raise BiomotionError(f"scale must be a positive number of metres per file unit, got {scale}",
+                             params=("scale",))
     if source in STYLES:
         m = synthesize(source, seed=seed, n_frames=n_frames or 300, fps=fps or 60.0)
         return m
@@ -81,7 +82,8 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
         m = read_asf_amc(asf or _find_asf(path), path, fps=amc_fps, scale=scale, out_fps=fps)
     elif ext == ".c3d":
         if mapping is None:
-            raise BiomotionError(f"{source}: a C3D file needs a marker-to-part mapping (--mapping FILE.json)")
+            raise BiomotionError(f"{source}: a C3D file needs a marker-to-part mapping (mapping FILE.json)",
+                             params=("mapping",))
         m = read_c3d(path, mapping)
     elif ext == ".csv":
         m = read_motion_csv(path)

@@ -45,7 +45,10 @@ CONVENTIONS: dict[str, tuple[float, dict[str, str]]] = {
     "cmu-motionbuilder": (CMU_UNIT_M, _sided(
         {"shoulder": "{s}Arm", "elbow": "{s}ForeArm", "wrist": "{s}Hand", "hip": "{s}UpLeg",
          "knee": "{s}Leg", "ankle": "{s}Foot", "foot": "{s}ToeBase"}, "Left", "Right",
-        head="Head/end", neck="Neck")),
+        # Neck1 (mid-neck), not Neck: MotionBuilder's "Neck" sits at the base of the neck, below
+        # the shoulder line (CMU 12_01: 0.035 m below; ASF lowerneck is 0.044 m above), and
+        # "Neck1" matches the ASF neck (0.02-0.07 m above the shoulders, 0.20 m below the head top)
+        head="Head/end", neck="Neck1")),
     "daz": (1.0, _sided(
         {"shoulder": "{s}Shldr", "elbow": "{s}ForeArm", "wrist": "{s}Hand", "hip": "{s}Thigh",
          "knee": "{s}Shin", "ankle": "{s}Foot", "foot": "{s}Foot/end"}, "l", "r",

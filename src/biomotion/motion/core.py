@@ -1,6 +1,6 @@
 """The `Motion` container: 3-D trajectories of the 16 parts, and resampling in time.
 
-Positions are metres, Y up (DESIGN.md §4). A part that a source lacks, or that is absent in a
+Positions are metres, Y up (docs/FORMATS.md, "Conventions"). A part that a source lacks, or that is absent in a
 frame, is NaN. Resampling to another frame rate interpolates each coordinate linearly in time
 (a part absent at either neighbouring sample stays absent).
 """

@@ -1,4 +1,4 @@
-"""Motion CSV (DESIGN.md §5): ``frame,time,part,x,y,z``, metres, Y up, time in seconds.
+"""Motion CSV (docs/FORMATS.md): ``frame,time,part,x,y,z``, metres, Y up, time in seconds.
 
 One row per part per frame where the part is present; a part absent in a frame has no row. The
 frame rate follows from the times. Floats are written with Python's shortest round-trip repr, so

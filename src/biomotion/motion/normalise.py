@@ -69,7 +69,8 @@ def infer_unit(motion: Motion, *, default: float = 1.0) -> tuple[float, str]:
             best = (name, unit, s)
     if best is None:
         raise BiomotionError(f"{motion.source or 'motion'}: implausible stature {stature:.3g} m in the default unit "
-                             f"and no common unit (m, cm, mm, inch, foot, CMU) gives {lo:g}-{hi:g} m; pass --scale")
+                             f"and no common unit (m, cm, mm, inch, foot, CMU) gives {lo:g}-{hi:g} m; pass scale",
+                             params=("scale",))
     name, unit, s = best
     return unit / default, f"unit inferred as {name} ({unit:g} m), stature {s:.2f} m"
 
@@ -88,8 +89,8 @@ def check_stature(motion: Motion) -> str:
     with _quiet():
         stature = motion.stature()
     if not (np.isfinite(stature) and lo <= stature <= hi):
-        raise BiomotionError(f"{motion.source or 'motion'}: implausible stature {stature:.3g} m with this --scale "
-                             f"(a person is about {lo:g}-{hi:g} m from head to foot markers)")
+        raise BiomotionError(f"{motion.source or 'motion'}: implausible stature {stature:.3g} m with this scale "
+                             f"(a person is about {lo:g}-{hi:g} m from head to foot markers)", params=("scale",))
     return f"stature {stature:.2f} m"
 
 

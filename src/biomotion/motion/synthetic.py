@@ -22,7 +22,7 @@ Styles
 
 Each seed draws body proportions (every segment ±5% around a 1.75 m person), speed, cadence and
 phase. Units: metres, seconds, Y up; at heading 0 the subject walks along +X with its right side
-towards +Z (so azimuth 0 sees the right side, DESIGN.md §4).
+towards +Z (so azimuth 0 sees the right side, docs/FORMATS.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Labelling metrics (paper §4; DESIGN.md §7).
+"""Labelling metrics (paper §4; docs/MODEL.md, "Metrics").
 
 A part in a frame is *correct* when the labeller chose a candidate within ``radius`` pixels of
 the part's true image position and the part is visible, or when it said "missing" and the part
@@ -43,7 +43,7 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     Frames present in both files are scored, over the parts the labeller covered.
     """
     if radius <= 0:
-        raise BiomotionError("--radius must be positive")
+        raise BiomotionError(f"radius must be positive, got {radius}", params=("radius",))
     n_frames = min(labels.n_frames, truth.n_frames)
     if n_frames == 0:
         raise BiomotionError("no frames in common between labels and truth")

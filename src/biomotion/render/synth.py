@@ -44,7 +44,7 @@ from ..errors import BiomotionError
 from ..fileio import atomic_path, atomic_write, check_output_path
 from ..motion import Motion
 from ..tracks import write_truth
-from .video import ThreadedWriter, VideoWriter, codec_for
+from ..video import ThreadedWriter, VideoWriter, codec_for
 
 __all__ = ["SynthSettings", "SyntheticVideo", "disc_coverage", "write_synthetic_video", "output_paths"]
 
@@ -72,13 +72,13 @@ class SynthSettings:
 
     def check(self) -> None:
         if not (np.isfinite(self.radius_m) and self.radius_m > 0):
-            raise BiomotionError(f"--radius must be positive, got {self.radius_m}")
+            raise BiomotionError(f"radius_m must be positive, got {self.radius_m}", params=("radius_m",))
         if self.noise < 0 or self.flicker < 0 or self.glow_px < 0:
-            raise BiomotionError("--noise, --flicker and --glow must be >= 0")
+            raise BiomotionError("noise, flicker and glow_px must be >= 0", params=("noise", "flicker", "glow_px"))
         if not 0 <= self.dropout <= 1:
-            raise BiomotionError(f"--dropout must be a probability in [0, 1], got {self.dropout}")
+            raise BiomotionError(f"dropout must be a probability in [0, 1], got {self.dropout}", params=("dropout",))
         if self.distractors < 0:
-            raise BiomotionError("--distractors must be >= 0")
+            raise BiomotionError("distractors must be >= 0", params=("distractors",))
         lo, hi = self.distractor_speed_px
         if not 0 <= lo <= hi:
             raise BiomotionError("distractor speed range must satisfy 0 <= min <= max")

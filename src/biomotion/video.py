@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import BiomotionError
+from .errors import BiomotionError
 
 __all__ = ["CODECS", "codec_for", "VideoWriter", "ThreadedWriter", "read_video_frames", "video_info"]
 
@@ -168,7 +168,7 @@ def read_video_frames(path: str | Path, *, threaded: bool = False):
     """
     info = video_info(path)
     if threaded:
-        from ..threads import prefetch
+        from .threads import prefetch
 
         threads = None if info["fourcc"].upper() == "FFV1" else 1
         yield from prefetch(_frames(path, decoder_threads=threads), depth=8)

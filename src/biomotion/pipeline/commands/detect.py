@@ -1,0 +1,90 @@
+"""``biomotion detect``: video to candidates CSV (blob centroids, Lucas-Kanade velocities)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ...errors import BiomotionError
+from .common import say
+
+NAME = "detect"
+
+
+def add_detect_args(p) -> None:
+    """Detection and tracking options (shared with ``run`` and ``batch``); defaults from the dataclasses."""
+    from ...detect import BlobParams, TrackParams
+
+    b, t = BlobParams(), TrackParams()
+    g = p.add_argument_group("detection")
+    g.add_argument("--k-sigma", type=float, default=b.k_sigma,
+                   help=f"threshold in noise sigmas above the local background (default {b.k_sigma:g})")
+    g.add_argument("--min-contrast", type=float, default=b.min_contrast,
+                   help=f"threshold at least this many grey levels (default {b.min_contrast:g})")
+    g.add_argument("--noise-sigma", type=float, default=b.noise_sigma,
+                   help="noise sigma, grey levels (default: estimated from the first frame)")
+    g.add_argument("--min-area", type=int, default=b.min_area, help=f"smallest blob, pixels (default {b.min_area})")
+    g.add_argument("--max-area", type=int, default=b.max_area, help=f"largest blob, pixels (default {b.max_area})")
+    g.add_argument("--background-px", type=int, default=b.background_px,
+                   help=f"size of the background opening, px (default {b.background_px})")
+    g.add_argument("--elongation", type=float, default=b.elongation,
+                   help="split a blob into two markers when the ratio of its major to minor second moment is at "
+                        f"least this (default {b.elongation:g}; one disc gives 1.0; 0 or less: never split pairs)")
+    g.add_argument("--fit-clusters", action="store_true",
+                   help="fit one more disc, by least squares, to blobs that one or two discs do not explain "
+                        "(clusters of three markers); better recall on tight clusters, slower on cluttered video")
+    g.add_argument("--no-lk", action="store_true", help="velocities by nearest neighbour only (no Lucas-Kanade)")
+    g.add_argument("--fb-max", type=float, default=t.fb_max,
+                   help=f"forward-backward LK error allowed, px (default {t.fb_max:g})")
+    g.add_argument("--nn-max", type=float, default=t.nn_max,
+                   help=f"nearest-neighbour fallback gate, px (default {t.nn_max:g})")
+
+
+def params_from(args):
+    """(BlobParams, TrackParams) from the options of `add_detect_args`, checked."""
+    from ...detect import BlobParams, TrackParams
+
+    blob = BlobParams(k_sigma=args.k_sigma, min_contrast=args.min_contrast, noise_sigma=args.noise_sigma,
+                      min_area=args.min_area, max_area=args.max_area, background_px=args.background_px,
+                      elongation=args.elongation if args.elongation > 0 else float("inf"),
+                      cluster_fit=args.fit_clusters)
+    if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
+        raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
+    track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
+    return blob, track
+
+
+def add_parser(sub):
+    p = sub.add_parser(NAME, help="find bright markers in a video and give them velocities",
+                       description="Detect bright blobs (background-subtracted threshold, connected components, "
+                                   "intensity-weighted sub-pixel centroids; two markers merged in one blob are "
+                                   "separated by a two-disc moment model) and measure each one's velocity by "
+                                   "pyramidal Lucas-Kanade back to the previous frame, with a forward-backward "
+                                   "check and a nearest-neighbour fallback; writes a candidates CSV.")
+    p.add_argument("video", metavar="VIDEO")
+    p.add_argument("--out", required=True, metavar="candidates.csv", help="output candidates CSV")
+    add_detect_args(p)
+    return p
+
+
+def main(args) -> int:
+    from ...detect import detect_video
+    from ...tracks import write_candidates
+    from ...video import read_video_frames, video_info
+
+    info = video_info(args.video)
+    blob, track = params_from(args)
+    t0 = time.perf_counter()
+    cands, st = detect_video(read_video_frames(args.video, threaded=True), blob=blob, track=track,
+                             n_frames=info["frames"] or None, progress=sys.stderr.isatty())
+    wall = time.perf_counter() - t0
+    if st.frames == 0:  # checked before writing: a failed detect leaves no file
+        raise BiomotionError(f"{args.video}: no frames could be decoded")
+    write_candidates(cands, args.out)
+    n = max(st.frames, 1)
+    say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
+        f"sigma {st.noise_sigma:.2f}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
+        f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
+        f"decoding, detection and tracking on three threads (busy {st.seconds_detect / n * 1e3:.2f} ms "
+        f"detecting, {st.seconds_track / n * 1e3:.2f} ms tracking a frame) -> {args.out}")
+    return 0

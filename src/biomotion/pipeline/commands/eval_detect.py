@@ -1,0 +1,30 @@
+"""``biomotion eval-detect``: candidates against the truth of a synthetic video."""
+
+from __future__ import annotations
+
+from .common import say, write_json
+
+NAME = "eval-detect"
+
+
+def add_parser(sub):
+    p = sub.add_parser(NAME, help="score candidates against the truth of a synthetic video",
+                       description="Recall of visible markers, spurious candidates per frame, position and velocity "
+                                   "error (median, 95th percentile), and markers merged into one blob.")
+    p.add_argument("--candidates", required=True, metavar="C.csv", help="candidates CSV")
+    p.add_argument("--truth", required=True, metavar="T.csv", help="truth CSV")
+    p.add_argument("--radius", type=float, default=3.0, help="match radius in pixels (default 3)")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="also write the metrics as JSON")
+    return p
+
+
+def main(args) -> int:
+    from ...tracks import read_candidates, read_truth
+    from ..evaluate import evaluate_detections, format_detection_report
+
+    truth = read_truth(args.truth)
+    res = evaluate_detections(read_candidates(args.candidates, n_frames=truth.n_frames), truth, radius=args.radius)
+    say(format_detection_report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 0

@@ -1,0 +1,225 @@
+"""Every documented option of every command is exercised here or elsewhere, and --help tells the truth.
+
+`test_every_option_is_exercised` fails when a command gains an option no test passes; the other
+tests check that each option changes what its help says it changes.
+"""
+
+import json
+import pathlib
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from biomotion.pipeline.cli import build_parser
+from biomotion.tracks import read_candidates
+
+from conftest import SAMPLE, run_cli
+
+TESTS = pathlib.Path(__file__).parent
+
+
+def _subparsers():
+    p = build_parser()
+    sub = next(a for a in p._actions if a.__class__.__name__ == "_SubParsersAction")
+    return sub.choices
+
+
+def test_every_option_is_exercised():
+    text = "\n".join(f.read_text() for f in TESTS.glob("test_*.py"))
+    missing = {name: [o for a in sp._actions for o in a.option_strings
+                      if o.startswith("--") and o != "--help" and f'"{o}"' not in text]
+               for name, sp in _subparsers().items()}
+    assert not {k: v for k, v in missing.items() if v}
+
+
+@pytest.mark.parametrize("command", sorted(_subparsers()))
+def test_help_runs_and_its_defaults_are_the_real_ones(command):
+    code, out, err = run_cli(command, "--help")
+    assert code == 0 and out.startswith("usage: biomotion " + command)
+    for action in _subparsers()[command]._actions:
+        m = re.search(r"\(default:? ([-+0-9.e]+)[;)]", action.help or "") or re.search(
+            r"default ([-+0-9.e]+)\)?$", action.help or "")
+        if m and action.default is not None and not isinstance(action.default, bool):
+            try:
+                assert float(m.group(1)) == pytest.approx(float(action.default)), (command, action.dest)
+            except ValueError:  # a list default such as "0" for --seeds
+                pass
+
+
+def test_top_level_help_lists_every_command():
+    code, out, _ = run_cli("--help")
+    assert code == 0 and all(name in out for name in _subparsers())
+
+
+# ----------------------------------------------------------------------------- detection options
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    d = tmp_path_factory.mktemp("clip")
+    code, _, err = run_cli("synth", "--motion", "walk", "--frames", "20", "--azimuth", "60", "--px-per-m", "120",
+                           "--size", "320x320", "--follow", "--noise", "3", "--distractors", "3",
+                           "--out", d / "w.mkv")
+    assert code == 0, err
+    return d / "w.mkv"
+
+
+def _detect(clip, tmp_path, *flags):
+    code, out, err = run_cli("detect", clip, "--out", tmp_path / "c.csv", *flags)
+    assert code == 0, err
+    counts = dict(re.findall(r"(\d+) (Lucas-Kanade|nearest|untracked)", out)[i][::-1] for i in range(3))
+    return read_candidates(tmp_path / "c.csv").counts().sum(), {k: int(v) for k, v in counts.items()}
+
+
+def test_detect_options_change_what_they_say(clip, tmp_path):
+    n0, c0 = _detect(clip, tmp_path)
+    assert n0 > 0 and c0["Lucas-Kanade"] > 0
+    assert _detect(clip, tmp_path, "--noise-sigma", "1000")[0] == 0          # threshold far above every marker
+    assert _detect(clip, tmp_path, "--min-area", "100000", "--max-area", "200000")[0] == 0
+    assert _detect(clip, tmp_path, "--min-area", "1", "--max-area", "2")[0] < n0
+    assert _detect(clip, tmp_path, "--background-px", "15")[0] > 0
+    assert _detect(clip, tmp_path, "--fit-clusters")[0] >= n0
+    _, c = _detect(clip, tmp_path, "--no-lk")
+    assert c["Lucas-Kanade"] == 0 and c["nearest"] > 0
+    _, c = _detect(clip, tmp_path, "--no-lk", "--nn-max", "0")
+    assert c["nearest"] == 0 and c["untracked"] == n0
+    _, c = _detect(clip, tmp_path, "--fb-max", "0")
+    assert c["Lucas-Kanade"] < c0["Lucas-Kanade"]
+    code, _, err = run_cli("detect", clip, "--out", tmp_path / "x.csv", "--background-px", "2")
+    assert code == 2 and "--background-px" in err and not (tmp_path / "x.csv").exists()
+
+
+def test_run_and_batch_pass_detection_options_through(clip, tmp_path):
+    code, _, err = run_cli("run", clip, "--out", tmp_path / "r", "--no-overlay", "--min-area", "100000",
+                           "--max-area", "200000", "--allow-missing")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert rec["settings"]["blob"]["min_area"] == 100000 and rec["detect"]["detections"] == 0
+    code, _, err = run_cli("batch", clip, "--out", tmp_path / "b", "--no-overlay", "--no-lk", "--nn-max", "5",
+                           "--fb-max", "0.25", "--noise-sigma", "4", "--background-px", "21", "--fit-clusters",
+                           "--workers", "1", "--allow-missing")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "b" / "w" / "run.json").read_text())
+    assert rec["settings"]["track"] == {**rec["settings"]["track"], "use_lk": False, "nn_max": 5.0, "fb_max": 0.25}
+    assert rec["settings"]["blob"]["noise_sigma"] == 4.0 and rec["settings"]["blob"]["background_px"] == 21
+    assert rec["settings"]["blob"]["cluster_fit"] is True and rec["detect"]["lk_tracked"] == 0
+
+
+# ----------------------------------------------------------------------------- motion and rendering options
+
+@pytest.mark.parametrize("command", ["project", "synth"])
+def test_asf_option_finds_the_skeleton(tmp_path, command):
+    shutil.copy(SAMPLE / "cmu" / "35_01.amc", tmp_path / "walk.amc")  # no .asf beside it
+    out = tmp_path / ("t.csv" if command == "project" else "v.mp4")
+    base = [command, "--motion", tmp_path / "walk.amc", "--frames", "10", "--azimuth", "0", "--out", out]
+    code, _, err = run_cli(*base)
+    assert code == 2 and "asf" in err.lower() and not out.exists()
+    code, _, err = run_cli(*base, "--asf", SAMPLE / "cmu" / "35.asf")
+    assert code == 0, err and out.exists()
+
+
+def _c3d(tmp_path):
+    import ezc3d
+
+    from biomotion.body import PARTS
+    from biomotion.motion import synthesize
+
+    m = synthesize("walk", seed=1, n_frames=20, fps=60.0)
+    zup = np.stack([m.positions[..., 0], -m.positions[..., 2], m.positions[..., 1]], -1) * 1000
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [60.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(f"M{i:02d}" for i in range(16))
+    pts = np.ones((4, 16, m.n_frames))
+    pts[:3] = zup.transpose(2, 1, 0)
+    c["data"]["points"] = pts
+    c.add_parameter("POINT", "UNITS", ["mm"])
+    c.write(str(tmp_path / "m.c3d"))
+    (tmp_path / "map.json").write_text(json.dumps({"parts": {p: f"M{i:02d}" for i, p in enumerate(PARTS)}, "up": "z"}))
+    return tmp_path / "m.c3d", tmp_path / "map.json"
+
+
+@pytest.mark.parametrize("command", ["project", "synth", "train"])
+def test_mapping_option_reads_a_c3d(tmp_path, command):
+    c3d, mapping = _c3d(tmp_path)
+    out = tmp_path / {"project": "t.csv", "synth": "v.mp4", "train": "m.json"}[command]
+    extra = [] if command == "train" else ["--frames", "10"]
+    code, _, err = run_cli(command, "--motion", c3d, "--azimuth", "0", *extra, "--out", out)
+    assert code == 2 and "--mapping" in err
+    code, _, err = run_cli(command, "--motion", c3d, "--mapping", mapping, "--azimuth", "0", *extra, "--out", out)
+    assert code == 0, err
+    assert out.exists()
+
+
+def test_train_asf_option(tmp_path):
+    shutil.copy(SAMPLE / "cmu" / "35_01.amc", tmp_path / "walk.amc")
+    code, _, err = run_cli("train", "--motion", tmp_path / "walk.amc", "--asf", SAMPLE / "cmu" / "35.asf",
+                           "--frames", "60", "--out", tmp_path / "m.json")
+    assert code == 0, err
+
+
+def _first_frame(path):
+    from biomotion.video import read_video_frames
+
+    return next(iter(read_video_frames(path))).astype(int)
+
+
+def test_synth_glow_msaa_and_record_command(tmp_path):
+    base = ["synth", "--motion", "walk", "--frames", "3", "--azimuth", "60", "--size", "160x160", "--noise", "0"]
+    for name, flags in (("a", []), ("glow", ["--glow", "2.5"]), ("nomsaa", ["--no-msaa"]),
+                        ("cmd", ["--record-command"])):
+        code, _, err = run_cli(*base, *flags, "--out", tmp_path / f"{name}.mkv")
+        assert code == 0, err
+    meta = {n: json.loads((tmp_path / f"{n}.json").read_text()) for n in ("a", "glow", "nomsaa", "cmd")}
+    assert meta["glow"]["settings"]["glow_px"] == 2.5 and meta["nomsaa"]["settings"]["msaa"] is False
+    a, glow, nomsaa = (_first_frame(tmp_path / f"{n}.mkv") for n in ("a", "glow", "nomsaa"))
+    assert (glow > 40).sum() > (a > 40).sum()          # a wider glow lights more pixels
+    assert not np.array_equal(a, nomsaa)
+    assert meta["a"]["command"] is None and meta["cmd"]["command"]
+    code, _, err = run_cli(*base, "--glow", "-1", "--out", tmp_path / "bad.mkv")
+    assert code == 2 and "--glow" in err and "glow_px" not in err
+
+
+# ----------------------------------------------------------------------------- training options
+
+def _train(tmp_path, name, *flags):
+    code, _, err = run_cli("train", "--motion", "walk", "--frames", "120", "--azimuth", "60", *flags,
+                           "--out", tmp_path / f"{name}.json")
+    assert code == 0, err
+    return json.loads((tmp_path / f"{name}.json").read_text())
+
+
+def test_train_options_are_recorded_and_take_effect(tmp_path):
+    base = _train(tmp_path, "base")
+    assert base["features"] == "relative" and base["provenance"]["camera"] == "follow"
+    assert _train(tmp_path, "paper", "--features", "paper")["features"] == "paper"
+    assert _train(tmp_path, "static", "--camera", "static")["provenance"]["camera"] == "static"
+    both = _train(tmp_path, "both", "--camera", "both")
+    assert both["triangles"][0]["n_samples"] == 2 * base["triangles"][0]["n_samples"]
+    aug = _train(tmp_path, "aug", "--augment", "1", "--augment-bones", "0.05", "--augment-markers", "0.01",
+                 "--augment-speed", "0.1", "--augment-seed", "3")
+    assert aug["provenance"]["augment"] == {"copies": 1, "bones": 0.05, "markers": 0.01, "speed": 0.1, "seed": 3}
+    aug2 = _train(tmp_path, "aug2", "--augment", "1", "--augment-bones", "0.05", "--augment-markers", "0.01",
+                  "--augment-speed", "0.1", "--augment-seed", "4")
+    assert aug["triangles"][0]["mean"] != aug2["triangles"][0]["mean"]  # the seed changes the copies
+    floor = _train(tmp_path, "floor", "--var-floor", "9")
+    assert floor["var_floor"] == 9.0
+    assert np.linalg.eigvalsh(np.array(floor["triangles"][0]["cov"])).min() >= 9.0 - 1e-6
+    pres = _train(tmp_path, "pres", "--dropout", "0.3", "--presence-floor", "0.2", "--dropout-seed", "1")
+    q = np.array([t["presence"] for t in pres["triangles"]])
+    assert pres["presence_floor"] == 0.2 and q.min() >= 0.2 and q.max() <= 0.8
+    pres2 = _train(tmp_path, "pres2", "--dropout", "0.3", "--presence-floor", "0.2", "--dropout-seed", "2")
+    assert pres["triangles"][0]["presence"] != pres2["triangles"][0]["presence"]
+    code, _, err = run_cli("train", "--motion", "walk", "--augment", "1", "--augment-speed", "1.5",
+                           "--out", tmp_path / "x.json")
+    assert code == 2 and "--augment-speed" in err
+
+
+def test_corrupt_drop(tmp_path):
+    code, _, err = run_cli("project", "--motion", "walk", "--frames", "50", "--azimuth", "60", "--out", tmp_path / "t.csv")
+    assert code == 0, err
+    for p in ("0", "0.5"):
+        code, out, err = run_cli("corrupt", tmp_path / "t.csv", "--drop", p, "--out", tmp_path / f"c{p}.csv")
+        assert code == 0, err
+    n0, n5 = (read_candidates(tmp_path / f"c{p}.csv").counts().sum() for p in ("0", "0.5"))
+    assert 0.35 * n0 < n5 < 0.65 * n0

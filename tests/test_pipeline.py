@@ -1,0 +1,251 @@
+"""End to end: `biomotion run` and `biomotion batch` (local pool and Dask), plots, the demo's path."""
+
+import csv
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from biomotion.pipeline.evaluate import evaluate_labels
+from biomotion.tracks import Candidates, read_candidates, read_labels, read_truth, write_candidates
+
+from conftest import run_cli
+
+SYNTH = ["--frames", "60", "--azimuth", "60", "--px-per-m", "120", "--size", "320x320", "--follow",
+         "--noise", "3"]
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    """Four short synthetic walks (with truth beside them) and two corrupt 'videos'."""
+    d = tmp_path_factory.mktemp("videos")
+    for seed in (1, 2, 3, 4):
+        code, _, err = run_cli("synth", "--motion", "walk", "--seed", seed, *SYNTH, "--out", d / f"walk{seed}.mp4")
+        assert code == 0, err
+    (d / "broken.mp4").write_bytes(b"\x00\x01 not a video at all" * 100)
+    (d / "empty.mp4").write_bytes(b"")
+    return d
+
+
+def _outputs(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_run_labels_a_video_against_its_truth(videos, tmp_path):
+    out = tmp_path / "run"
+    code, stdout, err = run_cli("run", videos / "walk1.mp4", "--out", out, "--allow-missing")
+    assert code == 0, err
+    assert _outputs(out) == ["candidates.csv", "errors.png", "eval.json", "eval.txt", "labels.csv", "overlay.mp4",
+                             "run.json"]  # nothing under a temporary name is left
+    truth = read_truth(videos / "walk1.truth.csv")
+    labels = read_labels(out / "labels.csv")
+    res = evaluate_labels(labels, truth)
+    assert labels.n_frames == truth.n_frames == 60
+    assert res["label_error"] < 0.05, res  # an unseen walker, the default model
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["status"] == "done" and rec["frames"] == 60 and rec["settings"]["model"] == "default"
+    assert rec["eval"]["label_error"] == pytest.approx(res["label_error"])
+    assert len(rec["per_frame"]["cost"]) == 60 and rec["versions"]["biomotion"]
+    assert rec["view"]["azimuth"] == 60  # from the synth JSON beside the video
+    assert "label-by-label" in stdout and (out / "eval.txt").read_text().startswith("frames 60")
+    # the candidates written are the ones the labels index
+    cands = read_candidates(out / "candidates.csv")
+    t, n = np.argwhere(labels.candidate >= 0)[0]
+    assert np.allclose(cands.frames[t][labels.candidate[t, n]], labels.values[t, n], atol=1e-5)
+
+
+def test_run_no_overlay_and_explicit_truth(videos, tmp_path):
+    shutil.copy(videos / "walk2.mp4", tmp_path / "alone.mp4")  # no truth beside this copy
+    code, _, err = run_cli("run", tmp_path / "alone.mp4", "--out", tmp_path / "a", "--no-overlay")
+    assert code == 0, err
+    assert _outputs(tmp_path / "a") == ["candidates.csv", "labels.csv", "run.json"]
+    code, _, err = run_cli("run", tmp_path / "alone.mp4", "--out", tmp_path / "b", "--no-overlay",
+                           "--truth", videos / "walk2.truth.csv", "--scale", "none", "--max-nodes", "50")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "b" / "run.json").read_text())
+    assert "eval" in rec and rec["settings"]["scale"] is None and rec["settings"]["max_nodes"] == 50
+
+
+@pytest.mark.parametrize("name", ["broken.mp4", "empty.mp4", "missing.mp4"])
+def test_run_bad_video_one_line_and_nothing_left(videos, tmp_path, name):
+    code, _, err = run_cli("run", videos / name, "--out", tmp_path / "o")
+    assert code == 2 and err.startswith("biomotion: error:") and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_run_model_option_and_bad_model(videos, tmp_path):
+    code, _, err = run_cli("train", "--motion", "walk", "--seeds", "5,6", "--frames", "120", "--azimuth", "55,60,65",
+                           "--px-per-m", "120", "--out", tmp_path / "m.json")
+    assert code == 0, err
+    code, _, err = run_cli("run", videos / "walk3.mp4", "--out", tmp_path / "o", "--model", tmp_path / "m.json",
+                           "--no-overlay", "--allow-missing")
+    assert code == 0, err
+    assert json.loads((tmp_path / "o" / "run.json").read_text())["settings"]["model"] == str(tmp_path / "m.json")
+    (tmp_path / "bad.json").write_text("{")
+    code, _, err = run_cli("run", videos / "walk3.mp4", "--out", tmp_path / "p", "--model", tmp_path / "bad.json")
+    assert code == 2 and "JSON" in err and not (tmp_path / "p").exists()
+
+
+def _summary(out):
+    with open(out / "summary.csv", newline="") as fh:
+        return {r["name"]: r for r in csv.DictReader(fh)}
+
+
+def test_batch_six_videos_two_corrupt_then_resume(videos, tmp_path):
+    out = tmp_path / "batch"
+    code, stdout, err = run_cli("batch", videos, "--out", out, "--workers", "2", "--no-overlay", "--allow-missing")
+    assert code == 1  # some failed
+    rows = _summary(out)
+    assert sorted(rows) == ["broken", "empty", "walk1", "walk2", "walk3", "walk4"]
+    assert [rows[f"walk{i}"]["status"] for i in (1, 2, 3, 4)] == ["done"] * 4
+    assert rows["broken"]["status"] == rows["empty"]["status"] == "failed"
+    assert "not a readable video" in rows["broken"]["error"] and "empty file" in rows["empty"]["error"]
+    assert all(float(rows[f"walk{i}"]["label_error"]) < 0.1 and rows[f"walk{i}"]["frames"] == "60" for i in (1, 2, 3, 4))
+    assert "4 done, 0 skipped, 2 failed" in stdout and "broken: failed" in err
+    assert (out / "errors.png").stat().st_size > 0
+    js = json.loads((out / "summary.json").read_text())
+    assert js["counts"] == {"done": 4, "skipped": 0, "failed": 2}
+    for i in (1, 2, 3, 4):
+        assert _outputs(out / f"walk{i}") == ["candidates.csv", "errors.png", "eval.json", "eval.txt", "labels.csv",
+                                              "run.json"]
+    assert not (out / "broken").exists()
+    # a second batch skips the four finished files (and still reports the two broken ones)
+    before = (out / "walk1" / "labels.csv").stat().st_mtime_ns
+    code, stdout, _ = run_cli("batch", videos, "--out", out, "--workers", "2", "--no-overlay", "--allow-missing")
+    assert code == 1 and "0 done, 4 skipped, 2 failed" in stdout
+    rows = _summary(out)
+    assert [rows[f"walk{i}"]["status"] for i in (1, 2, 3, 4)] == ["skipped"] * 4
+    assert rows["walk1"]["label_error"]  # carried over from the finished run
+    assert (out / "walk1" / "labels.csv").stat().st_mtime_ns == before
+    # --no-resume processes them again
+    code, stdout, _ = run_cli("batch", videos / "walk1.mp4", "--out", out, "--no-resume", "--no-overlay",
+                              "--allow-missing", "--workers", "1")
+    assert code == 0 and "1 done, 0 skipped, 0 failed" in stdout
+
+
+def test_batch_inputs_globs_and_list_files(videos, tmp_path):
+    (tmp_path / "list.txt").write_text(f"# two videos\n{videos / 'walk1.mp4'}\n\n{videos / 'walk2.mp4'}\n")
+    code, stdout, err = run_cli("batch", tmp_path / "list.txt", str(videos / "walk[34].mp4"), "--out", tmp_path / "o",
+                                "--workers", "1", "--no-overlay", "--allow-missing")
+    assert code == 0, err
+    assert sorted(_summary(tmp_path / "o")) == ["walk1", "walk2", "walk3", "walk4"]
+    code, _, err = run_cli("batch", str(videos / "nothing*.mp4"), "--out", tmp_path / "p")
+    assert code == 2 and "matches no file" in err
+    (tmp_path / "x").mkdir()
+    shutil.copy(videos / "walk1.mp4", tmp_path / "x" / "walk1.mp4")
+    code, _, err = run_cli("batch", videos / "walk1.mp4", tmp_path / "x" / "walk1.mp4", "--out", tmp_path / "q")
+    assert code == 2 and "share the name" in err
+
+
+def test_batch_on_dask_gives_the_local_labels(videos, tmp_path):
+    pytest.importorskip("distributed", reason="Dask distributed is an optional extra: pip install biomotion[distributed]")
+    args = [videos / "walk1.mp4", videos / "walk2.mp4", videos / "broken.mp4", "--no-overlay", "--allow-missing",
+            "--workers", "2"]
+    code, _, err = run_cli("batch", *args, "--out", tmp_path / "local")
+    assert code == 1, err
+    code, stdout, err = run_cli("batch", *args, "--out", tmp_path / "dask", "--scheduler", "local")
+    assert code == 1, err
+    assert "Dask LocalCluster of 2 workers" in stdout
+    assert _summary(tmp_path / "dask")["broken"]["status"] == "failed"
+    for name in ("walk1", "walk2"):
+        assert (tmp_path / "dask" / name / "labels.csv").read_text() == (tmp_path / "local" / name / "labels.csv").read_text()
+        assert _summary(tmp_path / "dask")[name]["status"] == "done"
+
+
+def test_batch_bad_scheduler_address(videos, tmp_path):
+    pytest.importorskip("distributed", reason="Dask distributed is an optional extra")
+    code, _, err = run_cli("batch", videos / "walk1.mp4", "--out", tmp_path / "o", "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2 and "cannot reach the Dask scheduler" in err
+
+
+def test_batch_synth_renders_a_test_set_and_plot_views(tmp_path):
+    out = tmp_path / "set"
+    code, stdout, err = run_cli("batch", "walk", "--synth", " ".join(SYNTH[:2] + SYNTH[4:]), "--azimuths", "30,90",
+                                "--out", out, "--workers", "2", "--render-only")
+    assert code == 0, err
+    for name in ("walk-az030", "walk-az090"):
+        assert sorted(p.name for p in (out / name).iterdir()) == [f"{name}.json", f"{name}.mp4", f"{name}.truth.csv"]
+        assert json.loads((out / name / f"{name}.json").read_text())["view"]["azimuth"] == int(name[-3:])
+    code, stdout, err = run_cli("batch", "walk", "--synth", " ".join(SYNTH[:2] + SYNTH[4:]), "--azimuths", "30,90",
+                                "--out", out, "--workers", "2", "--no-overlay", "--allow-missing")
+    assert code == 0, err
+    rows = _summary(out)
+    assert all(rows[n]["status"] == "done" and rows[n]["label_error"] for n in ("walk-az030", "walk-az090"))
+    code, stdout, err = run_cli("plot-views", out, "--out", tmp_path / "views.png", "--title", "two views")
+    assert code == 0, err
+    assert (tmp_path / "views.png").read_bytes()[:4] == b"\x89PNG"
+    lines = (tmp_path / "views.csv").read_text().splitlines()
+    assert lines[0].startswith("azimuth,label_error") and [ln.split(",")[0] for ln in lines[1:]] == ["30", "90"]
+    code, _, err = run_cli("batch", "walk", "--synth", "--bogus 3", "--out", tmp_path / "z")
+    assert code == 2 and "bad --synth options" in err
+    code, _, err = run_cli("batch", "walk", "--azimuths", "0", "--out", tmp_path / "z")
+    assert code == 2 and "need --synth" in err
+
+
+def test_plot_views_needs_views_and_truth(videos, tmp_path):
+    code, _, err = run_cli("run", videos / "walk4.mp4", "--out", tmp_path / "r", "--no-overlay", "--truth",
+                           videos / "walk4.truth.csv")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "r" / "run.json").read_text())
+    rec.pop("view")
+    (tmp_path / "r" / "run.json").write_text(json.dumps(rec))
+    code, _, err = run_cli("plot-views", tmp_path / "r", "--out", tmp_path / "v.png")
+    assert code == 2 and "recorded viewpoint" in err and not (tmp_path / "v.png").exists()
+
+
+def test_eval_plot_writes_a_png(videos, tmp_path):
+    code, _, err = run_cli("run", videos / "walk1.mp4", "--out", tmp_path / "r", "--no-overlay")
+    assert code == 0, err
+    code, out, err = run_cli("eval", "--labels", tmp_path / "r" / "labels.csv", "--truth", videos / "walk1.truth.csv",
+                             "--plot", tmp_path / "parts.png")
+    assert code == 0, err
+    assert (tmp_path / "parts.png").read_bytes()[:4] == b"\x89PNG"
+    code, _, err = run_cli("eval", "--labels", tmp_path / "r" / "labels.csv", "--truth", videos / "walk1.truth.csv",
+                           "--plot", tmp_path / "parts.jpg")
+    assert code == 2 and "PNG" in err and not (tmp_path / "parts.jpg").exists()
+
+
+def test_candidates_keep_trailing_empty_frames(tmp_path):
+    frames = [np.array([[1.0, 2.0, 0.5, 0.0]]), np.zeros((0, 4)), np.array([[3.0, 4.0, 0.0, 1.0]]), np.zeros((0, 4))]
+    write_candidates(Candidates(frames), tmp_path / "c.csv")
+    back = read_candidates(tmp_path / "c.csv")
+    assert back.n_frames == 4 and list(back.counts()) == [1, 0, 1, 0]
+    assert np.allclose(back.frames[2], frames[2])
+
+
+def test_detect_failure_leaves_no_file(tmp_path):
+    (tmp_path / "v.mp4").write_bytes(b"junk" * 50)
+    code, _, err = run_cli("detect", tmp_path / "v.mp4", "--out", tmp_path / "c.csv")
+    assert code == 2 and not (tmp_path / "c.csv").exists()
+
+
+def test_library_errors_shown_with_the_command_flags(tmp_path):
+    code, _, err = run_cli("synth", "--motion", "walk", "--frames", "5", "--azimuth", "0", "--radius", "-1",
+                           "--out", tmp_path / "v.mp4")
+    assert code == 2 and "--radius must be positive" in err and "radius_m" not in err
+    code, _, err = run_cli("project", "--motion", "walk", "--frames", "0", "--azimuth", "0", "--out", tmp_path / "t.csv")
+    assert code == 2 and "--frames must be at least 1" in err
+    from biomotion.camera import OrthoCamera
+    from biomotion.errors import BiomotionError
+
+    with pytest.raises(BiomotionError, match="^px_per_m must be positive") as exc:
+        OrthoCamera(azimuth=0, px_per_m=-1)
+    assert exc.value.params == ("px_per_m",)
+
+
+@pytest.mark.parametrize("name,bound", [
+    ("35_01.amc", 0.05),       # CMU subject 35 (among the default model's training subjects)
+    ("12_01_240.bvh", 0.12),   # CMU subject 12, never seen by the default model (BVH, MotionBuilder names)
+])
+def test_run_on_the_shipped_motion_capture_sample(tmp_path, name, bound):
+    from conftest import SAMPLE
+
+    code, _, err = run_cli("synth", "--motion", SAMPLE / "cmu" / name, "--fps", "60", "--frames", "120",
+                           "--azimuth", "60", "--px-per-m", "120", "--size", "400x400", "--follow", "--noise", "3",
+                           "--out", tmp_path / "v.mp4")
+    assert code == 0, err
+    code, _, err = run_cli("run", tmp_path / "v.mp4", "--out", tmp_path / "o", "--no-overlay", "--allow-missing")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert rec["eval"]["label_error"] < bound, rec["eval"]
