@@ -6,7 +6,11 @@ evaluates the Gaussian on it, frame by frame, in the same run. Both are the same
 naive one without the global-distinctness branch and bound, which only makes it faster).
 Reports the growth exponent of time in m (log-log slope between the smallest and largest m).
 
-Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64]
+Then the temporal labeller's cost (`label_candidates(..., temporal=...)`, the track and motion
+priors) against per-frame labelling on the same candidates (a walk, 4 spurious points a
+frame: m = 20, 600 frames; every part present, as in the DP table above), as a ratio of wall times measured in the same run.
+
+Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal]
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
 """
 
@@ -104,6 +108,7 @@ def main():
     ap.add_argument("--naive-frames", type=int, default=20)
     ap.add_argument("--ms", default="16,24,32,48,64")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-temporal", action="store_true", help="skip the temporal labeller's cost")
     args = ap.parse_args()
     ms = [int(v) for v in args.ms.split(",")]
     tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
@@ -139,6 +144,29 @@ def main():
             (_, m0, f0, n0), (_, m1, f1, n1) = r[0], r[-1]
             print(f"growth exponent (time ~ m^k), missing={am}: biomotion k = {np.log(f0 / f1) / np.log(m1 / m0):.2f}, "
                   f"naive k = {np.log(n0 / n1) / np.log(m1 / m0):.2f}")
+    if not args.no_temporal:
+        temporal_cost(cm, args.repeats)
+
+
+def temporal_cost(cm, repeats: int) -> None:
+    """Wall time of the temporal modes against per-frame labelling, median of ``repeats``."""
+    from biomotion.label.run import label_candidates
+
+    truth = project_motion(synthesize("walk", seed=19, n_frames=600), OrthoCamera(azimuth=45, follow=True))
+    cands, _, _ = corrupt(truth, spurious=4, jitter=0.8, seed=3)
+    times = {}
+    for mode in ("off", "online", "offline"):
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            _, st = label_candidates(cm, cands, temporal=mode)
+            ts.append(time.perf_counter() - t0)
+        times[mode] = (float(np.median(ts)), st)
+    off = times["off"][0]
+    print(f"temporal labeller, {cands.n_frames} frames (m = 20):")
+    for mode, (t, st) in times.items():
+        extra = "" if mode == "off" else f"; {st.temporal_resolved} frames labelled again"
+        print(f"  {mode:8s} {t:6.2f} s  {cands.n_frames / t:6.0f} frames/s  {t / off:5.2f}x per-frame{extra}")
 
 
 if __name__ == "__main__":

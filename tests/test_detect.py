@@ -202,7 +202,7 @@ def test_no_markers_gives_empty_valid_file(tmp_path):
     code, out, err = run_cli("detect", tmp_path / "blank.mkv", "--out", tmp_path / "c.csv")
     assert code == 0, err
     # every frame survives, empty ones as a frame-number-only row
-    assert (tmp_path / "c.csv").read_text() == "frame,candidate,x,y,vx,vy\n" + "".join(f"{t},,,,,\n" for t in range(5))
+    assert (tmp_path / "c.csv").read_text() == "frame,candidate,x,y,vx,vy,track\n" + "".join(f"{t},,,,,,\n" for t in range(5))
     cands = read_candidates(tmp_path / "c.csv")
     assert cands.n_frames == 5 and (cands.counts() == 0).all()
 

@@ -37,7 +37,8 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
 
     Returns
     -------
-    candidates : Candidates
+    candidates : Candidates, with tracks (a real candidate keeps its part index as track id;
+        each spurious point gets a new one)
     source : ndarray (T, max m) int
         For each candidate, the part index it came from, or −1 for spurious (−2 pads).
     truth : Truth
@@ -89,4 +90,13 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
     for t, s in enumerate(sources):
         source[t, :len(s)] = s
     dropped = Truth(truth.xy, truth.v, keep, truth.parts)
-    return Candidates(frames), source, dropped
+    # tracks: a real candidate continues its part's track (id = part index); a spurious point
+    # lives for one frame (a new id each time)
+    tracks, next_id = [], N
+    for s in sources:
+        ids = np.where(s >= 0, s, 0).astype(np.int64)
+        fake = s < 0
+        ids[fake] = np.arange(next_id, next_id + int(fake.sum()))
+        next_id += int(fake.sum())
+        tracks.append(ids)
+    return Candidates(frames, tracks), source, dropped

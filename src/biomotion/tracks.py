@@ -2,10 +2,13 @@
 
 * truth CSV ``frame,part,x,y,vx,vy,visible`` — `Truth`: positions (T, N, 2) px, velocities
   (T, N, 2) px/frame, ``visible`` (T, N) bool; a part with no row in a frame is NaN, not visible.
-* candidates CSV ``frame,candidate,x,y,vx,vy`` — `Candidates`: one (m_t, 4) array per frame of
-  (x, y, vx, vy); ``candidate`` numbers run 0..m_t−1 within a frame. A frame with no
-  candidates is written as one row with only its frame number (``t,,,,,``), so that empty
-  frames, trailing ones included, survive a round trip.
+* candidates CSV ``frame,candidate,x,y,vx,vy,track`` — `Candidates`: one (m_t, 4) array per
+  frame of (x, y, vx, vy); ``candidate`` numbers run 0..m_t−1 within a frame; ``track`` is
+  an integer shared by the candidates that continue one another from frame to frame (the
+  detector's Lucas-Kanade or nearest-neighbour link; a candidate that continues none starts a
+  new track), empty where unknown. A frame with no candidates is written as one row with only
+  its frame number (``t,,,,,,``), so that empty frames, trailing ones included, survive a
+  round trip. Files without the ``track`` column (biomotion 0.1 before tracks) still read.
 * labels CSV ``frame,part,candidate,x,y,vx,vy`` — `Labels`: (T, N) candidate index (−1 =
   missing) and the chosen (x, y, vx, vy), NaN when missing.
 
@@ -30,7 +33,8 @@ __all__ = ["Truth", "Candidates", "Labels", "read_truth", "write_truth", "read_c
            "LABEL_COLUMNS", "candidate_rows", "label_rows"]
 
 TRUTH_COLUMNS = ("frame", "part", "x", "y", "vx", "vy", "visible")
-CANDIDATE_COLUMNS = ("frame", "candidate", "x", "y", "vx", "vy")
+CANDIDATE_COLUMNS = ("frame", "candidate", "x", "y", "vx", "vy", "track")
+_CANDIDATE_COLUMNS_V1 = CANDIDATE_COLUMNS[:6]
 LABEL_COLUMNS = ("frame", "part", "candidate", "x", "y", "vx", "vy")
 
 
@@ -68,9 +72,19 @@ class Truth:
 
 @dataclass
 class Candidates:
-    """Candidate points per frame: ``frames[t]`` is an (m_t, 4) float array of (x, y, vx, vy)."""
+    """Candidate points per frame: ``frames[t]`` is an (m_t, 4) float array of (x, y, vx, vy).
+
+    ``tracks``, when known, holds one (m_t,) int array per frame: candidates of different frames
+    with the same number are one point followed through time (−1: unknown).
+    """
 
     frames: list[np.ndarray]
+    tracks: list[np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        if self.tracks is not None and (len(self.tracks) != len(self.frames) or any(
+                len(t) != len(f) for t, f in zip(self.tracks, self.frames))):
+            raise ValueError("tracks must hold one id per candidate of every frame")
 
     @property
     def n_frames(self) -> int:
@@ -101,7 +115,7 @@ class Labels:
         return self.candidate.shape[0]
 
 
-def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str):
+def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str, *, also: tuple = ()):
     path = Path(path)
     if not path.exists():
         raise BiomotionError(f"cannot read {path}: no such file")
@@ -115,10 +129,12 @@ def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str):
     if not rows:
         raise BiomotionError(f"{path}: empty file (expected a {kind} CSV with columns {','.join(columns)})")
     header = tuple(h.strip() for h in rows[0])
+    if header in also:
+        return path, [r for r in rows[1:] if r], header
     if header != columns:
         raise BiomotionError(f"{path}: not a {kind} CSV: columns are {','.join(header)!r}, "
                              f"expected {','.join(columns)}")
-    return path, [r for r in rows[1:] if r]
+    return (path, [r for r in rows[1:] if r]) if not also else (path, [r for r in rows[1:] if r], header)
 
 
 def _float(path: Path, line: int, value: str, *, allow_empty: bool = False) -> float:
@@ -186,43 +202,56 @@ def read_truth(path: str | Path) -> Truth:
     return Truth(xy, v, visible)
 
 
-def candidate_rows(t: int, arr: np.ndarray):
-    """The CSV rows of frame ``t``'s candidates ((m, 4) array); one marker row when m = 0."""
+def candidate_rows(t: int, arr: np.ndarray, track: np.ndarray | None = None):
+    """The CSV rows of frame ``t``'s candidates ((m, 4) array, track ids (m,) or None); one
+    marker row when m = 0."""
     if len(arr) == 0:
-        yield (t, "", "", "", "", "")
+        yield (t, "", "", "", "", "", "")
         return
     for c, (x, y, vx, vy) in enumerate(arr):
-        yield (t, c, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy))
+        tr = "" if track is None or track[c] < 0 else int(track[c])
+        yield (t, c, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy), tr)
 
 
 def write_candidates(cands: Candidates, path: str | Path) -> None:
-    """Write a candidates CSV (every frame appears, an empty one as a ``t,,,,,`` row)."""
+    """Write a candidates CSV (every frame appears, an empty one as a ``t,,,,,,`` row)."""
     with atomic_write(path) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(CANDIDATE_COLUMNS)
         for t, arr in enumerate(cands.frames):
-            w.writerows(candidate_rows(t, arr))
+            w.writerows(candidate_rows(t, arr, None if cands.tracks is None else cands.tracks[t]))
 
 
 def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candidates:
-    """Read a candidates CSV; frames with no rows (or only a ``t,,,,,`` row) are empty;
-    ``n_frames`` pads the end."""
-    path, rows = _open_rows(path, CANDIDATE_COLUMNS, "candidates")
+    """Read a candidates CSV; frames with no rows (or only a ``t,,,,,,`` row) are empty;
+    ``n_frames`` pads the end. ``tracks`` is None for a file without the ``track`` column."""
+    path, rows, header = _open_rows(path, CANDIDATE_COLUMNS, "candidates", also=(_CANDIDATE_COLUMNS_V1,))
+    width = len(header)
     recs = []
     for i, r in enumerate(rows, start=2):
-        if len(r) != 6:
-            raise BiomotionError(f"{path}:{i}: expected 6 values, got {len(r)}")
-        if r[1].strip() == "" and all(v.strip() == "" for v in r[2:6]):  # an empty frame
-            recs.append((_frame(path, i, r[0]),))
+        if len(r) != width:
+            raise BiomotionError(f"{path}:{i}: expected {width} values, got {len(r)}")
+        if r[1].strip() == "" and all(v.strip() == "" for v in r[2:]):  # an empty frame
+            recs.append((_frame(path, i, r[0]), None))
             continue
-        recs.append((_frame(path, i, r[0]), *(_float(path, i, v) for v in r[2:6])))
+        track = -1
+        if width == 7 and r[6].strip() != "":
+            try:
+                track = int(r[6])
+            except ValueError:
+                raise BiomotionError(f"{path}:{i}: bad track number {r[6]!r}") from None
+            if track < 0:
+                raise BiomotionError(f"{path}:{i}: negative track number")
+        recs.append((_frame(path, i, r[0]), (*(_float(path, i, v) for v in r[2:6]), track)))
     T = max([r[0] + 1 for r in recs], default=0)
     T = max(T, n_frames or 0)
     per: list[list] = [[] for _ in range(T)]
-    for f, *vals in recs:
-        if vals:
+    for f, vals in recs:
+        if vals is not None:
             per[f].append(vals)
-    return Candidates([np.array(p, dtype=np.float64).reshape(-1, 4) for p in per])
+    arrs = [np.array(p, dtype=np.float64).reshape(-1, 5) for p in per]
+    tracks = [a[:, 4].astype(np.int64) for a in arrs] if width == 7 else None
+    return Candidates([np.ascontiguousarray(a[:, :4]) for a in arrs], tracks)
 
 
 def label_rows(t: int, candidate: np.ndarray, values: np.ndarray, labelled: np.ndarray, parts=PARTS):

@@ -107,12 +107,15 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
     """Velocity of each point of frame t relative to the other frame o (t−1, or t+1 for frame 0).
 
     ``img_t``, ``img_o`` are the frames' pyramid level-1 images (cv2.pyrDown of the frames).
-    Returns v (n, 2) = sign · (p_t − p_o), and counts of LK / nearest-neighbour / untracked.
+    Returns v (n, 2) = sign · (p_t − p_o), and counts of LK / nearest-neighbour / untracked;
+    ``counts["link"]`` (n,) int is the index of the point of frame o each point continues
+    (the detection LK snapped to, or the nearest-neighbour match), −1 where none.
     (Pixel coordinates here are centre-of-pixel based for OpenCV: the caller converts.)
     """
     n = len(pts_t)
     v = np.zeros((n, 2))
-    counts = {"lk": 0, "nn": 0, "none": 0}
+    link = np.full(n, -1, dtype=np.int64)
+    counts = {"lk": 0, "nn": 0, "none": 0, "link": link}
     if n == 0:
         return v, counts
     matched = np.zeros(n, bool)
@@ -123,6 +126,7 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
             d, j = nearest(q)
             snap = ok & (d <= tp.snap_px)
             q[snap] = pts_o[j[snap]]
+            link[snap] = j[snap]
         v[ok] = sign * (pts_t[ok] - q[ok])
         matched = ok
         counts["lk"] = int(ok.sum())
@@ -131,6 +135,7 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
         d, j = nearest(pts_t[rest])
         good = d <= tp.nn_max
         v[rest[good]] = sign * (pts_t[rest[good]] - pts_o[j[good]])
+        link[rest[good]] = j[good]
         counts["nn"] = int(good.sum())
         counts["none"] = int((~good).sum())
     else:
@@ -140,8 +145,13 @@ def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: n
 
 def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
                     stats: DetectStats | None = None, threaded: bool = True):
-    """Detect and track candidates frame by frame: yield one (m_t, 4) array of (x, y, vx, vy)
-    per frame of ``frames`` (an iterable of (H, W) uint8 grey images), in order.
+    """Detect and track candidates frame by frame: yield, for each frame of ``frames`` (an
+    iterable of (H, W) uint8 grey images) in order, an (m_t, 4) array of (x, y, vx, vy) and an
+    (m_t,) array of track ids.
+
+    A candidate that continues one of the previous frame (`velocities`' link) takes its track
+    id; when two claim the same one, the nearer keeps it; every other candidate starts a new
+    track (ids count up from 0).
 
     Frame t is yielded once frame t+1 has been seen (frame 0 needs frame 1 for its velocity),
     so memory does not grow with the video. The noise level is estimated on the first frame
@@ -166,6 +176,7 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
 
     prev_img = prev_pts = None
     pending = None  # frame 0 waits for frame 1
+    ids = _TrackIds()
     detected = prefetch(frames, detect, depth=8) if threaded else map(detect, frames)
     for t, (img, xy) in enumerate(detected):
         pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
@@ -177,11 +188,11 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
             if pending is not None:  # frame 0: v = p(1) − p(0), tracking forward
                 img0, pts0, xy0 = pending
                 v0, c0 = velocities(img0, pts0, img, pts, track, sign=-1.0)
-                ready.append(np.concatenate([xy0, v0], 1).reshape(-1, 4))
+                ready.append((np.concatenate([xy0, v0], 1).reshape(-1, 4), ids.first(len(pts0))))
                 _count(stats, c0, len(pts0))
                 pending = None
             v, c = velocities(img, pts, prev_img, prev_pts, track)
-            ready.append(np.concatenate([xy, v], 1).reshape(-1, 4))
+            ready.append((np.concatenate([xy, v], 1).reshape(-1, 4), ids.next(c["link"], v)))
             _count(stats, c, len(pts))
         stats.seconds_track += time.perf_counter() - t1
         prev_img, prev_pts = img, pts
@@ -191,7 +202,7 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
         _, pts0, xy0 = pending
         stats.untracked += len(xy0)
         stats.detections += len(xy0)
-        yield np.concatenate([xy0, np.zeros_like(xy0)], 1).reshape(-1, 4)
+        yield np.concatenate([xy0, np.zeros_like(xy0)], 1).reshape(-1, 4), ids.first(len(xy0))
 
 
 def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams | None = None,
@@ -202,12 +213,44 @@ def detect_video(frames, *, blob: BlobParams | None = None, track: TrackParams |
     Returns the candidates (x, y, vx, vy per detection per frame) and statistics.
     """
     stats = DetectStats()
-    out = []
+    out, tracks = [], []
     with tqdm(total=n_frames, desc="detect", unit="frame", disable=not progress, leave=False) as bar:
-        for arr in iter_candidates(frames, blob=blob, track=track, stats=stats, threaded=threaded):
+        for arr, ids in iter_candidates(frames, blob=blob, track=track, stats=stats, threaded=threaded):
             out.append(arr)
+            tracks.append(ids)
             bar.update(1)
-    return Candidates(out), stats
+    return Candidates(out, tracks), stats
+
+
+class _TrackIds:
+    """Track ids from frame-to-frame links (the state of `iter_candidates`)."""
+
+    def __init__(self) -> None:
+        self.next_id = 0
+        self.prev = np.zeros(0, dtype=np.int64)
+
+    def _new(self, n: int) -> np.ndarray:
+        out = np.arange(self.next_id, self.next_id + n, dtype=np.int64)
+        self.next_id += n
+        return out
+
+    def first(self, n: int) -> np.ndarray:
+        self.prev = self._new(n)
+        return self.prev
+
+    def next(self, link: np.ndarray, v: np.ndarray) -> np.ndarray:
+        ids = np.full(len(link), -1, dtype=np.int64)
+        speed = np.hypot(v[:, 0], v[:, 1])
+        taken: set = set()
+        for i in np.argsort(np.where(link >= 0, speed, np.inf), kind="stable"):  # the nearer match first
+            j = link[i]
+            if j >= 0 and j not in taken:
+                ids[i] = self.prev[j]
+                taken.add(j)
+        free = ids < 0
+        ids[free] = self._new(int(free.sum()))
+        self.prev = ids
+        return ids
 
 
 def _count(stats: DetectStats, c: dict, n: int) -> None:

@@ -389,13 +389,35 @@ def _run(cm: CompiledModel, batch: _Batch, allow_missing: bool, pen: dict | None
     return out
 
 
-def _penalties(forbid: dict, k: int) -> dict:
-    pen = {}
+def _penalties(forbid: dict, k: int, base: dict | None = None) -> dict:
+    """Per-part cost rows (1, k) to add to the DP: +inf for forbidden candidates, plus ``base``."""
+    pen = {p: v.copy() for p, v in (base or {}).items()}
     for part, cs in forbid.items():
-        v = np.zeros((1, k))
+        v = pen.get(part)
+        if v is None:
+            v = pen[part] = np.zeros((1, k))
         v[0, list(cs)] = _INF
-        pen[part] = v
     return pen
+
+
+def _prior_rows(cm: CompiledModel, priors: list, m: int, k: int) -> dict | None:
+    """Stack per-frame priors (part -> (m_f + 1,) added costs, the last for "missing") into
+    (B, k) rows per part; None if there are none. Without the missing state (k = m) the last
+    entry is dropped."""
+    if all(p is None for p in priors):
+        return None
+    out = {}
+    for part in cm.parts:
+        if any(p is not None and part in p for p in priors):
+            rows = np.zeros((len(priors), k))
+            for b, pr in enumerate(priors):
+                if pr is not None and part in pr:
+                    v = pr[part]
+                    rows[b, :len(v) - 1] = v[:-1]
+                    if k > m:
+                        rows[b, m] = v[-1]
+            out[part] = rows
+    return out
 
 
 def dp_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = False,
@@ -414,9 +436,9 @@ def dp_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = Fals
     return _solve_one(cm, batch, allow_missing, forbid)
 
 
-def _solve_one(cm, batch, allow_missing, forbid):
+def _solve_one(cm, batch, allow_missing, forbid, base=None):
     k = batch.m + 1 if allow_missing else batch.m
-    res = _run(cm, batch, allow_missing, _penalties(forbid or {}, k))[0]
+    res = _run(cm, batch, allow_missing, _penalties(forbid or {}, k, base))[0]
     if not np.isfinite(res.cost):
         raise BiomotionError("no feasible labelling (fewer candidates than parts; use allow_missing)",
                              params=("allow_missing",))
@@ -436,7 +458,8 @@ def _conflict(assign: dict) -> tuple[list[str], int] | None:
     return ps, c
 
 
-def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool, max_nodes: int) -> FrameResult:
+def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool, max_nodes: int,
+                      base: dict | None = None) -> FrameResult:
     """Best-first search until the labelling gives each candidate to at most one part.
 
     A node whose relaxed optimum gives candidate c to parts p_1..p_r has r children: in child k
@@ -452,7 +475,7 @@ def _branch_and_bound(cm, batch: _Batch, root: FrameResult, allow_missing: bool,
                 if p != keep:
                     f.setdefault(p, set()).add(cand)
             try:
-                out.append((f, _solve_one(cm, batch, allow_missing, f)))
+                out.append((f, _solve_one(cm, batch, allow_missing, f, base)))
             except BiomotionError:
                 continue
         return out
@@ -511,7 +534,7 @@ def frame_batches(counts: np.ndarray, which: np.ndarray | None = None, *, batch_
 
 
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, batch_size: int | None = None,
-                 max_nodes: int = 200) -> list[FrameResult]:
+                 max_nodes: int = 200, priors: list | None = None) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
 
     Frames are solved in batches (similar candidate counts together, padded); by default a batch
@@ -520,6 +543,10 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     p_k may take c") re-runs the DP until the best labelling is distinct; past ``max_nodes`` DP
     runs it dives greedily to a distinct labelling and marks the frame ``exact=False``.
     A frame with fewer candidates than parts and no missing state is returned infeasible.
+
+    ``priors``, when given, holds for each frame None or a dict part -> (m_f + 1,) costs (nats)
+    added when that part takes each candidate, the last when it is missing (the temporal
+    labeller's priors); the results' costs include them.
     """
     n_parts = len(cm.parts)
     results: list = [None] * len(frames)
@@ -529,9 +556,12 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         results[b] = FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False)
     for idx in frame_batches(counts, ok, batch_size=batch_size):
         batch = batch_tables(cm.stacks[allow_missing], [np.asarray(frames[b], float).reshape(-1, 4) for b in idx])
-        for pos, res in enumerate(_run(cm, batch, allow_missing)):
+        k = batch.m + 1 if allow_missing else batch.m
+        pen = None if priors is None else _prior_rows(cm, [priors[b] for b in idx], batch.m, k)
+        for pos, res in enumerate(_run(cm, batch, allow_missing, pen)):
             if _conflict(res.assignment) is not None:
-                res = _branch_and_bound(cm, batch.take(pos), res, allow_missing, max_nodes)
+                base = None if pen is None else {p: v[pos:pos + 1] for p, v in pen.items()}
+                res = _branch_and_bound(cm, batch.take(pos), res, allow_missing, max_nodes, base)
             results[idx[pos]] = res
     return results
 

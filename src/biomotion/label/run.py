@@ -21,6 +21,8 @@ from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
 from .dp import CompiledModel, solve_frames
 from .scale import ScaleSearch, choose_view_and_scale
+from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
+                       priors_from_shares, track_shares)
 
 __all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
 
@@ -45,6 +47,9 @@ class LabelStats:
     dp_runs : int              DP solutions computed (1 per frame when no candidate is contested)
     scales : list of float     scale factor of each window
     views : list               azimuth (deg) of the component chosen for each window (None: unknown)
+    temporal : str             the temporal mode used (off, online, offline)
+    temporal_resolved : int    frames labelled again with the track prior
+    temporal_changed : int     frames whose labels the track prior changed
     """
 
     frames: int = 0
@@ -55,6 +60,9 @@ class LabelStats:
     dp_runs: int = 0
     scales: list = field(default_factory=list)
     views: list = field(default_factory=list)
+    temporal: str = "off"
+    temporal_resolved: int = 0
+    temporal_changed: int = 0
 
     @property
     def fps(self) -> float:
@@ -90,6 +98,7 @@ class LabelledWindow:
     exact : ndarray (n,) bool            solved exactly (within the branch-and-bound budget)
     view : float or None                 azimuth of the component used, degrees
     scale : float                        scale factor used
+    component : int                      index of the component used
     """
 
     candidate: np.ndarray
@@ -98,6 +107,7 @@ class LabelledWindow:
     exact: np.ndarray
     view: float | None
     scale: float
+    component: int = 0
 
 
 class SequenceLabeller:
@@ -118,10 +128,16 @@ class SequenceLabeller:
         The components' azimuths (degrees), reported per window.
     max_nodes : int
         Branch-and-bound budget per frame (DP runs), as `solve_frames`.
+    temporal : "off" or "online"
+        With "online", frames are labelled again with a prior from the labels of earlier
+        frames along the candidates' tracks (`biomotion.label.temporal`); `label_window` then
+        needs the tracks. (Offline smoothing needs the whole sequence: `label_candidates`.)
+    temporal_settings : TemporalSettings, optional
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
-                 search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES):
+                 search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES,
+                 temporal: str = "off", temporal_settings: TemporalSettings | None = None):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -132,6 +148,13 @@ class SequenceLabeller:
             raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
         if int(max_nodes) < 1:
             raise BiomotionError(f"max_nodes must be at least 1, got {max_nodes!r}")
+        if temporal not in ("off", "online"):
+            raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",
+                                 params=("temporal",))
+        self.temporal = temporal
+        self.temporal_settings = temporal_settings or TemporalSettings()
+        self._votes = TrackVotes(self.temporal_settings.decay)
+        self._t0 = 0  # index of the next frame in the sequence
         self.allow_missing = bool(allow_missing)
         self.scale = scale
         self.search = search
@@ -139,12 +162,18 @@ class SequenceLabeller:
         self.cols = [PART_INDEX[p] for p in self.cms[0].parts]
         self.labelled = np.zeros(len(PARTS), bool)
         self.labelled[self.cols] = True
-        self.stats = LabelStats()
+        self.stats = LabelStats(temporal=temporal)
         self._k = 0
         self._s = 1.0 if scale in (None, "auto") else float(scale)
 
-    def label_window(self, frames: list) -> LabelledWindow:
-        """Label consecutive frames (a list of (m_t, 4) candidate arrays) sharing one view and scale."""
+    def label_window(self, frames: list, tracks: list | None = None) -> LabelledWindow:
+        """Label consecutive frames (a list of (m_t, 4) candidate arrays) sharing one view and scale.
+
+        ``tracks`` (one (m_t,) int array per frame) is needed with ``temporal="online"``.
+        """
+        if self.temporal == "online" and tracks is None:
+            raise BiomotionError("the online temporal labeller needs candidate tracks (the track column of "
+                                 "a candidates file written by detect)", params=("temporal",))
         t0 = time.perf_counter()
         if frames and (self.scale == "auto" or len(self.cms) > 1):
             got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
@@ -153,10 +182,8 @@ class SequenceLabeller:
                 self._k, self._s = got
         k, s = self._k, self._s
         n = len(frames)
-        cand = np.full((n, len(PARTS)), -1, dtype=int)
-        vals = np.full((n, len(PARTS), 4), np.nan)
-        cost = np.full(n, np.inf)
-        exact = np.ones(n, bool)
+        win = LabelledWindow(np.full((n, len(PARTS)), -1, dtype=int), np.full((n, len(PARTS), 4), np.nan),
+                             np.full(n, np.inf), np.ones(n, bool), self.view_azimuths[k], s, k)
         shown = frames if s == 1.0 else [f / s for f in frames]
         st = self.stats
         for t, res in enumerate(solve_frames(self.cms[k], shown, allow_missing=self.allow_missing,
@@ -164,24 +191,76 @@ class SequenceLabeller:
             st.infeasible_frames += not res.feasible
             st.inexact_frames += not res.exact
             st.dp_runs += res.nodes
-            cost[t], exact[t] = res.cost, res.exact
-            for part, c in res.assignment.items():
-                if c >= 0:
-                    cand[t, PART_INDEX[part]] = c
-                    vals[t, PART_INDEX[part]] = frames[t][c]
+            self._store(win, t, res, frames[t])
+        if self.temporal == "online" and n:
+            self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
+                                                      component=k))
         if n:
             st.scales.append(s)
             st.views.append(self.view_azimuths[k])
         st.frames += n
         st.candidates += int(sum(len(f) for f in frames))
         st.seconds += time.perf_counter() - t0
-        return LabelledWindow(cand, vals, cost, exact, self.view_azimuths[k], s)
+        self._t0 += n
+        return win
+
+    def priors(self, candidate: np.ndarray, values: np.ndarray, frames: list, tracks: list, *, mode: str,
+               component: int) -> list:
+        """The temporal priors of consecutive frames (`biomotion.label.temporal`) from their
+        per-frame labels: online, the track votes of earlier frames (carried over from earlier
+        windows); offline, the votes of all other frames plus the motion prior. (Online, the
+        motion prior from the previous frame alone made labels worse on the tuning videos:
+        walk and happy walk of seed 31, label error 1.24% → 1.33–4.3%.)"""
+        parts = self.cms[component].parts
+        ts = self.temporal_settings
+        online = mode == "online"
+        shares = track_shares(candidate, tracks, mode=mode, settings=ts, state=self._votes if online else None,
+                              start=self._t0 if online else 0)
+        votes = [priors_from_shares(w, parts, ts.weight) for w in shares]
+        if online:  # one-sided predictions from possibly wrong labels mislead more than they help
+            return votes
+        return combine_priors(votes, motion_priors(values, frames, parts, mode=mode, settings=ts))
+
+    @staticmethod
+    def _store(win: LabelledWindow, t: int, res, cands: np.ndarray, prior: dict | None = None) -> None:
+        win.candidate[t] = -1
+        win.values[t] = np.nan
+        bonus = 0.0
+        for part, c in res.assignment.items():
+            if c >= 0:
+                win.candidate[t, PART_INDEX[part]] = c
+                win.values[t, PART_INDEX[part]] = cands[c]
+            if prior is not None and part in prior:
+                bonus += prior[part][c] if c >= 0 else prior[part][-1]
+        win.cost[t], win.exact[t] = res.cost - bonus, res.exact
+
+    def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
+        """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose
+        labels do not already take the best of them; ``win`` is updated in place."""
+        parts = self.cms[win.component].parts
+        redo = frames_to_resolve(win.candidate, priors, parts)
+        if not len(redo):
+            return
+        priors = [priors[t] for t in redo]
+        shown = [frames[t] if win.scale == 1.0 else frames[t] / win.scale for t in redo]
+        before = win.candidate[redo].copy()
+        st = self.stats
+        for t, pr, res in zip(redo, priors, solve_frames(self.cms[win.component], shown,
+                                                         allow_missing=self.allow_missing, max_nodes=self.max_nodes,
+                                                         priors=priors)):
+            st.dp_runs += res.nodes
+            if not res.exact and win.exact[t]:
+                st.inexact_frames += 1
+            self._store(win, t, res, frames[t], pr)
+        st.temporal_resolved += len(redo)
+        st.temporal_changed += int((win.candidate[redo] != before).any(1).sum())
 
 
 def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missing: bool = False,
                      progress: bool = False, chunk: int = DEFAULT_CHUNK, scale: float | str | None = None,
                      search: ScaleSearch | None = None, view_azimuths: list | None = None,
-                     max_nodes: int = DEFAULT_MAX_NODES) -> tuple[Labels, LabelStats]:
+                     max_nodes: int = DEFAULT_MAX_NODES, temporal: str = "off",
+                     temporal_settings: TemporalSettings | None = None) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -194,6 +273,9 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
+    temporal : "off", "online" or "offline"
+        The track prior (`biomotion.label.temporal`): online uses the labels of earlier frames,
+        offline those of all other frames; both need ``cands.tracks``.
     progress : bool
         Show a progress bar on stderr.
 
@@ -203,18 +285,37 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
     stats : LabelStats
     """
     if int(chunk) < 1:
-        raise BiomotionError(f"chunk must be at least 1 frame, got {chunk!r}")
+        raise BiomotionError(f"chunk must be at least 1 frame, got {chunk!r}", params=("chunk",))
+    if temporal not in TEMPORAL_MODES:
+        raise BiomotionError(f"temporal must be one of {', '.join(TEMPORAL_MODES)}, got {temporal!r}",
+                             params=("temporal",))
+    if temporal != "off" and cands.tracks is None:
+        raise BiomotionError("the temporal labeller needs candidate tracks: these candidates have no track "
+                             "column (write them with this version's detect, or use temporal off)",
+                             params=("temporal",))
     seq = SequenceLabeller(cm, allow_missing=allow_missing, scale=scale, search=search,
-                           view_azimuths=view_azimuths, max_nodes=max_nodes)
+                           view_azimuths=view_azimuths, max_nodes=max_nodes,
+                           temporal="online" if temporal == "online" else "off", temporal_settings=temporal_settings)
     T = cands.n_frames
-    cand = np.full((T, len(PARTS)), -1, dtype=int)
-    vals = np.full((T, len(PARTS), 4), np.nan)
+    chunk = int(chunk)
+    wins = []
     with tqdm(total=T, desc="label", unit="frame", disable=not progress, leave=False) as bar:
-        for start in range(0, T, int(chunk)):
-            win = seq.label_window(cands.frames[start:start + int(chunk)])
-            cand[start:start + len(win.cost)] = win.candidate
-            vals[start:start + len(win.cost)] = win.values
-            bar.update(len(win.cost))
+        for start in range(0, T, chunk):
+            tracks = None if cands.tracks is None else cands.tracks[start:start + chunk]
+            wins.append(seq.label_window(cands.frames[start:start + chunk], tracks))
+            bar.update(len(wins[-1].cost))
+    cand = np.concatenate([w.candidate for w in wins]) if wins else np.full((0, len(PARTS)), -1, dtype=int)
+    vals = np.concatenate([w.values for w in wins]) if wins else np.full((0, len(PARTS), 4), np.nan)
+    if temporal == "offline" and T:
+        t0 = time.perf_counter()
+        seq.stats.temporal = "offline"
+        pr = seq.priors(cand.copy(), vals.copy(), cands.frames, cands.tracks, mode="offline", component=0)
+        for i, w in enumerate(wins):
+            start, stop = i * chunk, i * chunk + len(w.cost)
+            seq.apply_prior(w, cands.frames[start:stop], pr[start:stop])
+            cand[start:start + len(w.cost)] = w.candidate
+            vals[start:start + len(w.cost)] = w.values
+        seq.stats.seconds += time.perf_counter() - t0
     return Labels(cand, vals, labelled=seq.labelled.copy()), seq.stats
 
 

@@ -77,7 +77,7 @@ def _windows(frames: Iterator[np.ndarray], size: int) -> Iterator[list]:
 def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | None = None,
               allow_missing: bool = False, scale: float | str | None = "auto", max_nodes: int | None = None,
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
-              progress: bool = False, chunk: int | None = None) -> dict:
+              progress: bool = False, chunk: int | None = None, temporal: str = "off") -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
 
     Parameters
@@ -86,6 +86,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     out_dir : folder for the outputs (created)
     model : model or view-mixture JSON; None uses the default model shipped with biomotion
     allow_missing, scale, max_nodes, chunk : labelling settings (`biomotion.label.run.SequenceLabeller`)
+    temporal : "off" (default) or "online" (the track and motion prior from earlier frames,
+        `biomotion.label.temporal`)
     blob, track : `BlobParams`, `TrackParams` (None: defaults)
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
@@ -116,7 +118,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     model_path = Path(model) if model else default_model_path()
     labeller = load_labeller(model_path)
     seq = SequenceLabeller([compile_model(m) for m in labeller.models], allow_missing=allow_missing, scale=scale,
-                           view_azimuths=labeller.azimuths, max_nodes=max_nodes)
+                           view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal)
     blob = blob or BlobParams()
     track = track or TrackParams()
     if any((out_dir / f).resolve() == video.resolve() for f in RUN_FILES):
@@ -169,12 +171,13 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
             originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=True)))
         frames = read_video_frames(video, threaded=True)
         cands = prefetch(iter_candidates(frames, blob=blob, track=track, stats=dstats), depth=16)
-        labelled = prefetch(_windows(cands, chunk), lambda w: (w, seq.label_window(w)), depth=1)
+        labelled = prefetch(_windows(cands, chunk),
+                            lambda w: (w, seq.label_window([a for a, _ in w], [i for _, i in w])), depth=1)
         stack.enter_context(contextlib.closing(labelled))
         for win, res in labelled:
-            for i, arr in enumerate(win):
+            for i, (arr, ids) in enumerate(win):
                 t = n + i
-                cw.writerows(candidate_rows(t, arr))
+                cw.writerows(candidate_rows(t, arr, ids))
                 lw.writerows(label_rows(t, res.candidate[i], res.values[i], seq.labelled))
                 if writer is not None:
                     t0 = time.perf_counter()
@@ -184,7 +187,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
                     writer.write((grey, res.candidate[i], res.values[i], seq.labelled, arr))
                     t_overlay += time.perf_counter() - t0
             costs.extend(float(c) for c in res.cost)
-            counts.extend(len(a) for a in win)
+            counts.extend(len(a) for a, _ in win)
             inexact.extend(n + int(i) for i in np.flatnonzero(~res.exact))
             views.append({"first_frame": n, "frames": len(win), "view": res.view, "scale": res.scale})
             n += len(win)
@@ -199,7 +202,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         "video_info": info, "frames": n,
         "settings": {"model": "default" if not model else str(model_path), "model_file": str(model_path),
                      "allow_missing": seq.allow_missing, "scale": seq.scale, "max_nodes": seq.max_nodes,
-                     "chunk": chunk,
+                     "chunk": chunk, "temporal": seq.temporal,
                      "overlay": bool(overlay), "blob": asdict(blob), "track": asdict(track)},
         "timings": {"seconds": t_pipeline, "fps": n / t_pipeline if t_pipeline > 0 else None,
                     "detect_busy_s": dstats.seconds_detect, "track_busy_s": dstats.seconds_track,

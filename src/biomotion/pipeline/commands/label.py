@@ -10,8 +10,9 @@ from .common import parse_label_scale, say, warn
 NAME = "label"
 
 
-def add_label_args(p) -> None:
-    """Model and labelling options (shared with ``run`` and ``batch``)."""
+def add_label_args(p, *, offline: bool = False) -> None:
+    """Model and labelling options (shared with ``run`` and ``batch``, which stream and so
+    offer no offline temporal mode)."""
     from ...label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES
 
     g = p.add_argument_group("labelling")
@@ -26,6 +27,11 @@ def add_label_args(p) -> None:
     g.add_argument("--max-nodes", type=int, default=DEFAULT_MAX_NODES, metavar="K",
                    help="branch-and-bound budget per frame, in DP runs; a frame that needs more is reported "
                         f"as inexact (default {DEFAULT_MAX_NODES})")
+    g.add_argument("--temporal", default="off", choices=["off", "online", "offline"] if offline else ["off", "online"],
+                   help="label each frame alone (off, the default) or again with a prior from the labels other "
+                        "frames gave the same candidate tracks and predicted positions: online uses earlier "
+                        "frames only" + (", offline all of them" if offline else "") +
+                        "; needs the track column that detect writes")
 
 
 def labeller_from(args, *, graph: str | None = None):
@@ -54,7 +60,9 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str) -> None:
     say(f"labelled {st.frames} frames ({st.mean_candidates:.1f} candidates per frame) in "
         f"{st.seconds:.2f} s ({st.fps:.0f} frames/s) with {model_name}"
         f"; scale x{st.scale_median:.3g} of the model's" + (" (estimated)" if scale == "auto" else "")
-        + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "") + f" -> {out}")
+        + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "")
+        + (f"; temporal {st.temporal}: {st.temporal_resolved} frames labelled again, {st.temporal_changed} changed"
+           if st.temporal != "off" else "") + f" -> {out}")
     if st.infeasible_frames:
         warn(f"{st.infeasible_frames} frame(s) had fewer candidates than the {n_parts} parts and were "
              "labelled all missing (use --allow-missing)")
@@ -73,8 +81,9 @@ def add_parser(sub):
                                    "model), each 240-frame window is labelled by the view and scale that explain "
                                    "it best; the labels are then right modulo a left/right swap (an orthographic "
                                    "view from azimuth a shows the same dots as one from 360-a, mirrored).")
-    p.add_argument("--candidates", required=True, metavar="C.csv", help="candidates CSV (frame,candidate,x,y,vx,vy)")
-    add_label_args(p)
+    p.add_argument("--candidates", required=True, metavar="C.csv",
+                   help="candidates CSV (frame,candidate,x,y,vx,vy[,track])")
+    add_label_args(p, offline=True)
     p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
     p.add_argument("--out", required=True, metavar="labels.csv", help="output labels CSV")
     return p
@@ -89,7 +98,8 @@ def main(args) -> int:
     if cands.n_frames == 0:
         raise BiomotionError(f"{args.candidates}: no frames")
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
-                                  scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes)
+                                  scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
+                                  temporal=args.temporal)
     write_labels(labels, args.out)
     report(st, n_parts=len(cms[0].parts), model_name=name, scale=scale, out=args.out)
     return 0

@@ -38,7 +38,8 @@ def settings_from(args) -> dict:
     if args.max_nodes < 1:
         raise BiomotionError(f"--max-nodes must be at least 1, got {args.max_nodes}")
     return dict(model=args.model, allow_missing=args.allow_missing, scale=parse_label_scale(args.scale),
-                max_nodes=args.max_nodes, blob=blob, track=track, overlay=not args.no_overlay)
+                max_nodes=args.max_nodes, blob=blob, track=track, overlay=not args.no_overlay,
+                temporal=args.temporal)
 
 
 def describe(rec: dict) -> str:

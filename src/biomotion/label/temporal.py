@@ -1,0 +1,258 @@
+"""Labels that hold across frames: a track prior on the per-frame DP.
+
+The paper labels each frame alone and names a temporal model as the next step. The detector
+links candidates from frame to frame (Lucas-Kanade; `biomotion.detect.tracking`), so each
+candidate c of frame t belongs to a track τ(c). A point does not change body part from one
+frame to the next, so the labels the per-frame DP gave a track in *other* frames are evidence
+for its label in this one.
+
+**Votes.** Each frame s votes, for every track present, for the part its candidate was given
+there (or for "clutter" when it was given none). Votes fade with time: the vote of frame s
+counts λ^|t−s| at frame t (λ = 2^(−1/half_life)), so a wrong link or a wrong stretch of
+labels has a local effect only. Online (no look-ahead) uses the votes of frames s < t;
+offline those of every s ≠ t (a forward and a backward pass). The share of part p in track
+τ's votes at frame t is
+
+    w_t(τ, p) = V_t(τ, p) / (Σ_q V_t(τ, q) + κ),   q over the 16 parts and clutter,
+
+(κ = 1: a track seen once is not trusted as much as one seen for a second).
+
+**Motion prior** (offline only): a part labelled at t−1 at x with velocity v is expected at
+x + v, and one labelled at t+1 at x' with velocity v' at x' − v'; a candidate near the
+expectation gets a bonus up to γ, and "missing" gets it when no candidate is near
+(`motion_priors`).
+
+**Prior.** Frame t is labelled again by the exact DP with the cost of giving candidate c to
+part p lowered by β·w_t(τ(c), p) nats, plus the motion bonus offline
+(`biomotion.label.dp.solve_frames` ``priors``). A frame
+whose per-frame labelling already gives every part the candidate with the largest share for
+that part cannot change (its labelling gains the most prior and was already the best), so only
+the other frames are solved again. Votes are always those of the per-frame labelling, so the
+second pass needs no sequential dependency: it is batched like the first, and a bad start
+(a clutter burst, a wrong first labelling) fades out with the votes.
+
+Parts that disappear simply stop voting; when they reappear the detector usually starts new
+tracks, which carry no votes, so the per-frame DP labels them alone at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..body import PARTS
+from ..errors import BiomotionError
+
+__all__ = ["TEMPORAL_MODES", "TemporalSettings", "TrackVotes", "track_shares", "priors_from_shares",
+           "motion_priors", "frames_to_resolve"]
+
+TEMPORAL_MODES = ("off", "online", "offline")
+_N = len(PARTS) + 1  # 16 parts and "clutter"
+_CLUTTER = len(PARTS)
+
+
+@dataclass(frozen=True)
+class TemporalSettings:
+    """The priors: track-vote ``weight`` β (nats), vote ``half_life`` (frames), ``kappa`` κ
+    (votes), motion-prior weight γ (``motion_weight``, nats) and its ``sigma_px`` σ (pixels).
+
+    The defaults were chosen on synthetic walks and happy walks of seed 31 (noise 10, texture,
+    10 distractors), none of which are among the figures reported for the temporal labeller.
+    """
+
+    weight: float = 16.0
+    half_life: float = 30.0
+    kappa: float = 1.0
+    motion_weight: float = 16.0
+    sigma_px: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name in ("weight", "half_life", "kappa", "motion_weight", "sigma_px"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0) or (name in ("half_life", "sigma_px") and v <= 0):
+                raise BiomotionError(f"{name} must be a {'positive' if name in ('half_life', 'sigma_px') else 'non-negative'} "
+                                     f"number, got {v}", params=(name,))
+
+    @property
+    def decay(self) -> float:
+        return float(2.0 ** (-1.0 / self.half_life))
+
+
+def _votes_of_frame(cand_row: np.ndarray, n_cands: int) -> np.ndarray:
+    """(m, 17) one-hot votes of a frame's candidates from its labels (16,) (−1 = missing)."""
+    v = np.zeros((n_cands, _N))
+    v[:, _CLUTTER] = 1.0
+    for p, c in enumerate(cand_row):
+        if 0 <= c < n_cands:
+            v[c, _CLUTTER] = 0.0
+            v[c, p] = 1.0
+    return v
+
+
+class TrackVotes:
+    """Faded votes per track, updated frame by frame (the state of the online prior)."""
+
+    def __init__(self, decay: float):
+        self.decay = decay
+        self.votes: dict[int, np.ndarray] = {}
+        self.last: dict[int, int] = {}
+
+    def get(self, track: int, t: int) -> np.ndarray | None:
+        v = self.votes.get(track)
+        if v is None:
+            return None
+        return v * self.decay ** (t - self.last[track])
+
+    def add(self, tracks: np.ndarray, votes: np.ndarray, t: int) -> None:
+        for tr, v in zip(tracks, votes):
+            if tr < 0:
+                continue
+            tr = int(tr)
+            old = self.get(tr, t)
+            self.votes[tr] = v.copy() if old is None else old + v
+            self.last[tr] = t
+
+
+def _pass(labels: np.ndarray, frames_tracks: list, order, decay: float, state: TrackVotes | None = None,
+          start: int = 0) -> list:
+    """Votes (m_t, 17) each frame receives from the frames before it in ``order`` (frame t of
+    the list is frame ``start + t`` of the sequence; a backward pass counts time backwards)."""
+    state = state if state is not None else TrackVotes(decay)
+    sign = 1 if order.step > 0 else -1
+    out: list = [None] * len(frames_tracks)
+    for t in order:
+        now = sign * (start + t)
+        tracks = frames_tracks[t]
+        got = np.zeros((len(tracks), _N))
+        for i, tr in enumerate(tracks):
+            if tr >= 0:
+                v = state.get(int(tr), now)
+                if v is not None:
+                    got[i] = v
+        out[t] = got
+        state.add(tracks, _votes_of_frame(labels[t], len(tracks)), now)
+    return out
+
+
+def track_shares(labels: np.ndarray, tracks: list, *, mode: str, settings: TemporalSettings,
+                 state: TrackVotes | None = None, start: int = 0) -> list:
+    """w_t(τ(c), p) for every candidate of every frame: a list of (m_t, 16) arrays.
+
+    Parameters
+    ----------
+    labels : ndarray (T, 16) int, the per-frame labelling (candidate per part, −1 missing)
+    tracks : list of T (m_t,) int arrays, track id per candidate (−1 unknown)
+    mode : "online" (votes of earlier frames) or "offline" (of all other frames)
+    state : TrackVotes carried over from earlier frames (online streaming); updated in place
+    start : the sequence index of the first frame (online streaming)
+    """
+    if mode not in ("online", "offline"):
+        raise BiomotionError(f"temporal mode must be online or offline here, got {mode!r}", params=("mode",))
+    T = len(tracks)
+    fwd = _pass(labels, tracks, range(T), settings.decay, state, start)
+    total = fwd
+    if mode == "offline":
+        bwd = _pass(labels, tracks, range(T - 1, -1, -1), settings.decay)
+        total = [f + b for f, b in zip(fwd, bwd)]
+    return [v[:, :len(PARTS)] / (v.sum(1, keepdims=True) + settings.kappa) for v in total]
+
+
+def priors_from_shares(shares: np.ndarray, parts, weight: float) -> dict:
+    """The track prior of one frame: part -> (m + 1,) costs, −β·w per candidate, 0 for missing."""
+    from ..body import PART_INDEX
+
+    return {p: np.append(-weight * shares[:, PART_INDEX[p]], 0.0) for p in parts}
+
+
+def _closeness(cands: np.ndarray, pred: np.ndarray, sigma: float, *, own_velocity: int) -> np.ndarray:
+    """exp(−d²/2σ²) of each candidate (m, 4) to each predicted position (n, 2) -> (n, m): d is
+    measured from the candidate itself and, when ``own_velocity`` is ±1, also from where its
+    own velocity says it was (−1: the frame before) or will be (+1); the nearer counts."""
+    d2 = ((cands[None, :, :2] - pred[:, None, :]) ** 2).sum(-1)
+    if own_velocity:
+        moved = cands[:, :2] + own_velocity * cands[:, 2:4]
+        d2 = np.minimum(d2, ((moved[None] - pred[:, None, :]) ** 2).sum(-1))
+    return np.exp(-0.5 * d2 / sigma ** 2)
+
+
+def motion_priors(values: np.ndarray, frames: list, parts, *, mode: str, settings: TemporalSettings,
+                  before: np.ndarray | None = None) -> list:
+    """The motion prior of every frame: part -> (m_t + 1,) costs (the last for "missing").
+
+    A part labelled at frame t−1 with position x and velocity v is expected at x + v; the
+    candidate of frame t whose position (or, by its own velocity, its position at t−1) is
+    within a few σ of that gets a bonus up to γ (``motion_weight``), γ·exp(−d²/2σ²); when no
+    candidate is near, "missing" gets the bonus instead (the part was probably hidden).
+    Offline, the part's label at t+1 predicts x' − v' as well, and the two closenesses are
+    averaged. A part with no labelled neighbour frame gets no prior.
+
+    Parameters
+    ----------
+    values : ndarray (T, 16, 4), the per-frame labelling's chosen (x, y, vx, vy), NaN where missing
+    frames : list of T (m_t, 4) candidate arrays
+    before : ndarray (16, 4), optional, the labels of the frame before the first (streaming)
+    """
+    from ..body import PART_INDEX
+
+    if mode not in ("online", "offline"):
+        raise BiomotionError(f"temporal mode must be online or offline here, got {mode!r}", params=("mode",))
+    T = len(frames)
+    cols = np.array([PART_INDEX[p] for p in parts])
+    g, sig = settings.motion_weight, settings.sigma_px
+    out: list = []
+    for t in range(T):
+        c = np.asarray(frames[t], float).reshape(-1, 4)
+        total = np.zeros((len(cols), len(c)))
+        count = np.zeros(len(cols))
+        prev = values[t - 1, cols] if t > 0 else (before[cols] if before is not None else None)
+        nxt = values[t + 1, cols] if (mode == "offline" and t + 1 < T) else None
+        for ref, sign in ((prev, -1), (nxt, +1)):
+            if ref is None:
+                continue
+            ok = np.isfinite(ref[:, 0])
+            if not ok.any():
+                continue
+            pred = ref[:, :2] - sign * ref[:, 2:4]  # x + v from before, x' − v' from after
+            close = _closeness(c, np.where(ok[:, None], pred, 0.0), sig, own_velocity=sign)
+            total[ok] += close[ok]
+            count += ok
+        has = count > 0
+        if not has.any():
+            out.append(None)
+            continue
+        w = total[has] / count[has, None]
+        missing = 1.0 - (w.max(1) if len(c) else np.zeros(len(w)))
+        costs = -g * np.concatenate([w, missing[:, None]], 1)
+        out.append({parts[i]: costs[j] for j, i in enumerate(np.flatnonzero(has))})
+    return out
+
+
+def combine_priors(*priors: list) -> list:
+    """Add per-frame priors (lists of None or dicts part -> (m + 1,) costs) term by term."""
+    out = []
+    for frame in zip(*priors):
+        acc: dict = {}
+        for pr in frame:
+            for p, v in (pr or {}).items():
+                acc[p] = v if p not in acc else acc[p] + v
+        out.append(acc or None)
+    return out
+
+
+def frames_to_resolve(labels: np.ndarray, priors: list, parts) -> np.ndarray:
+    """Frames whose labelling does not already take, for every part, the least-cost option of
+    its prior (then the prior cannot change it: it was the best without the prior too)."""
+    from ..body import PART_INDEX
+
+    out = []
+    for t, pr in enumerate(priors):
+        if not pr:
+            continue
+        for p, v in pr.items():
+            c = labels[t, PART_INDEX[p]]
+            chosen = v[c] if c >= 0 else v[-1]
+            if chosen > v.min() + 1e-12:
+                out.append(t)
+                break
+    return np.array(out, dtype=int)
