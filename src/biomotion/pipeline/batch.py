@@ -142,14 +142,20 @@ def plan_synth_jobs(sources: list[str], out: str | Path, settings: dict, *, synt
     return _check_names(jobs)
 
 
+def _row(job: BatchJob, status: str, **values) -> dict:
+    """A summary row of ``job`` (every column of `SUMMARY_COLUMNS`; None where unknown)."""
+    row = {c: None for c in SUMMARY_COLUMNS}
+    row.update(name=job.name, input=job.input, out_dir=job.out_dir, status=status, error="")
+    row.update(values)
+    return row
+
+
 def process_job(job: BatchJob, *, render_only: bool = False) -> dict:
     """Run one job (rendering first for ``--synth``); never raises: a failure is a ``failed`` row."""
     from .run import run_video
 
     t0 = time.perf_counter()
-    row = {"name": job.name, "input": job.input, "out_dir": job.out_dir, "status": "failed", "frames": None,
-           "seconds": None, "fps": None, "label_error": None, "label_error_mod_swap": None, "frame_error": None,
-           "error": ""}
+    row = _row(job, "failed")
     try:
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
         video = Path(job.input)
@@ -190,9 +196,7 @@ def _skipped(job: BatchJob) -> dict | None:
     if not run_complete(job.out_dir):
         return None
     rec = json.loads((Path(job.out_dir) / "run.json").read_text(encoding="utf-8"))
-    row = {"name": job.name, "input": job.input, "out_dir": job.out_dir, "status": "skipped",
-           "frames": rec.get("frames"), "seconds": 0.0, "fps": None, "label_error": None,
-           "label_error_mod_swap": None, "frame_error": None, "error": ""}
+    row = _row(job, "skipped", frames=rec.get("frames"), seconds=0.0)
     _fill_eval(row, rec)
     return row
 
@@ -254,10 +258,7 @@ def _run_local(jobs, todo, workers, render_only):
             try:
                 yield i, fut.result()
             except Exception as exc:  # the worker process died (killed, out of memory)
-                yield i, {"name": jobs[i].name, "input": jobs[i].input, "out_dir": jobs[i].out_dir,
-                          "status": "failed", "frames": None, "seconds": None, "fps": None, "label_error": None,
-                          "label_error_mod_swap": None, "frame_error": None,
-                          "error": f"worker failed: {type(exc).__name__}: {exc}"}
+                yield i, _row(jobs[i], "failed", error=f"worker failed: {type(exc).__name__}: {exc}")
 
 
 def _run_dask(jobs, todo, workers, scheduler, render_only):
@@ -283,10 +284,7 @@ def _run_dask(jobs, todo, workers, scheduler, render_only):
                 try:
                     yield i, fut.result()
                 except Exception as exc:  # the task's worker died
-                    yield i, {"name": jobs[i].name, "input": jobs[i].input, "out_dir": jobs[i].out_dir,
-                              "status": "failed", "frames": None, "seconds": None, "fps": None,
-                              "label_error": None, "label_error_mod_swap": None, "frame_error": None,
-                              "error": f"worker failed: {type(exc).__name__}: {exc}"}
+                    yield i, _row(jobs[i], "failed", error=f"worker failed: {type(exc).__name__}: {exc}")
         finally:
             client.close()
     finally:
