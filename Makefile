@@ -39,6 +39,7 @@ bench: setup
 	$(BIN)/python benchmarks/bench_label.py
 	$(BIN)/python benchmarks/bench_render.py
 	$(BIN)/python benchmarks/bench_detect.py
+	$(BIN)/python benchmarks/bench_pipeline.py
 
 # Leave-one-subject-out accuracy from rendered pixels (needs the motion capture: BIOMOTION_MOCAP or ../shared).
 generalize: setup
