@@ -46,10 +46,10 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
     """
     if spurious < 0 or drop_per_frame < 0:
         raise BiomotionError("spurious and drop_per_frame must be >= 0", params=("spurious", "drop_per_frame"))
-    if not 0.0 <= drop <= 1.0:
+    if not (np.isfinite(drop) and 0.0 <= drop <= 1.0):
         raise BiomotionError(f"drop must be a probability in [0, 1], got {drop}", params=("drop",))
-    if not jitter >= 0:
-        raise BiomotionError(f"jitter must be >= 0, got {jitter}", params=("jitter",))
+    if not (np.isfinite(jitter) and jitter >= 0):
+        raise BiomotionError(f"jitter must be a finite number >= 0, got {jitter}", params=("jitter",))
     rng = np.random.default_rng(seed)
     T, N = truth.visible.shape
     noise = rng.normal(0.0, jitter, size=(T, N, 2)) if jitter > 0 else np.zeros((T, N, 2))

@@ -224,7 +224,11 @@ def write_candidates(cands: Candidates, path: str | Path) -> None:
 
 def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candidates:
     """Read a candidates CSV; frames with no rows (or only a ``t,,,,,,`` row) are empty;
-    ``n_frames`` pads the end. ``tracks`` is None for a file without the ``track`` column."""
+    ``n_frames`` pads the end. ``tracks`` is None for a file without the ``track`` column.
+
+    Rows may come in any order: each frame's candidates are put in the order of their
+    ``candidate`` numbers, which must be 0..m−1 (so labels name the same candidates as the file).
+    """
     path, rows, header = _open_rows(path, CANDIDATE_COLUMNS, "candidates", also=(_CANDIDATE_COLUMNS_V1,))
     width = len(header)
     recs = []
@@ -234,6 +238,10 @@ def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candida
         if r[1].strip() == "" and all(v.strip() == "" for v in r[2:]):  # an empty frame
             recs.append((_frame(path, i, r[0]), None))
             continue
+        try:
+            cid = int(r[1])
+        except ValueError:
+            raise BiomotionError(f"{path}:{i}: bad candidate number {r[1]!r}") from None
         track = -1
         if width == 7 and r[6].strip() != "":
             try:
@@ -242,13 +250,27 @@ def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candida
                 raise BiomotionError(f"{path}:{i}: bad track number {r[6]!r}") from None
             if track < 0:
                 raise BiomotionError(f"{path}:{i}: negative track number")
-        recs.append((_frame(path, i, r[0]), (*(_float(path, i, v) for v in r[2:6]), track)))
+        recs.append((_frame(path, i, r[0]), (*(_float(path, i, v) for v in r[2:6]), track), cid, i))
     T = max([r[0] + 1 for r in recs], default=0)
     T = max(T, n_frames or 0)
     per: list[list] = [[] for _ in range(T)]
-    for f, vals in recs:
+    ids: list[list] = [[] for _ in range(T)]
+    for f, vals, *more in recs:
         if vals is not None:
             per[f].append(vals)
+            ids[f].append(more)
+    for f in range(T):  # rows in candidate order; labels name candidates by these numbers
+        if not ids[f]:
+            continue
+        got = sorted(range(len(ids[f])), key=lambda k: ids[f][k][0])
+        nums = [ids[f][k][0] for k in got]
+        if nums != list(range(len(nums))):
+            dup = next((n for n in nums if nums.count(n) > 1), None)
+            line = ids[f][got[nums.index(dup)]][1] if dup is not None else ids[f][got[-1]][1]
+            raise BiomotionError(f"{path}:{line}: frame {f}: " + (f"candidate {dup} appears twice" if dup is not None
+                                 else f"candidate numbers must be 0..{len(nums) - 1}, got {nums[:6]}"
+                                      + ("..." if len(nums) > 6 else "")))
+        per[f] = [per[f][k] for k in got]
     arrs = [np.array(p, dtype=np.float64).reshape(-1, 5) for p in per]
     tracks = [a[:, 4].astype(np.int64) for a in arrs] if width == 7 else None
     return Candidates([np.ascontiguousarray(a[:, :4]) for a in arrs], tracks)

@@ -14,15 +14,25 @@ import numpy as np
 
 from .errors import BiomotionError
 
-__all__ = ["CODECS", "codec_for", "VideoWriter", "ThreadedWriter", "read_video_frames", "video_info"]
+__all__ = ["CODECS", "check_name", "codec_for", "VideoWriter", "ThreadedWriter", "read_video_frames", "video_info"]
 
 #: codec name -> (fourcc, allowed extensions)
 CODECS = {"mp4v": ("mp4v", (".mp4", ".m4v", ".mov")), "ffv1": ("FFV1", (".mkv", ".avi"))}
 
 
+def check_name(path: str | Path) -> None:
+    """OpenCV crashes (SIGSEGV) on file names that are not valid UTF-8: refuse them first."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise BiomotionError(f"{str(path).encode('utf-8', 'replace').decode()}: the file name is not valid UTF-8 "
+                             "(OpenCV cannot open it); rename the file") from None
+
+
 def codec_for(path: str | Path, codec: str | None) -> str:
     """The codec to use for ``path``: the one asked for (checked against the extension) or the
     extension's default (.mp4 -> mp4v, .mkv/.avi -> ffv1)."""
+    check_name(path)
     ext = Path(path).suffix.lower()
     if codec is None:
         for name, (_, exts) in CODECS.items():
@@ -42,6 +52,7 @@ class VideoWriter:
     """A cv2.VideoWriter for grey frames (stored as 3-channel), checked to be open."""
 
     def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int], codec: str):
+        check_name(path)
         self.path = str(path)
         self.size = size
         fourcc = cv2.VideoWriter_fourcc(*CODECS[codec][0])
@@ -125,6 +136,7 @@ class ThreadedWriter:
 
 def video_info(path: str | Path) -> dict:
     """Frame count, rate and size of a video; `BiomotionError` if it cannot be opened."""
+    check_name(path)
     path = Path(path)
     if not path.exists():
         raise BiomotionError(f"cannot read {path}: no such file")

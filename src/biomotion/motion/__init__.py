@@ -64,6 +64,8 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
     """
     if n_frames is not None and n_frames < 1:
         raise BiomotionError(f"n_frames must be at least 1, got {n_frames}", params=("n_frames",))
+    if fps is not None and not (np.isfinite(fps) and 0 < fps <= 10000):
+        raise BiomotionError(f"fps must be a frame rate in (0, 10000] Hz, got {fps}", params=("fps",))
     if scale is not None and not (np.isfinite(scale) and scale > 0):
         raise BiomotionError(f"scale must be a positive number of metres per file unit, got {scale}",
                              params=("scale",))

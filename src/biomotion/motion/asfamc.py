@@ -113,6 +113,19 @@ def _parse_asf(path: Path) -> tuple[dict[str, _Bone], float, bool, list[str]]:
         raise BiomotionError(f"{path}: malformed ASF ({exc})") from None
     if len(bones) < 2:
         raise BiomotionError(f"{path}: malformed ASF (no bones)")
+    if bones["root"].parent is not None:
+        raise BiomotionError(f"{path}: malformed ASF (the hierarchy makes the root a child of "
+                             f"{bones['root'].parent!r}: a cycle through the root)")
+    for name in bones:  # every chain of parents must end at the root (a cycle would never end)
+        seen, cur = set(), name
+        while cur != "root":
+            if cur in seen or cur not in bones:
+                raise BiomotionError(f"{path}: malformed ASF (bone {name!r} does not hang from the root: "
+                                     f"{'a cycle in the hierarchy' if cur in seen else f'unknown parent {cur!r}'})")
+            seen.add(cur)
+            cur = bones[cur].parent
+            if cur is None:
+                raise BiomotionError(f"{path}: malformed ASF (bone {name!r} is not in the hierarchy)")
     return bones, length_unit, degrees, root_order
 
 

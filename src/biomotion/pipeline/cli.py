@@ -56,11 +56,48 @@ def _with_flags(exc: BiomotionError, flags: dict) -> str:
     return msg
 
 
+#: Options naming files a command reads, and files it writes (folders of run/batch excluded).
+_INPUT_DESTS = ("video", "candidates", "truth", "labels", "model", "motion", "asf", "mapping")
+_OUTPUT_DESTS = ("out", "truth_out", "json", "plot")
+_FOLDER_OUTPUTS = ("run", "batch")
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse an output that is (or resolves to, through links) an input or another output."""
+    from pathlib import Path
+
+    inputs = {}
+    for dest in _INPUT_DESTS:
+        values = getattr(args, dest, None)
+        for v in values if isinstance(values, list) else [values]:
+            if isinstance(v, str) and Path(v).is_file():
+                inputs[Path(v).resolve()] = args._flags.get(dest, dest)
+    outputs = []
+    for dest in _OUTPUT_DESTS:
+        v = getattr(args, dest, None)
+        if isinstance(v, str) and not (dest == "out" and args.command in _FOLDER_OUTPUTS):
+            outputs.append((Path(v), args._flags.get(dest, dest)))
+    if args.command == "synth" and outputs:
+        from ..render.synth import output_paths
+
+        _, truth, meta = output_paths(args.out)
+        outputs += [(truth, "--out (its truth CSV)"), (meta, "--out (its settings JSON)")]
+    seen = {}
+    for path, flag in outputs:
+        r = path.resolve()
+        if r in inputs:
+            raise BiomotionError(f"{path}: {flag} would overwrite the input given as {inputs[r]}; choose another name")
+        if r in seen:
+            raise BiomotionError(f"{path}: {flag} and {seen[r]} name the same file")
+        seen[r] = flag
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_outputs(args)
         return int(args.func(args) or 0)
     except BiomotionError as exc:
         print(f"biomotion: error: {_with_flags(exc, args._flags)}", file=sys.stderr)

@@ -42,8 +42,8 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
 
     Frames present in both files are scored, over the parts the labeller covered.
     """
-    if radius <= 0:
-        raise BiomotionError(f"radius must be positive, got {radius}", params=("radius",))
+    if not (np.isfinite(radius) and radius > 0):
+        raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
     n_frames = min(labels.n_frames, truth.n_frames)
     if n_frames == 0:
         raise BiomotionError("no frames in common between labels and truth")
@@ -114,6 +114,8 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
     candidate within ``radius`` of no visible marker is *spurious*. Position and velocity errors
     are over found markers (their nearest candidate), in px and px/frame.
     """
+    if not (np.isfinite(radius) and radius > 0):
+        raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
     from scipy.spatial import cKDTree
 
     n_frames = min(cands.n_frames, truth.n_frames)

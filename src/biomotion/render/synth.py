@@ -73,9 +73,9 @@ class SynthSettings:
     def check(self) -> None:
         if not (np.isfinite(self.radius_m) and self.radius_m > 0):
             raise BiomotionError(f"radius_m must be positive, got {self.radius_m}", params=("radius_m",))
-        if self.noise < 0 or self.flicker < 0 or self.glow_px < 0:
-            raise BiomotionError("noise, flicker and glow_px must be >= 0", params=("noise", "flicker", "glow_px"))
-        if not 0 <= self.dropout <= 1:
+        if not all(np.isfinite(v) and v >= 0 for v in (self.noise, self.flicker, self.glow_px)):
+            raise BiomotionError("noise, flicker and glow_px must be finite and >= 0", params=("noise", "flicker", "glow_px"))
+        if not (np.isfinite(self.dropout) and 0 <= self.dropout <= 1):
             raise BiomotionError(f"dropout must be a probability in [0, 1], got {self.dropout}", params=("dropout",))
         if self.distractors < 0:
             raise BiomotionError("distractors must be >= 0", params=("distractors",))

@@ -42,7 +42,18 @@ def add_detect_args(p) -> None:
 
 def params_from(args):
     """(BlobParams, TrackParams) from the options of `add_detect_args`, checked."""
+    import math
+
     from ...detect import BlobParams, TrackParams
+
+    for name in ("k_sigma", "min_contrast", "noise_sigma", "elongation", "fb_max", "nn_max"):
+        v = getattr(args, name)
+        if v is not None and not math.isfinite(v):
+            raise BiomotionError(f"--{name.replace('_', '-')} must be a finite number, got {v}")
+    for name in ("k_sigma", "noise_sigma", "fb_max", "nn_max"):
+        v = getattr(args, name)
+        if v is not None and v < 0:
+            raise BiomotionError(f"--{name.replace('_', '-')} must be >= 0, got {v}")
 
     blob = BlobParams(k_sigma=args.k_sigma, min_contrast=args.min_contrast, noise_sigma=args.noise_sigma,
                       min_area=args.min_area, max_area=args.max_area, background_px=args.background_px,
