@@ -152,3 +152,12 @@ def test_bad_numbers_get_one_line(work, tmp_path, argv, words):
     code, _, err = run_cli(*[a.format(d=d) for a in argv])
     _one_error(code, err, *words)
     assert set(os.listdir(d)) == before
+
+
+def test_max_nodes_is_checked_once_and_named_as_the_flag(work, tmp_path):
+    code, _, err = run_cli("label", "--candidates", work / "ok.c.csv", "--model", work / "model.json",
+                           "--max-nodes", "0", "--out", tmp_path / "l.csv")
+    _one_error(code, err, "--max-nodes must be at least 1")
+    code, _, err = run_cli("run", work / "ok.mp4", "--out", tmp_path / "r", "--max-nodes", "0")
+    _one_error(code, err, "--max-nodes must be at least 1")
+    assert not (tmp_path / "l.csv").exists() and not (tmp_path / "r").exists()

@@ -147,7 +147,7 @@ class SequenceLabeller:
         if scale not in (None, "auto") and (isinstance(scale, str) or not (np.isfinite(scale) and scale > 0)):
             raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
         if int(max_nodes) < 1:
-            raise BiomotionError(f"max_nodes must be at least 1, got {max_nodes!r}")
+            raise BiomotionError(f"max_nodes must be at least 1, got {max_nodes!r}", params=("max_nodes",))
         if temporal not in ("off", "online"):
             raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",
                                  params=("temporal",))
@@ -249,8 +249,7 @@ class SequenceLabeller:
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          priors=priors)):
             st.dp_runs += res.nodes
-            if not res.exact and win.exact[t]:
-                st.inexact_frames += 1
+            st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
             self._store(win, t, res, frames[t], pr)
         st.temporal_resolved += len(redo)
         st.temporal_changed += int((win.candidate[redo] != before).any(1).sum())
@@ -309,12 +308,12 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
     if temporal == "offline" and T:
         t0 = time.perf_counter()
         seq.stats.temporal = "offline"
-        pr = seq.priors(cand.copy(), vals.copy(), cands.frames, cands.tracks, mode="offline", component=0)
+        pr = seq.priors(cand, vals, cands.frames, cands.tracks, mode="offline", component=0)  # all computed now
         for i, w in enumerate(wins):
             start, stop = i * chunk, i * chunk + len(w.cost)
             seq.apply_prior(w, cands.frames[start:stop], pr[start:stop])
-            cand[start:start + len(w.cost)] = w.candidate
-            vals[start:start + len(w.cost)] = w.values
+            cand[start:stop] = w.candidate
+            vals[start:stop] = w.values
         seq.stats.seconds += time.perf_counter() - t0
     return Labels(cand, vals, labelled=seq.labelled.copy()), seq.stats
 

@@ -202,7 +202,6 @@ def _skipped(job: BatchJob) -> dict | None:
 
 
 def _init_worker(single_threaded: bool) -> None:
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     if single_threaded:
         import cv2
 

@@ -42,8 +42,6 @@ def labeller_from(args, *, graph: str | None = None):
     from ...label.mixture import load_labeller
 
     scale = parse_label_scale(args.scale)
-    if args.max_nodes < 1:
-        raise BiomotionError(f"--max-nodes must be at least 1, got {args.max_nodes}")
     path = args.model or default_model_path()
     labeller = load_labeller(path)
     if graph:

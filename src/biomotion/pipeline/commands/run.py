@@ -32,11 +32,7 @@ def add_parser(sub):
 
 def settings_from(args) -> dict:
     """Keyword arguments of `run_video` from the options of this command (shared with ``batch``)."""
-    from ...errors import BiomotionError
-
     blob, track = params_from(args)
-    if args.max_nodes < 1:
-        raise BiomotionError(f"--max-nodes must be at least 1, got {args.max_nodes}")
     return dict(model=args.model, allow_missing=args.allow_missing, scale=parse_label_scale(args.scale),
                 max_nodes=args.max_nodes, blob=blob, track=track, overlay=not args.no_overlay,
                 temporal=args.temporal)

@@ -71,8 +71,9 @@ def add_parser(sub):
     return p
 
 
-def render(args, out, *, command: str | None = None, progress: bool | None = None) -> dict:
-    """Render the motion and camera of ``args`` to ``out``; return the metadata written."""
+def render(args, out, *, command: str | None = None, progress: bool | None = None):
+    """Render the motion and camera of ``args`` to ``out``; return (metadata written, the
+    `SyntheticVideo`, its motion, camera and view)."""
     from ...render.synth import SyntheticVideo, write_synthetic_video
     from ...video import codec_for
 
@@ -83,13 +84,11 @@ def render(args, out, *, command: str | None = None, progress: bool | None = Non
     camera, view = camera_from(args, motion)
     video = SyntheticVideo(motion, camera, settings)
     meta = write_synthetic_video(video, out, codec=args.codec, view=view, command=command, progress=progress)
-    meta["_video"], meta["_motion"], meta["_camera"], meta["_view"] = video, motion, camera, view
-    return meta
+    return meta, video, motion, camera, view
 
 
 def main(args) -> int:
-    meta = render(args, args.out, command=command_line() if args.record_command else None)
-    video, motion, camera, view = meta["_video"], meta["_motion"], meta["_camera"], meta["_view"]
+    meta, video, motion, camera, view = render(args, args.out, command=command_line() if args.record_command else None)
     say_motion(motion)
     say(f"rendered {motion.n_frames} frames {camera.width}x{camera.height} at {meta['render_fps']:.0f} frames/s "
         f"({meta['codec']}; azimuth {view_text(view)}) -> {meta['video']}, {meta['truth']}; "
