@@ -36,7 +36,7 @@ def test_run_labels_a_video_against_its_truth(videos, tmp_path):
     out = tmp_path / "run"
     code, stdout, err = run_cli("run", videos / "walk1.mp4", "--out", out, "--allow-missing")
     assert code == 0, err
-    assert _outputs(out) == ["candidates.csv", "errors.png", "eval.json", "eval.txt", "labels.csv", "overlay.mp4",
+    assert _outputs(out) == ["candidates.csv", "errors.png", "eval.json", "eval.txt", "frames.csv", "labels.csv", "overlay.mp4",
                              "run.json"]  # nothing under a temporary name is left
     truth = read_truth(videos / "walk1.truth.csv")
     labels = read_labels(out / "labels.csv")
@@ -59,7 +59,7 @@ def test_run_no_overlay_and_explicit_truth(videos, tmp_path):
     shutil.copy(videos / "walk2.mp4", tmp_path / "alone.mp4")  # no truth beside this copy
     code, _, err = run_cli("run", tmp_path / "alone.mp4", "--out", tmp_path / "a", "--no-overlay")
     assert code == 0, err
-    assert _outputs(tmp_path / "a") == ["candidates.csv", "labels.csv", "run.json"]
+    assert _outputs(tmp_path / "a") == ["candidates.csv", "frames.csv", "labels.csv", "run.json"]
     code, _, err = run_cli("run", tmp_path / "alone.mp4", "--out", tmp_path / "b", "--no-overlay",
                            "--truth", videos / "walk2.truth.csv", "--scale", "none", "--max-nodes", "50")
     assert code == 0, err
@@ -107,7 +107,7 @@ def test_batch_six_videos_two_corrupt_then_resume(videos, tmp_path):
     js = json.loads((out / "summary.json").read_text())
     assert js["counts"] == {"done": 4, "skipped": 0, "failed": 2}
     for i in (1, 2, 3, 4):
-        assert _outputs(out / f"walk{i}") == ["candidates.csv", "errors.png", "eval.json", "eval.txt", "labels.csv",
+        assert _outputs(out / f"walk{i}") == ["candidates.csv", "errors.png", "eval.json", "eval.txt", "frames.csv", "labels.csv",
                                               "run.json"]
     assert not (out / "broken").exists()
     # a second batch skips the four finished files (and still reports the two broken ones)

@@ -30,7 +30,8 @@ from .fileio import atomic_write
 
 __all__ = ["Truth", "Candidates", "Labels", "read_truth", "write_truth", "read_candidates",
            "write_candidates", "read_labels", "write_labels", "TRUTH_COLUMNS", "CANDIDATE_COLUMNS",
-           "LABEL_COLUMNS", "candidate_rows", "label_rows"]
+           "LABEL_COLUMNS", "candidate_rows", "label_rows", "FRAME_COLUMNS", "frame_record_rows",
+           "write_frame_records"]
 
 TRUTH_COLUMNS = ("frame", "part", "x", "y", "vx", "vy", "visible")
 CANDIDATE_COLUMNS = ("frame", "candidate", "x", "y", "vx", "vy", "track")
@@ -286,6 +287,34 @@ def label_rows(t: int, candidate: np.ndarray, values: np.ndarray, labelled: np.n
             yield (t, part, "", "", "", "", "")
         else:
             yield (t, part, c, *(_fmt(v) for v in values[n]))
+
+
+#: Columns of the per-frame record (`label --frames-out`, `run`'s frames.csv).
+FRAME_COLUMNS = ("frame", "score", "person", "view", "exact", "cost", "candidates", "scale")
+
+
+def _num(v) -> str:
+    return f"{v:.6g}" if v is not None and np.isfinite(v) else ""
+
+
+def frame_record_rows(first_frame: int, window, counts) -> list:
+    """Rows of `FRAME_COLUMNS` for the frames of one `LabelledWindow` (score, cost and view
+    empty where undefined; person and exact as 0/1)."""
+    view = "" if window.view is None else f"{window.view:g}"
+    return [[first_frame + i, _num(window.score[i]), int(window.person[i]), view, int(window.exact[i]),
+             _num(window.cost[i]), int(counts[i]), f"{window.scale:.6g}"] for i in range(len(window.cost))]
+
+
+def write_frame_records(windows: list, counts: list, path: str | Path) -> None:
+    """Write the per-frame record of consecutive `LabelledWindow` s (``counts``: candidates per frame)."""
+    with atomic_write(path) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(FRAME_COLUMNS)
+        t = 0
+        for win in windows:
+            n = len(win.cost)
+            w.writerows(frame_record_rows(t, win, counts[t:t + n]))
+            t += n
 
 
 def write_labels(labels: Labels, path: str | Path) -> None:

@@ -24,13 +24,18 @@ from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
 
-__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
+__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
 
 
 #: Frames labelled together (sharing one view component and one scale estimate).
 DEFAULT_CHUNK = 240
-#: Branch-and-bound budget per frame, in DP runs (`biomotion.label.dp.solve_frames`).
+#: Search budget per frame, in DP runs (`biomotion.label.search.solve_frames`).
 DEFAULT_MAX_NODES = 200
+#: Search budget per frame, in seconds of wall time.
+DEFAULT_TIME_BUDGET = 0.015
+#: Person-present threshold, nats per part (`biomotion.label.search`): frames scoring below it
+#: are judged to hold no person and labelled all missing.
+DEFAULT_PERSON_THRESHOLD = 3.9
 
 
 @dataclass
@@ -43,7 +48,10 @@ class LabelStats:
     seconds : float            wall time spent labelling
     candidates : int           candidates seen, all frames
     infeasible_frames : int    fewer candidates than parts without ``allow_missing`` (all missing)
-    inexact_frames : int       branch and bound stopped at its node budget
+    inexact_frames : int       the search stopped at its budget (DP runs or time)
+    empty_frames : int         judged to hold no person (labelled all missing)
+    max_frame_seconds : float  the slowest frame's labelling time (its search and its share of the
+                               relaxed DP; the per-window view and scale search not included)
     dp_runs : int              DP solutions computed (1 per frame when no candidate is contested)
     scales : list of float     scale factor of each window
     views : list               azimuth (deg) of the component chosen for each window (None: unknown)
@@ -57,6 +65,8 @@ class LabelStats:
     candidates: int = 0
     infeasible_frames: int = 0
     inexact_frames: int = 0
+    empty_frames: int = 0
+    max_frame_seconds: float = 0.0
     dp_runs: int = 0
     scales: list = field(default_factory=list)
     views: list = field(default_factory=list)
@@ -95,7 +105,9 @@ class LabelledWindow:
     candidate : ndarray (n, 16) int      chosen candidate per part, −1 = missing or not in the graph
     values : ndarray (n, 16, 4)          the chosen (x, y, vx, vy), NaN where missing
     cost : ndarray (n,)                  the labelling's cost, nats (−log likelihood; inf: infeasible)
-    exact : ndarray (n,) bool            solved exactly (within the branch-and-bound budget)
+    exact : ndarray (n,) bool            solved exactly (within the search budget)
+    score : ndarray (n,)                 person-present score, nats per part (`biomotion.label.search`)
+    person : ndarray (n,) bool           judged to hold a person (else labelled all missing)
     view : float or None                 azimuth of the component used, degrees
     scale : float                        scale factor used
     component : int                      index of the component used
@@ -108,6 +120,15 @@ class LabelledWindow:
     view: float | None
     scale: float
     component: int = 0
+    score: np.ndarray = None  # type: ignore[assignment]
+    person: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        n = len(self.cost)
+        if self.score is None:
+            self.score = np.full(n, np.nan)
+        if self.person is None:
+            self.person = np.ones(n, bool)
 
 
 class SequenceLabeller:
@@ -127,7 +148,12 @@ class SequenceLabeller:
     view_azimuths : list, optional
         The components' azimuths (degrees), reported per window.
     max_nodes : int
-        Branch-and-bound budget per frame (DP runs), as `solve_frames`.
+        Search budget per frame (DP runs), as `solve_frames`.
+    time_budget : float or None
+        Search budget per frame (seconds of wall time); None: DP runs only.
+    person_threshold : float or None
+        Person-present threshold (nats per part): frames below it are labelled all missing and
+        marked ``person=False``; None judges every frame to hold a person.
     temporal : "off" or "online"
         With "online", frames are labelled again with a prior from the labels of earlier
         frames along the candidates' tracks (`biomotion.label.temporal`); `label_window` then
@@ -137,6 +163,7 @@ class SequenceLabeller:
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
                  search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES,
+                 time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | None = DEFAULT_PERSON_THRESHOLD,
                  temporal: str = "off", temporal_settings: TemporalSettings | None = None):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
@@ -148,6 +175,14 @@ class SequenceLabeller:
             raise BiomotionError(f"scale must be a positive number or 'auto', got {scale!r}")
         if int(max_nodes) < 1:
             raise BiomotionError(f"max_nodes must be at least 1, got {max_nodes!r}", params=("max_nodes",))
+        if time_budget is not None and not (np.isfinite(time_budget) and time_budget > 0):
+            raise BiomotionError(f"time_budget must be a positive number of seconds, got {time_budget!r}",
+                                 params=("time_budget",))
+        if person_threshold is not None and not np.isfinite(person_threshold):
+            raise BiomotionError(f"person_threshold must be a finite number, got {person_threshold!r}",
+                                 params=("person_threshold",))
+        self.time_budget = None if time_budget is None else float(time_budget)
+        self.person_threshold = None if person_threshold is None else float(person_threshold)
         if temporal not in ("off", "online"):
             raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",
                                  params=("temporal",))
@@ -187,9 +222,12 @@ class SequenceLabeller:
         shown = frames if s == 1.0 else [f / s for f in frames]
         st = self.stats
         for t, res in enumerate(solve_frames(self.cms[k], shown, allow_missing=self.allow_missing,
-                                             max_nodes=self.max_nodes)):
+                                             max_nodes=self.max_nodes, time_budget=self.time_budget,
+                                             person_threshold=self.person_threshold)):
             st.infeasible_frames += not res.feasible
             st.inexact_frames += not res.exact
+            st.empty_frames += not res.person
+            st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             st.dp_runs += res.nodes
             self._store(win, t, res, frames[t])
         if self.temporal == "online" and n:
@@ -230,9 +268,11 @@ class SequenceLabeller:
             if c >= 0:
                 win.candidate[t, PART_INDEX[part]] = c
                 win.values[t, PART_INDEX[part]] = cands[c]
-            if prior is not None and part in prior:
+            if prior is not None and part in prior and res.person:
                 bonus += prior[part][c] if c >= 0 else prior[part][-1]
-        win.cost[t], win.exact[t] = res.cost - bonus, res.exact
+        win.cost[t], win.exact[t], win.person[t] = res.cost - bonus, res.exact, res.person
+        # the score without the prior's bonus: the frame's own evidence
+        win.score[t] = res.score + bonus / max(len(res.assignment), 1) if np.isfinite(res.score) else res.score
 
     def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
         """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose
@@ -247,9 +287,12 @@ class SequenceLabeller:
         st = self.stats
         for t, pr, res in zip(redo, priors, solve_frames(self.cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
-                                                         priors=priors)):
+                                                         time_budget=self.time_budget, priors=priors,
+                                                         person_threshold=self.person_threshold)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
+            st.empty_frames += int(not res.person) - int(not win.person[t])
+            st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             self._store(win, t, res, frames[t], pr)
         st.temporal_resolved += len(redo)
         st.temporal_changed += int((win.candidate[redo] != before).any(1).sum())
@@ -258,8 +301,10 @@ class SequenceLabeller:
 def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missing: bool = False,
                      progress: bool = False, chunk: int = DEFAULT_CHUNK, scale: float | str | None = None,
                      search: ScaleSearch | None = None, view_azimuths: list | None = None,
-                     max_nodes: int = DEFAULT_MAX_NODES, temporal: str = "off",
-                     temporal_settings: TemporalSettings | None = None) -> tuple[Labels, LabelStats]:
+                     max_nodes: int = DEFAULT_MAX_NODES, time_budget: float | None = DEFAULT_TIME_BUDGET,
+                     person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, temporal: str = "off",
+                     temporal_settings: TemporalSettings | None = None,
+                     windows: list | None = None) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -268,7 +313,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -277,6 +322,9 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         offline those of all other frames; both need ``cands.tracks``.
     progress : bool
         Show a progress bar on stderr.
+    windows : list, optional
+        When given, the `LabelledWindow` of each window is appended to it (per-frame scores,
+        decisions, views).
 
     Returns
     -------
@@ -293,8 +341,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                              "column (write them with this version's detect, or use temporal off)",
                              params=("temporal",))
     seq = SequenceLabeller(cm, allow_missing=allow_missing, scale=scale, search=search,
-                           view_azimuths=view_azimuths, max_nodes=max_nodes,
-                           temporal="online" if temporal == "online" else "off", temporal_settings=temporal_settings)
+                           view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
+                           person_threshold=person_threshold, temporal="online" if temporal == "online" else "off", temporal_settings=temporal_settings)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []
@@ -315,6 +363,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
             cand[start:stop] = w.candidate
             vals[start:stop] = w.values
         seq.stats.seconds += time.perf_counter() - t0
+    if windows is not None:
+        windows.extend(wins)
     return Labels(cand, vals, labelled=seq.labelled.copy()), seq.stats
 
 

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dp import CompiledModel, _dp_full, _dp_missing, batch_tables, frame_batches
+from .compiled import CompiledModel
+from .kernels import dp_single, frame_tables
 
 __all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale"]
 
@@ -53,14 +54,14 @@ class ScaleSearch:
 
 
 def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False) -> np.ndarray:
-    """Cost (nats) of the DP's relaxed optimum for each frame (m_f, 4) -> (F,)."""
+    """Cost (nats) of the DP's relaxed optimum for each frame (m_f, 4) -> (F,) (inf: infeasible)."""
     stack = cm.stacks[allow_missing]
-    dp = _dp_missing if allow_missing else _dp_full
+    n = len(cm.parts)
     out = np.empty(len(frames))
-    for idx in frame_batches(np.array([len(f) for f in frames], dtype=int)):
-        batch = batch_tables(stack, [np.asarray(frames[b], float) for b in idx])
-        cost, _ = dp(stack, batch, {})
-        out[idx] = cost
+    for b, f in enumerate(frames):
+        u, p = frame_tables(stack, f)
+        pen = np.zeros((n, u.shape[1] + 1 if allow_missing else u.shape[1]))
+        out[b] = dp_single(stack, u, p, pen, allow_missing=allow_missing)[0]
     return out
 
 

@@ -6,7 +6,8 @@ window (`biomotion.label.run.DEFAULT_CHUNK` frames) ahead of the next; the main 
 the CSV rows and hands overlay frames to an encoder thread, which draws them on frames from a
 second decoder of the same video. Memory is bounded by one window, whatever the video's length.
 
-Outputs in ``out_dir`` (docs/FORMATS.md): ``candidates.csv``, ``labels.csv``, ``overlay.mp4``
+Outputs in ``out_dir`` (docs/FORMATS.md): ``candidates.csv``, ``labels.csv``, ``frames.csv`` (the
+per-frame record: person-present score and decision, view, exact), ``overlay.mp4``
 (unless ``overlay=False``), and, where a truth CSV sits beside the video (``X.truth.csv`` for
 ``X.mp4``), ``eval.json``, ``eval.txt`` (the error table) and ``errors.png`` (per-part errors).
 Each is written under a temporary name and renamed once complete; ``run.json`` (versions,
@@ -30,12 +31,12 @@ from tqdm import tqdm
 from .. import __version__
 from ..errors import BiomotionError
 from ..fileio import atomic_path, atomic_write
-from ..tracks import CANDIDATE_COLUMNS, LABEL_COLUMNS, candidate_rows, label_rows
+from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_rows, frame_record_rows, label_rows
 
 __all__ = ["RUN_FILES", "truth_beside", "run_video", "run_complete"]
 
 #: The files a complete run leaves in its folder (eval files only where truth exists).
-RUN_FILES = ("candidates.csv", "labels.csv", "overlay.mp4", "run.json")
+RUN_FILES = ("candidates.csv", "labels.csv", "frames.csv", "overlay.mp4", "run.json")
 
 
 def truth_beside(video: str | Path) -> Path | None:
@@ -77,7 +78,8 @@ def _windows(frames: Iterator[np.ndarray], size: int) -> Iterator[list]:
 def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | None = None,
               allow_missing: bool = False, scale: float | str | None = "auto", max_nodes: int | None = None,
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
-              progress: bool = False, chunk: int | None = None, temporal: str = "off") -> dict:
+              progress: bool = False, chunk: int | None = None, temporal: str = "off",
+              time_budget: float | None | str = "default", person_threshold: float | None | str = "default") -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
 
     Parameters
@@ -88,6 +90,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     allow_missing, scale, max_nodes, chunk : labelling settings (`biomotion.label.run.SequenceLabeller`)
     temporal : "off" (default) or "online" (the track and motion prior from earlier frames,
         `biomotion.label.temporal`)
+    time_budget, person_threshold : the search budget per frame (seconds) and the person-present
+        threshold (nats per part), as `SequenceLabeller`; "default" takes the labeller's defaults
     blob, track : `BlobParams`, `TrackParams` (None: defaults)
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
@@ -103,7 +107,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     from ..label import compile_model
     from ..label.default import default_model_path
     from ..label.mixture import load_labeller
-    from ..label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES, SequenceLabeller
+    from ..label.run import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET,
+                             SequenceLabeller)
     from ..video import video_info
 
     t_start = time.perf_counter()
@@ -118,7 +123,10 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     model_path = Path(model) if model else default_model_path()
     labeller = load_labeller(model_path)
     seq = SequenceLabeller([compile_model(m) for m in labeller.models], allow_missing=allow_missing, scale=scale,
-                           view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal)
+                           view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal,
+                           time_budget=DEFAULT_TIME_BUDGET if time_budget == "default" else time_budget,
+                           person_threshold=(DEFAULT_PERSON_THRESHOLD if person_threshold == "default"
+                                             else person_threshold))
     blob = blob or BlobParams()
     track = track or TrackParams()
     if any((out_dir / f).resolve() == video.resolve() for f in RUN_FILES):
@@ -156,6 +164,10 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
     bar = tqdm(total=info["frames"] or None, desc=video.name, unit="frame", disable=not progress, leave=False)
     with contextlib.ExitStack() as stack:
         cand_tmp = stack.enter_context(atomic_path(out_dir / "candidates.csv"))
+        frames_tmp = stack.enter_context(atomic_path(out_dir / "frames.csv"))
+        frames_fh = stack.enter_context(open(frames_tmp, "w", newline="", encoding="utf-8"))
+        fw = csv.writer(frames_fh, lineterminator="\n")
+        fw.writerow(FRAME_COLUMNS)
         lab_tmp = stack.enter_context(atomic_path(out_dir / "labels.csv"))
         cand_fh = stack.enter_context(open(cand_tmp, "w", newline="", encoding="utf-8"))
         lab_fh = stack.enter_context(open(lab_tmp, "w", newline="", encoding="utf-8"))
@@ -186,6 +198,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
                         raise BiomotionError(f"{video}: the second decoding pass gave fewer frames")
                     writer.write((grey, res.candidate[i], res.values[i], seq.labelled, arr))
                     t_overlay += time.perf_counter() - t0
+            fw.writerows(frame_record_rows(n, res, [len(a) for a, _ in win]))
             costs.extend(float(c) for c in res.cost)
             counts.extend(len(a) for a, _ in win)
             inexact.extend(n + int(i) for i in np.flatnonzero(~res.exact))
@@ -202,6 +215,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         "video_info": info, "frames": n,
         "settings": {"model": "default" if not model else str(model_path), "model_file": str(model_path),
                      "allow_missing": seq.allow_missing, "scale": seq.scale, "max_nodes": seq.max_nodes,
+                     "time_budget_s": seq.time_budget, "person_threshold": seq.person_threshold,
                      "chunk": chunk, "temporal": seq.temporal,
                      "overlay": bool(overlay), "blob": asdict(blob), "track": asdict(track)},
         "timings": {"seconds": t_pipeline, "fps": n / t_pipeline if t_pipeline > 0 else None,

@@ -13,7 +13,7 @@ NAME = "label"
 def add_label_args(p, *, offline: bool = False) -> None:
     """Model and labelling options (shared with ``run`` and ``batch``, which stream and so
     offer no offline temporal mode)."""
-    from ...label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES
+    from ...label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET
 
     g = p.add_argument_group("labelling")
     g.add_argument("--model", default=None, metavar="model.json",
@@ -25,13 +25,34 @@ def add_label_args(p, *, offline: bool = False) -> None:
     g.add_argument("--allow-missing", action="store_true",
                    help="let any number of parts be labelled missing (paper section 5)")
     g.add_argument("--max-nodes", type=int, default=DEFAULT_MAX_NODES, metavar="K",
-                   help="branch-and-bound budget per frame, in DP runs; a frame that needs more is reported "
+                   help="search budget per frame, in DP runs; a frame that needs more is reported "
                         f"as inexact (default {DEFAULT_MAX_NODES})")
+    g.add_argument("--time-budget", type=float, default=DEFAULT_TIME_BUDGET * 1000, metavar="MS",
+                   help="search budget per frame, in milliseconds of wall time; a frame that needs more is "
+                        "given a distinct labelling that is not proven best and reported as inexact; 0: no "
+                        f"time limit, only --max-nodes (default {DEFAULT_TIME_BUDGET * 1000:g})")
+    g.add_argument("--person-threshold", type=float, default=DEFAULT_PERSON_THRESHOLD, metavar="S",
+                   help="a frame whose person-present score (nats per part: how much better its best "
+                        "labelling explains the candidates than clutter alone) is below S is judged to hold "
+                        f"no person and labelled all missing (default {DEFAULT_PERSON_THRESHOLD:g})")
+    g.add_argument("--always-person", action="store_true",
+                   help="judge every frame to hold a person (the paper's setting): never label a frame all "
+                        "missing for want of one")
     g.add_argument("--temporal", default="off", choices=["off", "online", "offline"] if offline else ["off", "online"],
                    help="label each frame alone (off, the default) or again with a prior from the labels other "
                         "frames gave the same candidate tracks and predicted positions: online uses earlier "
                         "frames only" + (", offline all of them" if offline else "") +
                         "; needs the track column that detect writes")
+
+
+def search_settings(args) -> dict:
+    """The keyword settings of the search and the person-present decision from the options."""
+    budget = args.time_budget
+    if budget is None or not (budget >= 0 and budget < float("inf")):
+        raise BiomotionError(f"--time-budget must be a number of milliseconds >= 0, got {budget}",
+                             params=("time_budget",))
+    return {"time_budget": budget / 1000 if budget > 0 else None,
+            "person_threshold": None if args.always_person else args.person_threshold}
 
 
 def labeller_from(args, *, graph: str | None = None):
@@ -59,14 +80,16 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str) -> None:
         f"{st.seconds:.2f} s ({st.fps:.0f} frames/s) with {model_name}"
         f"; scale x{st.scale_median:.3g} of the model's" + (" (estimated)" if scale == "auto" else "")
         + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "")
+        + f"; {st.empty_frames} frame(s) judged to hold no person"
         + (f"; temporal {st.temporal}: {st.temporal_resolved} frames labelled again, {st.temporal_changed} changed"
            if st.temporal != "off" else "") + f" -> {out}")
     if st.infeasible_frames:
         warn(f"{st.infeasible_frames} frame(s) had fewer candidates than the {n_parts} parts and were "
              "labelled all missing (use --allow-missing)")
     if st.inexact_frames:
-        warn(f"{st.inexact_frames} frame(s) hit the branch-and-bound limit (--max-nodes); their labels may "
-             "not be the best distinct labelling")
+        warn(f"{st.inexact_frames} of {st.frames} frame(s) ({100 * st.inexact_frames / max(st.frames, 1):.2g}%) "
+             "hit the search budget (--max-nodes, --time-budget); their labels are distinct but may not be the "
+             "best labelling")
 
 
 def add_parser(sub):
@@ -84,20 +107,27 @@ def add_parser(sub):
     add_label_args(p, offline=True)
     p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
     p.add_argument("--out", required=True, metavar="labels.csv", help="output labels CSV")
+    p.add_argument("--frames-out", default=None, metavar="F.csv",
+                   help="also write one row per frame: frame, score (person-present, nats per part), person "
+                        "(0/1), view (azimuth of the view component used, degrees), exact (0/1: solved within "
+                        "the search budget), cost (nats), candidates, scale")
     return p
 
 
 def main(args) -> int:
     from ...label.run import label_candidates
-    from ...tracks import read_candidates, write_labels
+    from ...tracks import read_candidates, write_frame_records, write_labels
 
     cms, azimuths, name, scale = labeller_from(args, graph=args.graph)
     cands = read_candidates(args.candidates)
     if cands.n_frames == 0:
         raise BiomotionError(f"{args.candidates}: no frames")
+    windows: list = []
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
-                                  temporal=args.temporal)
+                                  temporal=args.temporal, windows=windows, **search_settings(args))
+    if args.frames_out:
+        write_frame_records(windows, [len(f) for f in cands.frames], args.frames_out)
     write_labels(labels, args.out)
     report(st, n_parts=len(cms[0].parts), model_name=name, scale=scale, out=args.out)
     return 0

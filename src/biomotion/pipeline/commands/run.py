@@ -6,7 +6,7 @@ import sys
 
 from .common import parse_label_scale, say, warn
 from .detect import add_detect_args, params_from
-from .label import add_label_args
+from .label import add_label_args, search_settings
 
 NAME = "run"
 
@@ -15,7 +15,7 @@ def add_parser(sub):
     p = sub.add_parser(NAME, help="process a video end to end: detect, track, label, overlay",
                        description="Decode, detect, track and label a video in one streaming pass (the stages "
                                    "overlap on threads; memory does not grow with the video's length) and write "
-                                   "DIR/candidates.csv, DIR/labels.csv, DIR/overlay.mp4 (labelled dots named and "
+                                   "DIR/candidates.csv, DIR/labels.csv, DIR/frames.csv (per-frame person score, view, exactness), DIR/overlay.mp4 (labelled dots named and "
                                    "joined by skeleton lines, missing parts listed) and DIR/run.json (versions, "
                                    "settings, timings, per-frame costs), each under a temporary name until "
                                    "complete. Where X.truth.csv sits beside X.mp4 the labels are also evaluated: "
@@ -35,7 +35,7 @@ def settings_from(args) -> dict:
     blob, track = params_from(args)
     return dict(model=args.model, allow_missing=args.allow_missing, scale=parse_label_scale(args.scale),
                 max_nodes=args.max_nodes, blob=blob, track=track, overlay=not args.no_overlay,
-                temporal=args.temporal)
+                temporal=args.temporal, **search_settings(args))
 
 
 def describe(rec: dict) -> str:
@@ -45,7 +45,7 @@ def describe(rec: dict) -> str:
     text = (f"{rec['video']}: {rec['frames']} frames in {t['seconds']:.1f} s ({t['fps']:.0f} frames/s); "
             f"{rec['detect']['detections'] / max(rec['frames'], 1):.1f} candidates per frame; labelled with "
             f"{'the default model' if rec['settings']['model'] == 'default' else rec['settings']['model']}, "
-            f"scale x{lab['scale_median']:.3g}"
+            f"scale x{lab['scale_median']:.3g}, {lab['empty_frames']} frame(s) without a person"
             + (f", views {', '.join(f'{v:g}' for v in views)} deg" if views else "") + f" -> {rec['out_dir']}/")
     return text
 
@@ -65,5 +65,6 @@ def main(args) -> int:
         warn(f"{lab['infeasible_frames']} frame(s) had fewer candidates than parts and were labelled all missing "
              "(use --allow-missing)")
     if lab["inexact_frames"]:
-        warn(f"{lab['inexact_frames']} frame(s) hit the branch-and-bound limit (--max-nodes)")
+        warn(f"{lab['inexact_frames']} of {rec['frames']} frame(s) hit the search budget (--max-nodes, --time-budget); "
+             "their labels are distinct but may not be the best labelling")
     return 0

@@ -1,0 +1,431 @@
+"""The DP kernels: the relaxed optimum of a batch of frames (numpy), and of one frame (numba).
+
+The DP eliminates the free part of each stage (free | a, b) in the graph's order
+(paper §3, eqs. 6–7):
+
+    msg_ab(b, c) = min_a [ stage_cost(a, b, c) + E_{free,a}(a, b) + E_{free,b}(a, c) ],
+
+adds the message to the edge (a, b), then minimises the final triangle and backtracks: O(N·m³)
+for N parts and m candidates (+1 "missing" state). A candidate may not take two parts of one
+triangle (+inf on the pair tables' diagonals); across the graph distinctness is not enforced,
+so the optimum is a lower bound on the best distinct labelling (`biomotion.label.search`).
+
+* `batch_tables` builds the unary (B, n_u, M) and pair (B, n_p, M, M) tables of a batch of frames
+  from the compiled quadratic terms (`biomotion.label.compiled`); no (m, m, m, 10) array is
+  ever built.
+* `dp_batch` (`_dp_full`, `_dp_missing`) runs the DP on the whole batch with a few numpy calls
+  per stage and presence pattern: the reference implementation, which the tests hold the
+  compiled kernel to.
+* `frame_tables` and `dp_single` do the same for one frame in compiled code (numba): what the
+  labeller runs (at m = 32 candidates with the missing state, about 0.2 ms for the tables and
+  0.8 ms for the DP, against 3.7 ms a frame for the batched numpy path).
+
+Both take ``pen``: per-part added costs over the candidates (+inf forbids), the last column for
+"missing".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .compiled import _Stack
+from .features import PATTERNS
+
+__all__ = ["batch_tables", "frame_batches", "frame_tables", "dp_batch", "dp_single"]
+
+_INF = np.inf
+
+@dataclass
+class _Batch:
+    """Tables of a batch of B frames padded to M candidates (padding costs +inf)."""
+
+    m: int
+    counts: np.ndarray   # (B,) real candidates per frame
+    u: np.ndarray        # (B, n_u, M)
+    p: np.ndarray        # (B, n_p, M, M)
+
+    def take(self, b: int) -> "_Batch":
+        return _Batch(self.m, self.counts[b:b + 1], self.u[b:b + 1], self.p[b:b + 1])
+
+
+def batch_tables(stack: _Stack, frames: list) -> _Batch:
+    """Unary and pair tables of every stage for a list of candidate arrays (m_f, 4).
+
+    Positions are centred per frame (the cost is translation invariant; this keeps numbers
+    small). Pair tables are +inf on the diagonal (one candidate cannot take two parts of a
+    triangle) and in the rows/columns of padding; unary tables are +inf for padding.
+    """
+    counts = np.array([len(f) for f in frames], dtype=int)
+    # at least one (padding) slot: a batch of frames that are all empty still has tables
+    big_m = max(1, int(counts.max()) if len(counts) else 0)
+    c = np.zeros((len(frames), big_m, 4))
+    for b, f in enumerate(frames):
+        if len(f):
+            f = np.asarray(f, dtype=np.float64)
+            c[b, :len(f)] = f - np.r_[f[:, :2].mean(0), 0.0, 0.0]
+    bsz = len(frames)
+    cq = (c @ stack.qu).reshape(bsz, big_m, -1, 4)
+    u = (0.5 * (cq * c[:, :, None, :]).sum(-1) + c @ stack.gu).transpose(0, 2, 1)
+    cp = (c @ stack.qp).reshape(bsz, big_m, -1, 4).transpose(0, 2, 1, 3)
+    p = cp @ c[:, None].transpose(0, 1, 3, 2)
+    ar = np.arange(big_m)
+    p[:, :, ar, ar] = _INF
+    pad = ar[None, :] >= counts[:, None]  # (B, M)
+    if pad.any():
+        u = np.where(pad[:, None, :], _INF, u)
+        p = np.where(pad[:, None, :, None] | pad[:, None, None, :], _INF, p)
+    return _Batch(big_m, counts, u, p)
+
+
+def _edge(msgs: dict, p: str, q: str):
+    if (p, q) in msgs:
+        return msgs[(p, q)]
+    if (q, p) in msgs:
+        return msgs[(q, p)].swapaxes(1, 2)
+    return None
+
+
+def _add_edge(msgs: dict, p: str, q: str, v: np.ndarray) -> None:
+    if (q, p) in msgs:
+        msgs[(q, p)] = msgs[(q, p)] + v.swapaxes(1, 2)
+    elif (p, q) in msgs:
+        msgs[(p, q)] = msgs[(p, q)] + v
+    else:
+        msgs[(p, q)] = v
+
+
+def _dp_full(stack: _Stack, batch: _Batch, pen: dict) -> tuple[np.ndarray, dict]:
+    """The DP when every part takes a candidate: a few numpy calls per stage for the whole batch.
+
+    Stage message: min_a [T_ab(a, b) + T_ac(a, c)] + T_bc(b, c), with T_ab = U_i + P_ij + messages
+    on (i, j), T_ac = P_ik + messages on (i, k), T_bc = U_j + U_k + P_jk + const. The argmin is
+    not stored: backtracking recomputes it in O(m) for the one (b, c) it needs.
+    """
+    p01, u0, p12, u1, u2, p02, const = stack.fold
+    u, p = batch.u, batch.p
+    t_ab_all = p[:, p01] + u[:, u0][:, :, :, None]
+    t_ac_all = p[:, p02]
+    t_bc_all = p[:, p12] + u[:, u1][:, :, :, None] + u[:, u2][:, :, None, :] + const[None, :, None, None]
+    msgs: dict = {}
+    saved = []
+    last = len(stack.stages) - 1
+    for s_i, st in enumerate(stack.stages):
+        i, j, kk = st.parts
+        t_ab, t_ac, t_bc = t_ab_all[:, s_i], t_ac_all[:, s_i], t_bc_all[:, s_i]
+        e = _edge(msgs, i, j)
+        if e is not None:
+            t_ab = t_ab + e
+        if i in pen:
+            t_ab = t_ab + pen[i][:, :, None]
+        e = _edge(msgs, i, kk)
+        if e is not None:
+            t_ac = t_ac + e
+        if s_i == last:
+            e = _edge(msgs, j, kk)
+            if e is not None:
+                t_bc = t_bc + e
+            if j in pen:
+                t_bc = t_bc + pen[j][:, :, None]
+            if kk in pen:
+                t_bc = t_bc + pen[kk][:, None, :]
+            block = t_ab[:, :, :, None] + t_ac[:, :, None, :]
+            block += t_bc[:, None, :, :]
+            flat = block.reshape(len(block), -1).argmin(axis=1)
+            cost = block.reshape(len(block), -1)[np.arange(len(block)), flat]
+            states = np.unravel_index(flat, block.shape[1:])
+            break
+        v = (t_ab[:, :, :, None] + t_ac[:, :, None, :]).min(axis=1)
+        v += t_bc
+        _add_edge(msgs, j, kk, v)
+        saved.append((st.parts, t_ab, t_ac))
+    assign = dict(zip(stack.stages[-1].parts, states))
+    rows = np.arange(len(cost))
+    for (i, j, kk), t_ab, t_ac in reversed(saved):
+        assign[i] = (t_ab[rows, :, assign[j]] + t_ac[rows, :, assign[kk]]).argmin(axis=1)
+    return cost, assign
+
+
+def _dp_missing(stack: _Stack, batch: _Batch, pen: dict) -> tuple[np.ndarray, dict]:
+    """The DP with a "missing" state (index M) per part: the 8 presence patterns as blocks."""
+    m = batch.m
+    bsz = len(batch.counts)
+    k = m + 1
+    u_all, p_all = batch.u, batch.p
+    full_sl, miss_sl = slice(0, m), slice(m, m + 1)
+    none1 = np.zeros((bsz, 1))
+    msgs: dict = {}
+    saved = []
+    last = len(stack.stages) - 1
+    best_cost = np.full(bsz, _INF)
+    best_states = np.full((bsz, 3), m)
+    rows = np.arange(bsz)
+    for s_i, st in enumerate(stack.stages):
+        i, j, kk = st.parts
+        final = s_i == last
+        e_ij, e_ik = _edge(msgs, i, j), _edge(msgs, i, kk)
+        e_jk = _edge(msgs, j, kk) if final else None
+        pen_i, pen_j, pen_k = pen.get(i), pen.get(j) if final else None, pen.get(kk) if final else None
+        pieces = {}
+        out = np.full((bsz, k, k), _INF)
+        for pattern in PATTERNS:
+            pa, pb, pc = pattern
+            if m == 0 and (pa or pb or pc):
+                continue
+            ucols, pcols, const = st.terms[pattern]
+            sa, sb, sc = (full_sl if x else miss_sl for x in pattern)
+            la, lb, lc = (m if x else 1 for x in pattern)
+            ua = u_all[:, ucols[0]] if pa else none1
+            ub = u_all[:, ucols[1]] if pb else none1
+            uc = u_all[:, ucols[2]] if pc else none1
+            if pen_i is not None:
+                ua = ua + pen_i[:, sa]
+            if pen_j is not None:
+                ub = ub + pen_j[:, sb]
+            if pen_k is not None:
+                uc = uc + pen_k[:, sc]
+            t_ab = np.broadcast_to(ua[:, :, None], (bsz, la, lb))
+            if pa and pb:
+                t_ab = t_ab + p_all[:, pcols[(0, 1)]]
+            if e_ij is not None:
+                t_ab = t_ab + e_ij[:, sa, sb]
+            t_ac = p_all[:, pcols[(0, 2)]] if pa and pc else np.zeros((bsz, la, lc))
+            if e_ik is not None:
+                t_ac = t_ac + e_ik[:, sa, sc]
+            t_bc = (ub + const)[:, :, None] + uc[:, None, :]
+            if pb and pc:
+                t_bc = t_bc + p_all[:, pcols[(1, 2)]]
+            if e_jk is not None:
+                t_bc = t_bc + e_jk[:, sb, sc]
+            pieces[pattern] = (t_ab, t_ac, t_bc)
+            if final:
+                block = t_ab[:, :, :, None] + t_ac[:, :, None, :]
+                block += t_bc[:, None, :, :]
+                flat = block.reshape(bsz, -1).argmin(axis=1)
+                val = block.reshape(bsz, -1)[rows, flat]
+                idx = np.stack(np.unravel_index(flat, block.shape[1:]), 1)
+                idx = np.where(np.array(pattern)[None, :], idx, m)
+                better = val < best_cost
+                best_cost = np.where(better, val, best_cost)
+                best_states = np.where(better[:, None], idx, best_states)
+                continue
+            if pa:
+                v = (t_ab[:, :, :, None] + t_ac[:, :, None, :]).min(axis=1)
+                v += t_bc
+            else:
+                v = t_ab[:, 0, :, None] + t_ac[:, 0, None, :] + t_bc
+            out[:, sb, sc] = np.minimum(out[:, sb, sc], v)
+        if not final:
+            _add_edge(msgs, j, kk, out)
+            saved.append((st.parts, pieces))
+    assign = dict(zip(stack.stages[-1].parts, best_states.T))
+    for (i, j, kk), pieces in reversed(saved):
+        b, cc = assign[j], assign[kk]
+        pb, pc = b < m, cc < m
+        bi, ci = np.where(pb, b, 0), np.where(pc, cc, 0)
+        choice_v = np.full(bsz, _INF)
+        choice_s = np.full(bsz, m)
+        for (pa, qb, qc), (t_ab, t_ac, t_bc) in pieces.items():
+            sel = np.flatnonzero((pb == qb) & (pc == qc))
+            if not len(sel):
+                continue
+            vals = t_ab[sel, :, bi[sel]] + t_ac[sel, :, ci[sel]] + t_bc[sel, bi[sel], ci[sel]][:, None]
+            a = vals.argmin(axis=1)
+            v = vals[np.arange(len(sel)), a]
+            better = v < choice_v[sel]
+            choice_v[sel] = np.where(better, v, choice_v[sel])
+            choice_s[sel] = np.where(better, a if pa else m, choice_s[sel])
+        assign[i] = choice_s
+    return best_cost, assign
+
+
+
+def frame_batches(counts: np.ndarray, which: np.ndarray | None = None, *, batch_size: int | None = None):
+    """Yield index arrays of frames to solve together: sorted by candidate count, each batch
+    about 2^18 (m+1)³ cells (so it stays in cache) unless ``batch_size`` is given.
+
+    ``counts`` (F,) candidates per frame; ``which`` the frame indices to batch (default all).
+    """
+    which = np.arange(len(counts)) if which is None else np.asarray(which)
+    order = which[np.argsort(counts[which], kind="stable")]
+    start = 0
+    while start < len(order):
+        size = batch_size or max(1, min(256, 2 ** 18 // (counts[order[start]] + 2) ** 3))
+        yield order[start:start + size]
+        start += size
+
+
+def dp_batch(stack: _Stack, batch: _Batch, pen: dict, *, allow_missing: bool) -> tuple[np.ndarray, dict]:
+    """Relaxed optimum of every frame of ``batch``: costs (B,) and part -> (B,) states (M = missing).
+
+    ``pen``: part -> (B, k) added costs (k = M + 1 with the missing state, else M).
+    """
+    return (_dp_missing if allow_missing else _dp_full)(stack, batch, pen)
+
+
+@njit(cache=True, nogil=True)
+def _tables(c, qu, gu, qp):  # pragma: no cover - compiled
+    """Unary (n_u, m) and pair (n_p, m, m) tables of one frame's centred candidates (m, 4)."""
+    m = c.shape[0]
+    n_u, n_p = gu.shape[1], qp.shape[1] // 4
+    u = np.empty((n_u, m))
+    for r in range(n_u):
+        for a in range(m):
+            v = 0.0
+            for x in range(4):
+                w = 0.0
+                for y in range(4):
+                    w += qu[x, 4 * r + y] * c[a, y]
+                v += c[a, x] * (0.5 * w + gu[x, r])
+            u[r, a] = v
+    p = np.empty((n_p, m, m))
+    cq = np.empty((m, 4))
+    for r in range(n_p):
+        for a in range(m):
+            for y in range(4):
+                w = 0.0
+                for x in range(4):
+                    w += c[a, x] * qp[x, 4 * r + y]
+                cq[a, y] = w
+        for a in range(m):
+            for b in range(m):
+                p[r, a, b] = cq[a, 0] * c[b, 0] + cq[a, 1] * c[b, 1] + cq[a, 2] * c[b, 2] + cq[a, 3] * c[b, 3]
+            p[r, a, a] = np.inf
+    return u, p
+
+
+@njit(cache=True, nogil=True)
+def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
+    """The DP on one frame: for each stage and presence pattern, row[b, a] holds the free part's
+    own terms and those it shares with a, col[c, a] those it shares with b; the message is
+    min_a row + col plus the (b, c) terms. The argmin is stored for backtracking."""
+    m = u.shape[1]
+    k = m + 1 if missing else m
+    n_st = parts.shape[0]
+    msg = np.zeros((n_slots, k, k))
+    arg = np.full((n_st, k, k), -1, dtype=np.int64)
+    row = np.empty((k, k))
+    col = np.empty((k, k))
+    best_cost = np.inf
+    best = np.full(3, -1, dtype=np.int64)
+    for s in range(n_st):
+        i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
+        final = s == n_st - 1
+        e0, e1, e2 = edge[s, 0], edge[s, 1], edge[s, 2]
+        out_slot = -1 if final else e2
+        new = np.full((k, k), np.inf)
+        for g in range(8):
+            cst = const[s, g]
+            if not np.isfinite(cst):
+                continue
+            pa, pb, pc = g >= 4, (g >> 1) & 1 == 1, g & 1 == 1
+            a_lo, a_hi = (0, m) if pa else (m, m + 1)
+            b_lo, b_hi = (0, m) if pb else (m, m + 1)
+            c_lo, c_hi = (0, m) if pc else (m, m + 1)
+            if a_hi > k or b_hi > k or c_hi > k or a_lo >= a_hi or b_lo >= b_hi or c_lo >= c_hi:
+                continue
+            u0, u1, u2 = ucol[s, g, 0], ucol[s, g, 1], ucol[s, g, 2]
+            p01, p02, p12 = pcol[s, g, 0], pcol[s, g, 1], pcol[s, g, 2]
+            for b in range(b_lo, b_hi):
+                for a in range(a_lo, a_hi):
+                    v = pen[i, a]
+                    if u0 >= 0:
+                        v += u[u0, a]
+                    if p01 >= 0:
+                        v += p[p01, a, b]
+                    if e0 >= 0:
+                        v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
+                    row[b, a] = v
+            for c in range(c_lo, c_hi):
+                for a in range(a_lo, a_hi):
+                    v = 0.0
+                    if p02 >= 0:
+                        v += p[p02, a, c]
+                    if e1 >= 0:
+                        v += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
+                    col[c, a] = v
+            for b in range(b_lo, b_hi):
+                ub = cst
+                if u1 >= 0:
+                    ub += u[u1, b]
+                if final:
+                    ub += pen[j, b]
+                for c in range(c_lo, c_hi):
+                    t = ub
+                    if u2 >= 0:
+                        t += u[u2, c]
+                    if p12 >= 0:
+                        t += p[p12, b, c]
+                    if final:
+                        t += pen[kk, c]
+                        if e2 >= 0:
+                            t += msg[e2, c, b] if flip[s, 2] else msg[e2, b, c]
+                    if not t < np.inf:
+                        continue
+                    lo = np.inf
+                    la = -1
+                    for a in range(a_lo, a_hi):
+                        v = row[b, a] + col[c, a]
+                        if v < lo:
+                            lo = v
+                            la = a
+                    if la < 0:
+                        continue
+                    lo += t
+                    if final:
+                        if lo < best_cost:
+                            best_cost = lo
+                            best[0], best[1], best[2] = la, b, c
+                    elif lo < new[b, c]:
+                        new[b, c] = lo
+                        arg[s, b, c] = la
+        if out_slot >= 0:
+            if flip[s, 2]:
+                for b in range(k):
+                    for c in range(k):
+                        msg[out_slot, c, b] += new[b, c]
+            else:
+                for b in range(k):
+                    for c in range(k):
+                        msg[out_slot, b, c] += new[b, c]
+    state = np.full(pen.shape[0], -1, dtype=np.int64)
+    if best[0] < 0:
+        return np.inf, state
+    last = n_st - 1
+    state[parts[last, 0]], state[parts[last, 1]], state[parts[last, 2]] = best[0], best[1], best[2]
+    for s in range(n_st - 2, -1, -1):
+        state[parts[s, 0]] = arg[s, state[parts[s, 1]], state[parts[s, 2]]]
+    return best_cost, state
+
+
+def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, allow_missing: bool
+              ) -> tuple[float, np.ndarray]:
+    """Relaxed optimum of one frame, in compiled code.
+
+    Parameters
+    ----------
+    stack : the compiled model's stack for ``allow_missing``
+    u : ndarray (n_u, m)       unary tables of the frame (`batch_tables`, no padding)
+    p : ndarray (n_p, m, m)    pair tables
+    pen : ndarray (n_parts, k) added cost of each part taking each state (k = m + 1 with the
+        missing state, the last column; else m); +inf forbids
+    allow_missing : bool
+
+    Returns
+    -------
+    cost : float (inf when no labelling is feasible)
+    state : ndarray (n_parts,) int, the state of each part (m = missing)
+    """
+    lay = stack.layout
+    return _single(np.ascontiguousarray(u), np.ascontiguousarray(p), np.ascontiguousarray(pen, dtype=np.float64),
+                   lay.parts, lay.ucol, lay.pcol, lay.const, lay.edge, lay.flip, lay.n_slots, bool(allow_missing))
+
+
+def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unary (n_u, m) and pair (n_p, m, m) tables of one frame, in compiled code (as
+    `batch_tables` for one frame: positions centred, +inf on the pair diagonals)."""
+    c = np.asarray(cands, dtype=np.float64).reshape(-1, 4)
+    c = c - np.r_[c[:, :2].mean(0), 0.0, 0.0] if len(c) else c
+    return _tables(np.ascontiguousarray(c), stack.qu, stack.gu, stack.qp)

@@ -1,0 +1,209 @@
+"""The compiled DP kernel, the bounded search and the person-present decision (label/kernels.py,
+label/search.py), and the options that set them (`label --frames-out`, `--time-budget`,
+`--person-threshold`, `--always-person`)."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from biomotion.body import GRAPH_A, GRAPH_B
+from biomotion.camera import OrthoCamera, project_motion
+from biomotion.corrupt import corrupt
+from biomotion.label import compile_model, fit_model, solve_frames
+from biomotion.label.default import default_model_path
+from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables
+from biomotion.label.mixture import load_labeller
+from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller
+from biomotion.label.search import none_cost
+from biomotion.motion import synthesize
+from biomotion.tracks import write_candidates
+
+from conftest import run_cli
+
+
+@pytest.fixture(scope="module")
+def walk_truth():
+    return project_motion(synthesize("walk", seed=21, n_frames=120),
+                          OrthoCamera(azimuth=60, follow=True, px_per_m=200))  # the default model's scale
+
+
+@pytest.fixture(scope="module", params=["a", "b"])
+def compiled(request):
+    graph = GRAPH_A if request.param == "a" else GRAPH_B
+    tracks = [project_motion(synthesize("walk", seed=s, n_frames=120),
+                             OrthoCamera(azimuth=60, follow=True, px_per_m=200)) for s in (1, 2)]
+    return compile_model(fit_model(tracks, graph))
+
+
+@pytest.fixture(scope="module")
+def default_components():
+    mix = load_labeller(default_model_path())
+    return [compile_model(m) for m in mix.models], mix.azimuths
+
+
+def _clutter(truth, t, n, rng):
+    """n points spread over (and a quarter beyond) the body's box, moving like body parts."""
+    ref = truth.xy[t][~np.isnan(truth.xy[t, :, 0])]
+    lo, hi = ref.min(0), ref.max(0)
+    pad = 0.25 * (hi - lo)
+    pos = rng.uniform(lo - pad, hi + pad, (n, 2))
+    vel = truth.v[t][rng.integers(0, len(truth.v[t]), n)] + rng.normal(0, 0.7, (n, 2))
+    return np.concatenate([pos, vel], 1)
+
+
+@pytest.mark.parametrize("allow_missing", [False, True])
+def test_compiled_kernel_equals_the_numpy_dp(compiled, walk_truth, allow_missing):
+    """Same relaxed optimum (cost and a labelling of that cost) as the batched numpy DP, with
+    random per-part added costs and forbidden candidates, from 1 to 24 candidates."""
+    rng = np.random.default_rng(3)
+    stack = compiled.stacks[allow_missing]
+    n = len(compiled.parts)
+    for trial in range(24):
+        m = int(rng.integers(1 if allow_missing else n, 25))  # (m = 0: test_none_cost_is_the_all_missing_labelling)
+        f = walk_truth.features()[trial]
+        f = f[~np.isnan(f[:, 0])]
+        cands = np.concatenate([f, _clutter(walk_truth, trial, max(m - len(f), 0), rng)])[:m]
+        rng.shuffle(cands)
+        k = m + 1 if allow_missing else m
+        pen = rng.normal(0, 2, (n, k))
+        pen[rng.random((n, k)) < 0.1] = np.inf
+        if not allow_missing:
+            pen[:, :] = np.where(np.isinf(pen), 0.0, pen)
+        u, p = frame_tables(stack, cands)
+        batch = batch_tables(stack, [cands])
+        assert np.allclose(np.where(np.isinf(u), 0, u), np.where(np.isinf(batch.u[0]), 0, batch.u[0]))
+        cost, state = dp_single(stack, u, p, pen, allow_missing=allow_missing)
+        ref, _ = dp_batch(stack, batch, {part: pen[i:i + 1] for i, part in enumerate(compiled.parts)},
+                          allow_missing=allow_missing)
+        assert cost == pytest.approx(ref[0], rel=1e-9, abs=1e-7)
+        if np.isfinite(cost):  # the labelling it returns costs what it says
+            forced = np.full_like(pen, np.inf)
+            forced[np.arange(n), state] = pen[np.arange(n), state]
+            again, _ = dp_single(stack, u, p, forced, allow_missing=allow_missing)
+            assert again == pytest.approx(cost, rel=1e-9, abs=1e-7)
+
+
+def test_none_cost_is_the_all_missing_labelling(compiled, walk_truth):
+    """C_none is what the DP gives a frame with no candidates (every part missing)."""
+    res = solve_frames(compiled, [np.zeros((0, 4))], allow_missing=True)[0]
+    assert all(c == -1 for c in res.assignment.values())
+    assert res.cost == pytest.approx(none_cost(compiled))
+    assert res.score == pytest.approx(0.0, abs=1e-12)
+
+
+def test_never_a_candidate_twice_whatever_the_budget(compiled, walk_truth):
+    """Crowded frames (near-coincident copies of a few points, 32 candidates) under a budget of one
+    DP run or a microsecond: each candidate goes to one part at most, the frames that ran out are
+    marked inexact, and with no budget at all the same frames are solved exactly."""
+    rng = np.random.default_rng(5)
+    frames = []
+    for t in range(0, 120, 12):
+        f = walk_truth.features()[t]
+        f = f[~np.isnan(f[:, 0])]
+        keep = f[rng.choice(len(f), 4, replace=False)]
+        frames.append(np.concatenate([keep + rng.normal(0, 0.05, keep.shape) for _ in range(8)]))
+    for kw in ({"max_nodes": 1}, {"time_budget": 1e-6}):
+        for am in (False, True):
+            res = solve_frames(compiled, frames, allow_missing=am, **kw)
+            assert any(not r.exact for r in res)
+            for r in res:
+                used = [c for c in r.assignment.values() if c >= 0]
+                assert len(used) == len(set(used))
+                assert r.feasible
+    exact = solve_frames(compiled, frames[:3], allow_missing=True, max_nodes=100000)
+    assert all(r.exact for r in exact)
+    for r in exact:
+        used = [c for c in r.assignment.values() if c >= 0]
+        assert len(used) == len(set(used))
+
+
+def test_person_present_decision(default_components, walk_truth):
+    """With the default model and threshold, at the model's scale (200 px/m): clutter-only frames
+    (16–32 points) are judged empty and labelled all missing; frames of a walker the model never
+    saw, with 8 spurious points, are judged to hold a person. (The ROC over views and walkers:
+    benchmarks/person_present.py.)"""
+    cms, azimuths = default_components
+    rng = np.random.default_rng(11)
+    cands, _, _ = corrupt(walk_truth, spurious=8, jitter=0.5, seed=2)
+    clutter = [_clutter(walk_truth, t, int(rng.integers(16, 33)), rng) for t in range(60)]
+    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=azimuths, scale=None)
+    person = seq.label_window(cands.frames[:60])
+    empty = seq.label_window(clutter)
+    assert person.person.mean() >= 0.95
+    assert (~empty.person).mean() >= 0.8
+    assert (empty.candidate[~empty.person] == -1).all()
+    assert (empty.score[~empty.person] < DEFAULT_PERSON_THRESHOLD).all()
+    assert np.median(person.score) > np.median(empty.score) + 1.0
+    assert seq.stats.empty_frames == int((~person.person).sum() + (~empty.person).sum())
+    off = SequenceLabeller(cms, allow_missing=True, view_azimuths=azimuths, scale=None, person_threshold=None)
+    assert off.label_window(clutter).person.all()
+
+
+def _write_mixed(tmp_path, walk_truth):
+    """Candidates: 30 frames of a walker with 4 spurious points, then 30 of clutter only."""
+    from biomotion.tracks import Candidates
+
+    rng = np.random.default_rng(4)
+    cands, _, _ = corrupt(walk_truth, spurious=4, jitter=0.3, seed=1)
+    frames = list(cands.frames[:30]) + [_clutter(walk_truth, t, 20, rng) for t in range(30)]
+    path = tmp_path / "mixed.c.csv"
+    write_candidates(Candidates(frames), path)
+    return path
+
+
+def _frames_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_cli_frames_out_and_person_options(tmp_path, walk_truth):
+    """`--frames-out` writes one row per frame with the documented columns; `--always-person`
+    judges every frame a person; `--person-threshold` moves the decision; `--time-budget`
+    is checked."""
+    cpath = _write_mixed(tmp_path, walk_truth)
+    common = ["label", "--candidates", cpath, "--allow-missing", "--scale", "none", "--out"]
+    code, out, err = run_cli(*common, tmp_path / "l.csv", "--frames-out", tmp_path / "f.csv")
+    assert code == 0, err
+    rows = _frames_csv(tmp_path / "f.csv")
+    assert list(rows[0]) == ["frame", "score", "person", "view", "exact", "cost", "candidates", "scale"]
+    assert [int(r["frame"]) for r in rows] == list(range(60))
+    person = np.array([int(r["person"]) for r in rows])
+    assert person[:30].mean() >= 0.9 and person[30:].mean() <= 0.2
+    assert {r["exact"] for r in rows} <= {"0", "1"} and all(float(r["view"]) % 30 == 0 for r in rows)
+    assert "judged to hold no person" in out + err
+
+    code, _, err = run_cli(*common, tmp_path / "l2.csv", "--frames-out", tmp_path / "f2.csv", "--always-person")
+    assert code == 0, err
+    assert all(r["person"] == "1" for r in _frames_csv(tmp_path / "f2.csv"))
+
+    code, _, err = run_cli(*common, tmp_path / "l3.csv", "--frames-out", tmp_path / "f3.csv",
+                           "--person-threshold", "100", "--time-budget", "0")
+    assert code == 0, err
+    assert all(r["person"] == "0" for r in _frames_csv(tmp_path / "f3.csv"))
+    with open(tmp_path / "l3.csv", newline="") as fh:
+        assert all(r["candidate"] == "" for r in csv.DictReader(fh))
+
+    code, _, err = run_cli(*common, tmp_path / "l4.csv", "--time-budget", "-1")
+    assert code != 0 and err.count("\n") == 1 and "--time-budget" in err and "Traceback" not in err
+    assert not (tmp_path / "l4.csv").exists()
+    code, _, err = run_cli(*common, tmp_path / "l5.csv", "--frames-out", cpath)
+    assert code != 0 and "overwrite" in err
+
+
+def test_run_and_batch_write_the_frame_record(tmp_path):
+    """`run` writes frames.csv beside labels.csv; `--always-person`, `--person-threshold` and
+    `--time-budget` reach it through `run` and `batch` alike."""
+    video = tmp_path / "w.mp4"
+    code, _, err = run_cli("synth", "--motion", "walk", "--seed", "5", "--frames", "30", "--azimuth", "60",
+                           "--px-per-m", "120", "--size", "320x320", "--follow", "--out", video)
+    assert code == 0, err
+    code, _, err = run_cli("run", video, "--out", tmp_path / "r", "--no-overlay", "--allow-missing",
+                           "--person-threshold", "100", "--time-budget", "50")
+    assert code == 0, err
+    assert all(r["person"] == "0" for r in _frames_csv(tmp_path / "r" / "frames.csv"))
+    code, _, err = run_cli("batch", video, "--out", tmp_path / "b", "--no-overlay", "--allow-missing",
+                           "--always-person", "--workers", "1")
+    assert code == 0, err
+    rows = _frames_csv(tmp_path / "b" / "w" / "frames.csv")
+    assert len(rows) == 30 and all(r["person"] == "1" for r in rows)
