@@ -10,7 +10,13 @@ Then the temporal labeller's cost (`label_candidates(..., temporal=...)`, the tr
 priors) against per-frame labelling on the same candidates (a walk, 4 spurious points a
 frame: m = 20, 600 frames; every part present, as in the DP table above), as a ratio of wall times measured in the same run.
 
-Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal]
+Then the labeller as `label` runs it with a view mixture (`SequenceLabeller`: the view chosen per
+window by likelihood, missing parts allowed, the default search budget and person-present
+threshold): frames per second at m = 16, 32, 64 with K = 1 and K = 8 components of the default
+360° model, on a walker the model never saw at 8 azimuths with m − 16 spurious points a frame;
+the slowest frame and the share of frames not solved exactly beside each.
+
+Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal] [--no-mixture]
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
 """
 
@@ -109,6 +115,8 @@ def main():
     ap.add_argument("--ms", default="16,24,32,48,64")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-temporal", action="store_true", help="skip the temporal labeller's cost")
+    ap.add_argument("--no-mixture", action="store_true", help="skip the view-mixture table")
+    ap.add_argument("--mixture-frames", type=int, default=30, help="frames per azimuth in the mixture table")
     args = ap.parse_args()
     ms = [int(v) for v in args.ms.split(",")]
     tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
@@ -146,6 +154,44 @@ def main():
                   f"naive k = {np.log(n0 / n1) / np.log(m1 / m0):.2f}")
     if not args.no_temporal:
         temporal_cost(cm, args.repeats)
+    if not args.no_mixture:
+        mixture_rate([m for m in (16, 32, 64)], args.mixture_frames)
+
+
+def mixture_rate(ms: list, n_frames: int) -> None:
+    """The streaming labeller with K = 1 and K = 8 view components of the default model."""
+    from biomotion.camera import subject_camera
+    from biomotion.label.default import default_model_path
+    from biomotion.label.mixture import load_labeller
+    from biomotion.label.run import SequenceLabeller
+    from biomotion.motion.normalise import facing_azimuth, world_azimuth
+
+    mix = load_labeller(default_model_path())
+    comps = [compile_model(m) for m in mix.models]
+    motion = synthesize("walk", seed=43, n_frames=n_frames)
+    phi = facing_azimuth(motion)
+    truths = []
+    for az in range(0, 360, 45):
+        cam, _ = subject_camera(motion, azimuth=world_azimuth(az, phi), px_per_m=200, follow=True, world=True)
+        t = project_motion(motion, cam)
+        t.visible = ~np.isnan(t.xy[..., 0])
+        truths.append(t)
+    print(f"view mixture (default model's components; {len(truths)} azimuths x {n_frames} frames; windows of "
+          f"{n_frames}; missing allowed):")
+    print(f"{'m':>4} {'K':>3} {'frames/s':>9} {'slowest ms':>11} {'inexact':>8}")
+    for m in ms:
+        windows = [corrupt(t, spurious=m - 16, jitter=0.5, seed=m + i)[0].frames for i, t in enumerate(truths)]
+        for k in (1, 8):
+            pick = [3] if k == 1 else [int(round(i * len(comps) / k)) % len(comps) for i in range(k)]
+            seq = SequenceLabeller([comps[i] for i in pick], allow_missing=True, scale=None,
+                                   view_azimuths=[mix.azimuths[i] for i in pick])
+            t0 = time.perf_counter()
+            for w in windows:
+                seq.label_window(list(w))
+            dt = time.perf_counter() - t0
+            st = seq.stats
+            print(f"{m:>4} {k:>3} {st.frames / dt:>9.0f} {1000 * st.max_frame_seconds:>11.1f} "
+                  f"{100 * st.inexact_frames / st.frames:>7.1f}%", flush=True)
 
 
 def temporal_cost(cm, repeats: int) -> None:

@@ -1,0 +1,114 @@
+"""Person present? The person-present score's two error rates against the threshold, and the
+worst-case labelling time at m ≈ 32 candidates (issue: any viewpoint, frames without a person).
+
+Frames with a person: synthetic walkers and happy walkers the default model never saw (seeds
+41, 42), at subject-relative azimuths 0–330° in 30° steps, 200 px/m (the default model's scale),
+following camera, 5% of parts dropped, 16 spurious points a frame (m ≈ 31). Frames without:
+16–32 clutter points spread over the same image region, moving like body parts. Every frame is
+labelled by the default 360° mixture with missing parts allowed, windows of 60 frames (each
+window's view chosen by likelihood), the default search budget, and no threshold, so the score
+of every frame is known; then the rates are read off at each threshold. (The default threshold,
+3.9 nats per part, was set on other seeds: walk 201 and 202, happy walk 201.)
+
+Prints the rates at the default threshold, a table against the threshold, the labelling rate and
+the slowest frame, and writes the two error rates against the threshold as a PNG.
+
+Usage: python benchmarks/person_present.py [--frames 60] [--png benchmarks/results/person_present.png]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from biomotion.camera import project_motion, subject_camera  # noqa: E402
+from biomotion.corrupt import corrupt  # noqa: E402
+from biomotion.label import compile_model  # noqa: E402
+from biomotion.label.default import default_model_path  # noqa: E402
+from biomotion.label.mixture import load_labeller  # noqa: E402
+from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller  # noqa: E402
+from biomotion.motion import synthesize  # noqa: E402
+from biomotion.motion.normalise import facing_azimuth, world_azimuth  # noqa: E402
+
+
+def clutter_frames(truth, n_frames, rng, lo_n=16, hi_n=32):
+    out = []
+    for t in range(n_frames):
+        ref = truth.xy[t][~np.isnan(truth.xy[t, :, 0])]
+        lo, hi = ref.min(0), ref.max(0)
+        pad = 0.25 * (hi - lo)
+        n = int(rng.integers(lo_n, hi_n + 1))
+        pos = rng.uniform(lo - pad, hi + pad, (n, 2))
+        vel = truth.v[t][rng.integers(0, truth.v.shape[1], n)] + rng.normal(0, 0.7, (n, 2))
+        out.append(np.concatenate([pos, vel], 1))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=60, help="frames per view and walker (and as many of clutter)")
+    ap.add_argument("--png", default="benchmarks/results/person_present.png")
+    args = ap.parse_args()
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(m) for m in mix.models]
+    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None, person_threshold=None)
+    rng = np.random.default_rng(0)
+    scores = {"person": [], "clutter": []}
+    seconds, frames, slowest = 0.0, 0, 0.0
+    for style, seed in (("walk", 41), ("happy-walk", 42)):
+        motion = synthesize(style, seed=seed, n_frames=args.frames)
+        phi = facing_azimuth(motion)
+        for az in range(0, 360, 30):
+            cam, _ = subject_camera(motion, azimuth=world_azimuth(az, phi), px_per_m=200, follow=True, world=True)
+            truth = project_motion(motion, cam)
+            truth.visible = ~np.isnan(truth.xy[..., 0])
+            cands, _, _ = corrupt(truth, spurious=16, drop=0.05, jitter=0.5, seed=az + seed)
+            for kind, fr in (("person", cands.frames[:args.frames]), ("clutter", clutter_frames(truth, args.frames, rng))):
+                t0 = time.perf_counter()
+                win = seq.label_window(list(fr))
+                seconds += time.perf_counter() - t0
+                frames += len(fr)
+                scores[kind] += list(win.score)
+    slowest = seq.stats.max_frame_seconds
+    person, clutter = np.array(scores["person"]), np.array(scores["clutter"])
+    th = DEFAULT_PERSON_THRESHOLD
+    print(f"{len(person)} frames with a person, {len(clutter)} without; default threshold {th:g} nats/part")
+    print(f"  with a person judged 'person':  {100 * np.mean(person >= th):.2f}%")
+    print(f"  without judged 'no person':     {100 * np.mean(clutter < th):.2f}%")
+    print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}")
+    grid = np.round(np.arange(3.0, 5.01, 0.1), 2)
+    miss = [np.mean(person < t) for t in grid]
+    fa = [np.mean(clutter >= t) for t in grid]
+    for t, a, b in zip(grid, miss, fa):
+        print(f"{t:>10.1f} {100 * a:>19.2f}% {100 * b:>26.2f}%")
+    st = seq.stats
+    print(f"labelling (no threshold, so every frame searched): {frames / seconds:.0f} frames/s, "
+          f"{st.mean_candidates:.1f} candidates a frame, slowest frame {1000 * slowest:.1f} ms, "
+          f"{st.inexact_frames} of {st.frames} frames not solved exactly ({100 * st.inexact_frames / st.frames:.2f}%)")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(grid, 100 * np.array(miss), label="person judged absent")
+    ax.plot(grid, 100 * np.array(fa), label="clutter judged a person")
+    ax.axvline(th, color="grey", ls="--", label=f"default {th:g}")
+    ax.set_xlabel("threshold (nats per part)")
+    ax.set_ylabel("error rate (%)")
+    ax.set_title("Person-present decision, default 360° model")
+    ax.legend()
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(args.png) or ".", exist_ok=True)
+    fig.savefig(args.png, dpi=100)
+    print(f"wrote {args.png}")
+
+
+if __name__ == "__main__":
+    main()
