@@ -14,9 +14,9 @@ has its own Gaussian of the present members' features F_S = B_S X and the missin
 uniform-volume and prior terms (`TriangleModel.extra_cost`).
 
 `compile_model` computes all of these once per model; `CompiledModel.stacks[allow_missing]`
-stacks the Q blocks so a batch of frames needs two matrix products
-(`biomotion.label.kernels.batch_tables`), and `CompiledModel.layout` flattens the stage and
-pattern structure into integer arrays for the compiled single-frame kernel.
+stacks the Q blocks, from which `biomotion.label.kernels.frame_tables` (one frame, compiled)
+and `batch_tables` (a batch, numpy) build the unary and pair tables, and `_Stack.layout`
+flattens the stage and pattern structure into integer arrays for the compiled kernel.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ from numba import njit
 from .compiled import _Stack
 from .features import PATTERNS
 
-__all__ = ["batch_tables", "frame_batches", "frame_tables", "dp_batch", "dp_single"]
+__all__ = ["batch_tables", "frame_tables", "dp_batch", "dp_single"]
 
 _INF = np.inf
 
@@ -46,9 +46,6 @@ class _Batch:
     counts: np.ndarray   # (B,) real candidates per frame
     u: np.ndarray        # (B, n_u, M)
     p: np.ndarray        # (B, n_p, M, M)
-
-    def take(self, b: int) -> "_Batch":
-        return _Batch(self.m, self.counts[b:b + 1], self.u[b:b + 1], self.p[b:b + 1])
 
 
 def batch_tables(stack: _Stack, frames: list) -> _Batch:
@@ -239,22 +236,6 @@ def _dp_missing(stack: _Stack, batch: _Batch, pen: dict) -> tuple[np.ndarray, di
             choice_s[sel] = np.where(better, a if pa else m, choice_s[sel])
         assign[i] = choice_s
     return best_cost, assign
-
-
-
-def frame_batches(counts: np.ndarray, which: np.ndarray | None = None, *, batch_size: int | None = None):
-    """Yield index arrays of frames to solve together: sorted by candidate count, each batch
-    about 2^18 (m+1)³ cells (so it stays in cache) unless ``batch_size`` is given.
-
-    ``counts`` (F,) candidates per frame; ``which`` the frame indices to batch (default all).
-    """
-    which = np.arange(len(counts)) if which is None else np.asarray(which)
-    order = which[np.argsort(counts[which], kind="stable")]
-    start = 0
-    while start < len(order):
-        size = batch_size or max(1, min(256, 2 ** 18 // (counts[order[start]] + 2) ** 3))
-        yield order[start:start + size]
-        start += size
 
 
 def dp_batch(stack: _Stack, batch: _Batch, pen: dict, *, allow_missing: bool) -> tuple[np.ndarray, dict]:

@@ -50,8 +50,8 @@ class LabelStats:
     infeasible_frames : int    fewer candidates than parts without ``allow_missing`` (all missing)
     inexact_frames : int       the search stopped at its budget (DP runs or time)
     empty_frames : int         judged to hold no person (labelled all missing)
-    max_frame_seconds : float  the slowest frame's labelling time (its search and its share of the
-                               relaxed DP; the per-window view and scale search not included)
+    max_frame_seconds : float  the slowest frame's labelling time (its tables, relaxed DP and
+                               search; the per-window view and scale search not included)
     dp_runs : int              DP solutions computed (1 per frame when no candidate is contested)
     scales : list of float     scale factor of each window
     views : list               azimuth (deg) of the component chosen for each window (None: unknown)

@@ -2,10 +2,11 @@
 
 The DP (`biomotion.label.kernels`) enforces distinct candidates only inside each triangle, so
 its optimum is a lower bound on the best labelling that gives each candidate to at most one
-part. When parts p_1..p_r share a candidate c, a best-first branch and bound makes r children —
-in child k only p_k may take c — and re-runs the DP with the other parts' c forbidden; the first
-distinct solution popped is the global optimum (exact, like the brute force it is tested
-against). Each node's DP runs in compiled code on the one frame (`kernels.dp_single`).
+part. When parts p_1..p_r share a candidate c, a best-first branch and bound makes r + 1
+disjoint children — "p_k takes c and no other part does" for each k (the DP with p_k forced to
+c and c forbidden to every other part), and "none of p_1..p_r takes c" — and re-runs the DP in
+each; the first distinct solution popped is the global optimum (exact, like the brute force it
+is tested against). Each node's DP runs in compiled code on the one frame (`kernels.dp_single`).
 
 The search has a budget per frame: ``max_nodes`` DP runs and ``time_budget`` seconds. Past
 three quarters of it, the search dives from its best open node (always the cheapest child) to a
@@ -51,7 +52,7 @@ class FrameResult:
     the missing state): every part is then −1 and the cost infinite. ``exact`` is False when the
     search hit its budget. ``score`` is the person-present score (nats per part, module
     docstring); ``person`` the decision (always True when no threshold was given). ``seconds``
-    is the frame's wall time: its search plus its share of its batch's relaxed DP.
+    is the frame's wall time (its tables, relaxed DP and search).
     """
 
     assignment: dict
@@ -162,13 +163,14 @@ def _distinct_repair(res: FrameResult, nodes: int) -> FrameResult:
     return FrameResult(assign, res.cost, nodes, False, True)
 
 
-def _assignment_repair(frame: "_Frame", res: FrameResult, cands: np.ndarray, nodes: int) -> FrameResult:
+def _assignment_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameResult:
     """Without the missing state: every part on a distinct candidate, moving as few as possible —
     the assignment (scipy's linear_sum_assignment) minimising the squared image distance from
     each part's relaxed choice; its cost is then evaluated exactly by the DP with it forced."""
     from scipy.optimize import linear_sum_assignment
 
     parts = list(frame.cm.parts)
+    cands = frame.cands
     chosen = cands[[res.assignment[p] for p in parts], :2]
     dist = ((chosen[:, None, :] - cands[None, :, :2]) ** 2).sum(-1)
     rows, cols = linear_sum_assignment(dist)
@@ -186,8 +188,6 @@ def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_
     (`children`). Every feasible labelling lies in one child, and a child's DP optimum is a lower
     bound on its labellings, so the first distinct optimum popped is the global one.
     """
-    deadline = None if not time_budget else start + time_budget
-
     parts_all = frame.cm.parts
 
     def children(node, res):
@@ -219,7 +219,7 @@ def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_
         return out
 
     def spent(frac: float, n_limit: int) -> bool:
-        return nodes >= n_limit or (deadline is not None and time.perf_counter() >= start + frac * time_budget)
+        return nodes >= n_limit or (bool(time_budget) and time.perf_counter() >= start + frac * time_budget)
 
     heap = [(root.cost, 0, ({}, {}), root)]
     counter, nodes = 1, 1
@@ -240,7 +240,7 @@ def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_
             if _conflict(res.assignment) is not None:
                 if frame.allow_missing:
                     return _distinct_repair(res, nodes)
-                return _assignment_repair(frame, res, frame.cands, nodes)
+                return _assignment_repair(frame, res, nodes)
             res.exact, res.nodes = False, nodes
             return res
         for f, child in children(node, res):
@@ -255,8 +255,7 @@ def _nobody(cm: CompiledModel, c_none: float, score: float) -> FrameResult:
     return FrameResult({p: -1 for p in cm.parts}, c_none, 1, True, True, score, False)
 
 
-def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, batch_size: int | None = None,
-                 max_nodes: int = 200, time_budget: float | None = None, priors: list | None = None,
+def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200, time_budget: float | None = None, priors: list | None = None,
                  person_threshold: float | None = None) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
 
@@ -267,9 +266,6 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         Candidates (x, y, vx, vy) of each frame.
     allow_missing : bool
         Let parts be labelled missing.
-    batch_size : int, optional
-        Ignored (kept for callers of earlier versions: frames are now solved one at a time in
-        compiled code).
     max_nodes : int
         Search budget per frame, in DP runs.
     time_budget : float, optional
@@ -318,7 +314,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
 def solve_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = False,
                 max_nodes: int = 200) -> FrameResult:
     """Globally optimal labelling of one frame; raises `BiomotionError` when infeasible."""
-    res = solve_frames(cm, [cands], allow_missing=allow_missing, batch_size=1, max_nodes=max_nodes)[0]
+    res = solve_frames(cm, [cands], allow_missing=allow_missing, max_nodes=max_nodes)[0]
     if not res.feasible:
         raise BiomotionError(f"{len(cands)} candidates for {len(cm.parts)} parts: cannot label without allow_missing",
                              params=("allow_missing",))

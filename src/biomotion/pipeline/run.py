@@ -31,6 +31,7 @@ from tqdm import tqdm
 from .. import __version__
 from ..errors import BiomotionError
 from ..fileio import atomic_path, atomic_write
+from ..label.run import DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET
 from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_rows, frame_record_rows, label_rows
 
 __all__ = ["RUN_FILES", "truth_beside", "run_video", "run_complete"]
@@ -79,7 +80,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
               allow_missing: bool = False, scale: float | str | None = "auto", max_nodes: int | None = None,
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
               progress: bool = False, chunk: int | None = None, temporal: str = "off",
-              time_budget: float | None | str = "default", person_threshold: float | None | str = "default") -> dict:
+              time_budget: float | None = DEFAULT_TIME_BUDGET,
+              person_threshold: float | None = DEFAULT_PERSON_THRESHOLD) -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
 
     Parameters
@@ -91,7 +93,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     temporal : "off" (default) or "online" (the track and motion prior from earlier frames,
         `biomotion.label.temporal`)
     time_budget, person_threshold : the search budget per frame (seconds) and the person-present
-        threshold (nats per part), as `SequenceLabeller`; "default" takes the labeller's defaults
+        threshold (nats per part), as `SequenceLabeller` (None: no time limit, no decision)
     blob, track : `BlobParams`, `TrackParams` (None: defaults)
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
@@ -107,8 +109,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     from ..label import compile_model
     from ..label.default import default_model_path
     from ..label.mixture import load_labeller
-    from ..label.run import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET,
-                             SequenceLabeller)
+    from ..label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES, SequenceLabeller
     from ..video import video_info
 
     t_start = time.perf_counter()
@@ -124,9 +125,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     labeller = load_labeller(model_path)
     seq = SequenceLabeller([compile_model(m) for m in labeller.models], allow_missing=allow_missing, scale=scale,
                            view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal,
-                           time_budget=DEFAULT_TIME_BUDGET if time_budget == "default" else time_budget,
-                           person_threshold=(DEFAULT_PERSON_THRESHOLD if person_threshold == "default"
-                                             else person_threshold))
+                           time_budget=time_budget, person_threshold=person_threshold)
     blob = blob or BlobParams()
     track = track or TrackParams()
     if any((out_dir / f).resolve() == video.resolve() for f in RUN_FILES):

@@ -48,7 +48,7 @@ def add_label_args(p, *, offline: bool = False) -> None:
 def search_settings(args) -> dict:
     """The keyword settings of the search and the person-present decision from the options."""
     budget = args.time_budget
-    if budget is None or not (budget >= 0 and budget < float("inf")):
+    if not (budget >= 0 and budget < float("inf")):
         raise BiomotionError(f"--time-budget must be a number of milliseconds >= 0, got {budget}",
                              params=("time_budget",))
     return {"time_budget": budget / 1000 if budget > 0 else None,
