@@ -166,7 +166,7 @@ def test_detect_cli_on_synthetic_video(noisy_video):
     code, out, err = run_cli("detect", d / "n.mkv", "--out", d / "c.csv")
     assert code == 0, err
     truth = read_truth(d / "n.truth.csv")
-    r = evaluate_detections(read_candidates(d / "c.csv", n_frames=truth.n_frames), truth)
+    r = evaluate_detections(read_candidates(d / "c.csv"), truth)
     assert r["recall"] >= 0.99 and r["position_error_median_px"] <= 0.3
     assert r["velocity_error_median_px_per_frame"] <= 0.3
     assert r["spurious_per_frame"] > 3  # the distractors show up as clutter

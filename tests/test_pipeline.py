@@ -229,7 +229,7 @@ def test_library_errors_shown_with_the_command_flags(tmp_path):
     from biomotion.camera import OrthoCamera
     from biomotion.errors import BiomotionError
 
-    with pytest.raises(BiomotionError, match="^px_per_m must be positive") as exc:
+    with pytest.raises(BiomotionError, match="^px_per_m must be an image scale") as exc:
         OrthoCamera(azimuth=0, px_per_m=-1)
     assert exc.value.params == ("px_per_m",)
 

@@ -47,8 +47,13 @@ def parse_size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in str(text).lower().split("x"))
     except ValueError:
         raise BiomotionError(f"bad size {text!r}: expected WIDTHxHEIGHT, e.g. 640x480") from None
-    if not (8 <= w <= 8192 and 8 <= h <= 8192):
-        raise BiomotionError(f"bad size {text!r}: width and height must be between 8 and 8192 pixels")
+    from .limits import check_limit, limit
+
+    side = limit("side")
+    if not (8 <= w <= side and 8 <= h <= side):
+        raise BiomotionError(f"bad size {text!r}: width and height must be between 8 and {side} pixels",
+                             params=("size",))
+    check_limit(w * h, "pixels", what=f"size {text}: width x height =", param="size")
     return w, h
 
 
@@ -64,8 +69,12 @@ class OrthoCamera:
     follow: bool = False
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.px_per_m) and self.px_per_m > 0):
-            raise BiomotionError(f"px_per_m must be positive, got {self.px_per_m}", params=("px_per_m",))
+        from .limits import PX_PER_M_RANGE
+
+        lo, hi = PX_PER_M_RANGE
+        if not (np.isfinite(self.px_per_m) and lo <= self.px_per_m <= hi):
+            raise BiomotionError(f"px_per_m must be an image scale in [{lo:g}, {hi:g}] pixels per metre, "
+                                 f"got {self.px_per_m}", params=("px_per_m",))
         if not (-89.0 <= self.elevation <= 89.0):
             raise BiomotionError(f"elevation must be within ±89 degrees, got {self.elevation}", params=("elevation",))
         if not np.isfinite(self.azimuth):
@@ -90,7 +99,15 @@ class OrthoCamera:
         return r, u, d
 
     def centres(self, motion: Motion) -> np.ndarray:
-        """View centre C for each frame, shape (T, 3), metres."""
+        """View centre C for each frame, shape (T, 3), metres (frames with no part, or no hips,
+        are allowed: numpy's all-NaN warnings are silenced here)."""
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return self._centres(motion)
+
+    def _centres(self, motion: Motion) -> np.ndarray:
         parts = list(motion.parts)
         hips = motion.positions[:, [parts.index("left_hip"), parts.index("right_hip")]]
         pelvis = np.nanmean(hips, axis=1)

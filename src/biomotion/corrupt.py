@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import BiomotionError
+from .limits import check_limit
 from .tracks import Candidates, Truth
 
 __all__ = ["corrupt"]
@@ -50,8 +51,12 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
         raise BiomotionError(f"drop must be a probability in [0, 1], got {drop}", params=("drop",))
     if not (np.isfinite(jitter) and jitter >= 0):
         raise BiomotionError(f"jitter must be a finite number >= 0, got {jitter}", params=("jitter",))
-    rng = np.random.default_rng(seed)
+    if seed < 0:
+        raise BiomotionError(f"seed must be >= 0, got {seed}", params=("seed",))
     T, N = truth.visible.shape
+    check_limit(spurious, "points", what="spurious", param="spurious")
+    check_limit(spurious * T, "point_frames", what=f"{spurious} spurious points x {T} frames =", param="spurious")
+    rng = np.random.default_rng(seed)
     noise = rng.normal(0.0, jitter, size=(T, N, 2)) if jitter > 0 else np.zeros((T, N, 2))
     xy = truth.xy + noise
     v = truth.v.copy()
@@ -89,7 +94,7 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
     source = np.full((T, width), -2, dtype=int)
     for t, s in enumerate(sources):
         source[t, :len(s)] = s
-    dropped = Truth(truth.xy, truth.v, keep, truth.parts)
+    dropped = Truth(truth.xy, truth.v, keep, truth.parts, frame_numbers=truth.frame_numbers)
     # tracks: a real candidate continues its part's track (id = part index); a spurious point
     # lives for one frame (a new id each time)
     tracks, next_id = [], N
@@ -99,4 +104,4 @@ def corrupt(truth: Truth, *, spurious: int = 0, drop: float = 0.0, drop_per_fram
         ids[fake] = np.arange(next_id, next_id + int(fake.sum()))
         next_id += int(fake.sum())
         tracks.append(ids)
-    return Candidates(frames, tracks), source, dropped
+    return Candidates(frames, tracks, frame_numbers=truth.frame_numbers), source, dropped

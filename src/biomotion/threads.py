@@ -26,7 +26,9 @@ def prefetch(items: Iterable, fn: Callable | None = None, *, depth: int = 4) -> 
     background thread up to ``depth`` items ahead.
 
     An exception raised by the iterable or by ``fn`` is re-raised here, at the item where it
-    happened. Closing the generator early (``break``, garbage collection) stops the thread.
+    happened. Closing the generator early (``break``, an error in the consumer, garbage
+    collection) stops the thread and closes the iterable, so a chain of stages winds down
+    whole instead of leaving threads running into interpreter shutdown.
     """
     q: queue.Queue = queue.Queue(maxsize=max(1, depth))
     stop = threading.Event()
@@ -40,14 +42,20 @@ def prefetch(items: Iterable, fn: Callable | None = None, *, depth: int = 4) -> 
                 continue
         return False
 
+    source = iter(items)
+
     def run() -> None:
         try:
-            for item in items:
+            for item in source:
                 if not put(item if fn is None else fn(item)):
                     return
         except BaseException as exc:  # handed to the consumer
             put(_Failed(exc))
             return
+        finally:  # a source that is itself a stage (a generator, a prefetch) stops its thread too
+            close = getattr(source, "close", None)
+            if close is not None:
+                close()
         put(_DONE)
 
     thread = threading.Thread(target=run, daemon=True, name="biomotion-prefetch")

@@ -12,6 +12,14 @@
 * labels CSV ``frame,part,candidate,x,y,vx,vy`` — `Labels`: (T, N) candidate index (−1 =
   missing) and the chosen (x, y, vx, vy), NaN when missing.
 
+Frame numbers are kept as the file gives them: each object holds ``frame_numbers`` (T,), the
+strictly increasing numbers of its T frames (0..T−1 when made in memory). A reader keeps the
+frames from the file's first to its last frame number, those without rows included, unless
+the numbers are sparse (`SPARSE_SLACK`): then only the numbers that have rows, so that a file
+with one row at frame 100,000,000 holds a few frames, not a hundred million. Stages that
+combine two files (``eval``, ``eval-detect``) match their frames by number. A (frame, part) or
+(frame, candidate) pair given twice is an error.
+
 Numbers are written with 6 decimals; every writer is atomic (`biomotion.fileio`). The formats
 are documented for users in docs/FORMATS.md.
 """
@@ -28,7 +36,7 @@ from .body import PART_INDEX, PARTS
 from .errors import BiomotionError
 from .fileio import atomic_write
 
-__all__ = ["Truth", "Candidates", "Labels", "read_truth", "write_truth", "read_candidates",
+__all__ = ["Truth", "Candidates", "Labels", "match_frames", "SPARSE_SLACK", "read_truth", "write_truth", "read_candidates",
            "write_candidates", "read_labels", "write_labels", "TRUTH_COLUMNS", "CANDIDATE_COLUMNS",
            "LABEL_COLUMNS", "candidate_rows", "label_rows", "FRAME_COLUMNS", "frame_record_rows",
            "write_frame_records"]
@@ -53,12 +61,17 @@ class Truth:
     v : ndarray (T, N, 2)    velocities p(t) − p(t−1), pixels per frame
     visible : ndarray (T, N) bool: seen in the image (not occluded, dropped or outside)
     parts : tuple of str
+    frame_numbers : ndarray (T,) int, strictly increasing (default 0..T−1)
     """
 
     xy: np.ndarray
     v: np.ndarray
     visible: np.ndarray
     parts: tuple[str, ...] = PARTS
+    frame_numbers: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.frame_numbers = _numbers(self.frame_numbers, self.xy.shape[0])
 
     @property
     def n_frames(self) -> int:
@@ -81,8 +94,10 @@ class Candidates:
 
     frames: list[np.ndarray]
     tracks: list[np.ndarray] | None = None
+    frame_numbers: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        self.frame_numbers = _numbers(self.frame_numbers, len(self.frames))
         if self.tracks is not None and (len(self.tracks) != len(self.frames) or any(
                 len(t) != len(f) for t, f in zip(self.tracks, self.frames))):
             raise ValueError("tracks must hold one id per candidate of every frame")
@@ -99,21 +114,66 @@ class Candidates:
 class Labels:
     """A labelling: ``candidate`` (T, N) int (−1 = missing) and ``values`` (T, N, 4) (x, y, vx, vy).
 
-    ``labelled`` (N,) bool says which parts the labeller covered (a graph may cover fewer than 16).
+    ``labelled`` (N,) bool says which parts the labeller covered (a graph may cover fewer than 16);
+    ``frame_numbers`` (T,) the frames' numbers (default 0..T−1).
     """
 
     candidate: np.ndarray
     values: np.ndarray
     parts: tuple[str, ...] = PARTS
     labelled: np.ndarray | None = None
+    frame_numbers: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        self.frame_numbers = _numbers(self.frame_numbers, self.candidate.shape[0])
         if self.labelled is None:
             self.labelled = np.ones(len(self.parts), bool)
 
     @property
     def n_frames(self) -> int:
         return self.candidate.shape[0]
+
+
+def _numbers(numbers, n: int) -> np.ndarray:
+    if numbers is None:
+        return np.arange(n, dtype=np.int64)
+    numbers = np.asarray(numbers, dtype=np.int64)
+    if numbers.shape != (n,) or (n > 1 and not (np.diff(numbers) > 0).all()):
+        raise ValueError(f"frame_numbers must be {n} strictly increasing integers")
+    return numbers
+
+
+def match_frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Match two frame-number arrays (each strictly increasing).
+
+    Returns (ia, ib, only_a, only_b): indices into ``a`` and ``b`` of the frame numbers both
+    hold, in order, and how many numbers only ``a`` / only ``b`` holds.
+    """
+    common, ia, ib = np.intersect1d(a, b, assume_unique=True, return_indices=True)
+    return ia, ib, len(a) - len(common), len(b) - len(common)
+
+
+#: A file's frames are stored densely (first..last, gaps as frames without rows) unless that
+#: span exceeds twice the number of distinct frame numbers plus this many.
+SPARSE_SLACK = 1000
+
+
+def _index_frames(frames: list[int]) -> tuple[np.ndarray, dict]:
+    """The frame numbers a file's rows make (see `SPARSE_SLACK`), and number -> index.
+
+    Frames first..last of the file, those without rows included (an empty frame, a part with
+    no position), when that span is not much longer than the frames that have rows; else
+    only the numbers that have rows (one far-off frame costs one frame, not a gap's worth).
+    """
+    distinct = sorted(set(frames))
+    if not distinct:
+        return np.zeros(0, dtype=np.int64), {}
+    lo, hi = distinct[0], distinct[-1]
+    if hi - lo + 1 <= 2 * len(distinct) + SPARSE_SLACK:
+        numbers = np.arange(lo, hi + 1, dtype=np.int64)
+    else:
+        numbers = np.array(distinct, dtype=np.int64)
+    return numbers, {int(f): i for i, f in enumerate(numbers)}
 
 
 def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str, *, also: tuple = ()):
@@ -126,7 +186,10 @@ def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str, *, also: t
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise BiomotionError(f"cannot read {path}: {exc}") from None
-    rows = list(csv.reader(text.splitlines()))
+    try:
+        rows = list(csv.reader(text.splitlines()))
+    except csv.Error as exc:
+        raise BiomotionError(f"{path}: not a {kind} CSV ({exc})") from None
     if not rows:
         raise BiomotionError(f"{path}: empty file (expected a {kind} CSV with columns {','.join(columns)})")
     header = tuple(h.strip() for h in rows[0])
@@ -157,6 +220,8 @@ def _frame(path: Path, line: int, value: str) -> int:
         raise BiomotionError(f"{path}:{line}: bad frame number {value!r}") from None
     if f < 0:
         raise BiomotionError(f"{path}:{line}: negative frame number")
+    if f >= 2**53:
+        raise BiomotionError(f"{path}:{line}: frame number {f} is too large")
     return f
 
 
@@ -171,13 +236,13 @@ def write_truth(truth: Truth, path: str | Path) -> None:
     with atomic_write(path) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(TRUTH_COLUMNS)
-        for t in range(truth.n_frames):
+        for t, f in enumerate(truth.frame_numbers.tolist()):
             for n, part in enumerate(truth.parts):
                 x, y = truth.xy[t, n]
                 if np.isnan(x):
                     continue
                 vx, vy = truth.v[t, n]
-                w.writerow((t, part, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy), int(bool(truth.visible[t, n]))))
+                w.writerow((f, part, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy), int(bool(truth.visible[t, n]))))
 
 
 def read_truth(path: str | Path) -> Truth:
@@ -193,14 +258,25 @@ def read_truth(path: str | Path) -> Truth:
         if vis not in ("0", "1"):
             raise BiomotionError(f"{path}:{i}: visible must be 0 or 1, got {vis!r}")
         recs.append((_frame(path, i, r[0]), _part(path, i, r[1]),
-                     *(_float(path, i, v) for v in r[2:6]), vis == "1"))
-    T = max(r[0] for r in recs) + 1
+                     *(_float(path, i, v) for v in r[2:6]), vis == "1", i))
+    numbers, index = _index_frames([r[0] for r in recs])
+    T = len(numbers)
     xy = np.full((T, len(PARTS), 2), np.nan)
     v = np.full((T, len(PARTS), 2), np.nan)
     visible = np.zeros((T, len(PARTS)), bool)
-    for f, p, x, y, vx, vy, vis in recs:
-        xy[f, p], v[f, p], visible[f, p] = (x, y), (vx, vy), vis
-    return Truth(xy, v, visible)
+    seen = np.zeros((T, len(PARTS)), bool)
+    for f, p, x, y, vx, vy, vis, line in recs:
+        t = index[f]
+        _once(seen, t, p, path, line, f)
+        xy[t, p], v[t, p], visible[t, p] = (x, y), (vx, vy), vis
+    return Truth(xy, v, visible, frame_numbers=numbers)
+
+
+def _once(seen: np.ndarray, t: int, p: int, path: Path, line: int, frame: int) -> None:
+    """Refuse a second row for one (frame, part)."""
+    if seen[t, p]:
+        raise BiomotionError(f"{path}:{line}: frame {frame} part {PARTS[p]} appears twice")
+    seen[t, p] = True
 
 
 def candidate_rows(t: int, arr: np.ndarray, track: np.ndarray | None = None):
@@ -219,13 +295,14 @@ def write_candidates(cands: Candidates, path: str | Path) -> None:
     with atomic_write(path) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(CANDIDATE_COLUMNS)
-        for t, arr in enumerate(cands.frames):
-            w.writerows(candidate_rows(t, arr, None if cands.tracks is None else cands.tracks[t]))
+        for t, (f, arr) in enumerate(zip(cands.frame_numbers.tolist(), cands.frames)):
+            w.writerows(candidate_rows(f, arr, None if cands.tracks is None else cands.tracks[t]))
 
 
-def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candidates:
-    """Read a candidates CSV; frames with no rows (or only a ``t,,,,,,`` row) are empty;
-    ``n_frames`` pads the end. ``tracks`` is None for a file without the ``track`` column.
+def read_candidates(path: str | Path) -> Candidates:
+    """Read a candidates CSV: frames without rows, or with only a ``t,,,,,,`` row, are empty
+    (frame numbers: see the module docstring). ``tracks`` is None for a file without the
+    ``track`` column.
 
     Rows may come in any order: each frame's candidates are put in the order of their
     ``candidate`` numbers, which must be 0..m−1 (so labels name the same candidates as the file).
@@ -249,32 +326,33 @@ def read_candidates(path: str | Path, *, n_frames: int | None = None) -> Candida
                 track = int(r[6])
             except ValueError:
                 raise BiomotionError(f"{path}:{i}: bad track number {r[6]!r}") from None
-            if track < 0:
-                raise BiomotionError(f"{path}:{i}: negative track number")
+            if not 0 <= track < 2**53:
+                raise BiomotionError(f"{path}:{i}: track number must be 0 or more and below 2^53, got {track}")
         recs.append((_frame(path, i, r[0]), (*(_float(path, i, v) for v in r[2:6]), track), cid, i))
-    T = max([r[0] + 1 for r in recs], default=0)
-    T = max(T, n_frames or 0)
+    numbers, index = _index_frames([r[0] for r in recs])
+    T = len(numbers)
     per: list[list] = [[] for _ in range(T)]
     ids: list[list] = [[] for _ in range(T)]
     for f, vals, *more in recs:
         if vals is not None:
-            per[f].append(vals)
-            ids[f].append(more)
-    for f in range(T):  # rows in candidate order; labels name candidates by these numbers
-        if not ids[f]:
+            per[index[f]].append(vals)
+            ids[index[f]].append(more)
+    for t in range(T):  # rows in candidate order; labels name candidates by these numbers
+        f = int(numbers[t])
+        if not ids[t]:
             continue
-        got = sorted(range(len(ids[f])), key=lambda k: ids[f][k][0])
-        nums = [ids[f][k][0] for k in got]
+        got = sorted(range(len(ids[t])), key=lambda k: ids[t][k][0])
+        nums = [ids[t][k][0] for k in got]
         if nums != list(range(len(nums))):
-            dup = next((n for n in nums if nums.count(n) > 1), None)
-            line = ids[f][got[nums.index(dup)]][1] if dup is not None else ids[f][got[-1]][1]
+            dup = next((nums[k] for k in range(1, len(nums)) if nums[k] == nums[k - 1]), None)
+            line = ids[t][got[nums.index(dup) + 1]][1] if dup is not None else ids[t][got[-1]][1]
             raise BiomotionError(f"{path}:{line}: frame {f}: " + (f"candidate {dup} appears twice" if dup is not None
                                  else f"candidate numbers must be 0..{len(nums) - 1}, got {nums[:6]}"
                                       + ("..." if len(nums) > 6 else "")))
-        per[f] = [per[f][k] for k in got]
+        per[t] = [per[t][k] for k in got]
     arrs = [np.array(p, dtype=np.float64).reshape(-1, 5) for p in per]
     tracks = [a[:, 4].astype(np.int64) for a in arrs] if width == 7 else None
-    return Candidates([np.ascontiguousarray(a[:, :4]) for a in arrs], tracks)
+    return Candidates([np.ascontiguousarray(a[:, :4]) for a in arrs], tracks, frame_numbers=numbers)
 
 
 def label_rows(t: int, candidate: np.ndarray, values: np.ndarray, labelled: np.ndarray, parts=PARTS):
@@ -297,23 +375,25 @@ def _num(v) -> str:
     return f"{v:.6g}" if v is not None and np.isfinite(v) else ""
 
 
-def frame_record_rows(first_frame: int, window, counts) -> list:
-    """Rows of `FRAME_COLUMNS` for the frames of one `LabelledWindow` (score, cost and view
-    empty where undefined; person and exact as 0/1)."""
+def frame_record_rows(frame_numbers, window, counts) -> list:
+    """Rows of `FRAME_COLUMNS` for the frames of one `LabelledWindow` (``frame_numbers``: their
+    numbers; score, cost and view empty where undefined; person and exact as 0/1)."""
     view = "" if window.view is None else f"{window.view:g}"
-    return [[first_frame + i, _num(window.score[i]), int(window.person[i]), view, int(window.exact[i]),
+    return [[int(frame_numbers[i]), _num(window.score[i]), int(window.person[i]), view, int(window.exact[i]),
              _num(window.cost[i]), int(counts[i]), f"{window.scale:.6g}"] for i in range(len(window.cost))]
 
 
-def write_frame_records(windows: list, counts: list, path: str | Path) -> None:
-    """Write the per-frame record of consecutive `LabelledWindow` s (``counts``: candidates per frame)."""
+def write_frame_records(windows: list, counts: list, path: str | Path, *, frame_numbers=None) -> None:
+    """Write the per-frame record of consecutive `LabelledWindow` s (``counts``: candidates per
+    frame; ``frame_numbers``: the frames' numbers, default 0, 1, ...)."""
+    numbers = np.arange(len(counts)) if frame_numbers is None else np.asarray(frame_numbers)
     with atomic_write(path) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(FRAME_COLUMNS)
         t = 0
         for win in windows:
             n = len(win.cost)
-            w.writerows(frame_record_rows(t, win, counts[t:t + n]))
+            w.writerows(frame_record_rows(numbers[t:t + n], win, counts[t:t + n]))
             t += n
 
 
@@ -322,8 +402,8 @@ def write_labels(labels: Labels, path: str | Path) -> None:
     with atomic_write(path) as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(LABEL_COLUMNS)
-        for t in range(labels.n_frames):
-            w.writerows(label_rows(t, labels.candidate[t], labels.values[t], labels.labelled, labels.parts))
+        for t, f in enumerate(labels.frame_numbers.tolist()):
+            w.writerows(label_rows(f, labels.candidate[t], labels.values[t], labels.labelled, labels.parts))
 
 
 def read_labels(path: str | Path) -> Labels:
@@ -335,14 +415,28 @@ def read_labels(path: str | Path) -> Labels:
     for i, r in enumerate(rows, start=2):
         if len(r) != 7:
             raise BiomotionError(f"{path}:{i}: expected 7 values, got {len(r)}")
-        c = -1 if r[2] == "" else int(_float(path, i, r[2]))
-        recs.append((_frame(path, i, r[0]), _part(path, i, r[1]), c,
+        c = -1 if r[2] == "" else _candidate(path, i, r[2])
+        recs.append((_frame(path, i, r[0]), _part(path, i, r[1]), c, i,
                      *(_float(path, i, v, allow_empty=True) for v in r[3:7])))
-    T = max(r[0] for r in recs) + 1
+    numbers, index = _index_frames([r[0] for r in recs])
+    T = len(numbers)
     cand = np.full((T, len(PARTS)), -1, dtype=int)
     vals = np.full((T, len(PARTS), 4), np.nan)
     labelled = np.zeros(len(PARTS), bool)
-    for f, p, c, *v in recs:
-        cand[f, p], vals[f, p] = c, v
+    seen = np.zeros((T, len(PARTS)), bool)
+    for f, p, c, line, *v in recs:
+        t = index[f]
+        _once(seen, t, p, path, line, f)
+        cand[t, p], vals[t, p] = c, v
         labelled[p] = True
-    return Labels(cand, vals, labelled=labelled)
+    return Labels(cand, vals, labelled=labelled, frame_numbers=numbers)
+
+
+def _candidate(path: Path, line: int, value: str) -> int:
+    try:
+        c = int(value)
+    except ValueError:
+        raise BiomotionError(f"{path}:{line}: bad candidate number {value!r}") from None
+    if not 0 <= c < 2**31:
+        raise BiomotionError(f"{path}:{line}: candidate number must be 0 or more and below 2^31, got {value[:24]}")
+    return c

@@ -12,9 +12,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import BiomotionError
+from .errors import BiomotionError, warn
 
-__all__ = ["CODECS", "check_name", "codec_for", "VideoWriter", "ThreadedWriter", "read_video_frames", "video_info"]
+__all__ = ["CODECS", "check_name", "codec_for", "VideoWriter", "ThreadedWriter", "read_video_frames", "video_info",
+           "readable_frames"]
 
 #: codec name -> (fourcc, allowed extensions)
 CODECS = {"mp4v": ("mp4v", (".mp4", ".m4v", ".mov")), "ffv1": ("FFV1", (".mkv", ".avi"))}
@@ -49,37 +50,87 @@ def codec_for(path: str | Path, codec: str | None) -> str:
 
 
 class VideoWriter:
-    """A cv2.VideoWriter for grey frames (stored as 3-channel), checked to be open."""
+    """A cv2.VideoWriter for grey frames (stored as 3-channel), checked to be open and, on
+    `close`, checked to hold every frame written.
 
-    def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int], codec: str):
+    OpenCV's writer reports nothing when the disk fills or a file size limit cuts the file
+    (it logs a warning and carries on), so `close` reopens the file and compares its frame
+    count and last frame with what was written. ``name`` is the file name used in messages
+    (the final name, when ``path`` is a temporary one).
+    """
+
+    def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int], codec: str,
+                 name: str | Path | None = None):
         check_name(path)
         self.path = str(path)
+        self.name = str(name or path)
         self.size = size
+        self.count = 0
         fourcc = cv2.VideoWriter_fourcc(*CODECS[codec][0])
         self._w = cv2.VideoWriter(self.path, fourcc, float(fps), size, True)
         if not self._w.isOpened():
-            raise BiomotionError(f"cannot open a {codec} video writer for {path} (codec not available in this OpenCV)")
+            self._w = None
+            raise BiomotionError(_open_failure(self.name, codec, fps, size))
 
     def write(self, grey: np.ndarray) -> None:
         self._w.write(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR) if grey.ndim == 2 else grey)
+        self.count += 1
 
-    def close(self) -> None:
-        if self._w is not None:
-            self._w.release()
-            self._w = None
+    def close(self, *, verify: bool = True) -> None:
+        """Finish the file; with ``verify``, raise `BiomotionError` unless it reads back whole."""
+        if self._w is None:
+            return
+        self._w.release()
+        self._w = None
+        if verify:
+            readable = readable_frames(self.path, self.count)
+            if readable != self.count:
+                raise BiomotionError(f"cannot write {self.name}: only {max(readable, 0)} of its {self.count} frames "
+                                     "could be read back (is the disk full, or a file size limit set? see ulimit -f)")
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, *exc):
+        self.close(verify=exc_type is None)
+
+
+def _open_failure(name: str, codec: str, fps: float, size: tuple[int, int]) -> str:
+    """Why a video writer would not open, as well as can be told."""
+    import os
+
+    folder = Path(name).parent
+    if not os.access(folder if str(folder) else ".", os.W_OK):
+        return f"cannot write {name}: permission denied (folder {folder})"
+    return (f"cannot open a {codec} video writer for {name} at {size[0]}x{size[1]} and {fps:g} frames/s "
+            "(OpenCV's encoder refused these settings)")
+
+
+def readable_frames(path: str | Path, expected: int) -> int:
+    """How many frames of a video just written can be read back: ``expected`` when its
+    container says so and its last frame decodes; else the container's count, or −1 when it
+    does not open at all."""
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            return -1
+        n = cap.get(cv2.CAP_PROP_FRAME_COUNT)
+        n = int(n) if np.isfinite(n) and 0 <= n < 2**31 else -1
+        if n != expected or expected == 0:
+            return n
+        if expected > 1:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, expected - 1)
+        ok, _ = cap.read()
+        return expected if ok else expected - 1
+    finally:
+        cap.release()
 
 
 class ThreadedWriter:
     """Encode frames on a background thread (OpenCV and numpy release the GIL while they work),
     so producing the next frame overlaps encoding this one. Errors surface on `write`/`close`.
-    ``writer`` is anything with ``write(frame)`` and ``close()`` — another ThreadedWriter makes
-    a chain of stages.
+    ``writer`` is anything with ``write(frame)`` and ``close(verify=...)`` — another
+    ThreadedWriter makes a chain of stages.
 
     ``prepare``, when given, turns each item passed to `write` into the frame on that thread
     too (``synth`` composites the background there while the main thread renders); ``setup``
@@ -120,18 +171,19 @@ class ThreadedWriter:
             raise self._error
         self._q.put(frame)
 
-    def close(self) -> None:
+    def close(self, *, verify: bool = True) -> None:
+        """Drain the queue, stop the thread and close the writer (``verify`` is passed on)."""
         self._q.put(None)
         self._t.join()
-        self._writer.close()
+        self._writer.close(verify=verify and self._error is None)
         if self._error is not None:
             raise self._error
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, *exc):
+        self.close(verify=exc_type is None)
 
 
 def video_info(path: str | Path) -> dict:
@@ -170,7 +222,8 @@ def _open_capture(path: str | Path, *, decoder_threads: int | None = None) -> cv
 
 
 def read_video_frames(path: str | Path, *, threaded: bool = False):
-    """Yield the frames of a video as grey uint8 arrays (H, W).
+    """Yield the frames of a video as grey uint8 arrays (H, W); warn (`BiomotionWarning`) when
+    fewer decode than the container announces.
 
     With ``threaded`` they are decoded on a background thread, a few frames ahead of the caller.
     There a fast codec (mp4v) gets a single-threaded decoder — the caller's work runs beside it
@@ -183,18 +236,23 @@ def read_video_frames(path: str | Path, *, threaded: bool = False):
         from .threads import prefetch
 
         threads = None if info["fourcc"].upper() == "FFV1" else 1
-        yield from prefetch(_frames(path, decoder_threads=threads), depth=8)
+        yield from prefetch(_frames(path, decoder_threads=threads, announced=info["frames"]), depth=8)
         return
-    yield from _frames(path)
+    yield from _frames(path, announced=info["frames"])
 
 
-def _frames(path: str | Path, *, decoder_threads: int | None = None):
+def _frames(path: str | Path, *, decoder_threads: int | None = None, announced: int = 0):
     cap = _open_capture(path, decoder_threads=decoder_threads)
+    n = 0
     try:
         while True:
             ok, frame = cap.read()
             if not ok:
                 break
+            n += 1
             yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
     finally:
         cap.release()
+    if 0 < n < announced:
+        warn(f"{path}: only {n} of the {announced} frames its container announces could be decoded "
+             "(a truncated or damaged file?); using those")

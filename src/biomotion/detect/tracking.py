@@ -163,6 +163,8 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
     blob = replace(blob) if blob else BlobParams()  # a copy: noise_sigma may be filled in below
     track = track or TrackParams()
     stats = stats if stats is not None else DetectStats()
+    if blob.noise_sigma is not None:
+        stats.noise_sigma = blob.noise_sigma
 
     def detect(frame: np.ndarray):
         if blob.noise_sigma is None:

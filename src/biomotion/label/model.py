@@ -60,6 +60,7 @@ class TriangleModel:
     def __post_init__(self) -> None:
         if self.features not in FEATURE_KINDS:
             raise BiomotionError(f"triangle {self.parts}: unknown feature kind {self.features!r}")
+        _check_mass(self.mass)
         self.mean = np.asarray(self.mean, float)
         self.cov = np.asarray(self.cov, float)
         self.presence = np.asarray(self.presence, float)
@@ -125,6 +126,11 @@ class LabelModel:
     provenance: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        _check_mass(self.mass)
+        if not (np.isfinite(self.var_floor) and self.var_floor > 0):
+            raise BiomotionError(f"var_floor must be a positive number of px^2, got {self.var_floor}",
+                                 params=("var_floor",))
+        _check_presence_floor(self.presence_floor)
         want = [tuple(t) for t in self.graph.triangles]
         have = [tuple(t.parts) for t in self.triangles]
         if want != have:
@@ -155,7 +161,20 @@ class LabelModel:
     def check_graph(self, graph: Graph) -> None:
         """Refuse a graph this model was not fit for."""
         if graph.to_dict() != self.graph.to_dict():
+            if graph.name == self.graph.name:
+                raise BiomotionError(f"this model's graph {self.graph.name!r} is not the built-in graph "
+                                     f"{graph.name!r}: its triangles or parts differ")
             raise BiomotionError(f"this model was fit for graph {self.graph.name!r}, not {graph.name!r}")
+
+
+def _check_mass(mass: float) -> None:
+    if not (np.isfinite(mass) and 0 < mass < 1):
+        raise BiomotionError(f"missing_mass must be a probability in (0, 1), got {mass}", params=("missing_mass",))
+
+
+def _check_presence_floor(floor: float) -> None:
+    if not (np.isfinite(floor) and 0 < floor < 0.5):
+        raise BiomotionError(f"presence_floor must be in (0, 0.5), got {floor}", params=("presence_floor",))
 
 
 def _presence(visible: np.ndarray, floor: float) -> np.ndarray:
@@ -186,6 +205,9 @@ def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, pre
         raise BiomotionError(f"unknown feature kind {features!r}; expected one of {', '.join(FEATURE_KINDS)}")
     if not truths:
         raise BiomotionError("no training data")
+    _check_presence_floor(presence_floor)
+    if not (np.isfinite(var_floor) and var_floor > 0):
+        raise BiomotionError(f"var_floor must be a positive number of px^2, got {var_floor}", params=("var_floor",))
     feats = np.concatenate([t.features() for t in truths], axis=0)  # (T, 16, 4), NaN = not visible
     visible = np.concatenate([t.visible for t in truths], axis=0)
     tris = []

@@ -19,6 +19,7 @@ from tqdm import tqdm
 from ..body import PART_INDEX, PARTS
 from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
+from ..limits import limit
 from .dp import CompiledModel, solve_frames
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
@@ -50,6 +51,8 @@ class LabelStats:
     infeasible_frames : int    fewer candidates than parts without ``allow_missing`` (all missing)
     inexact_frames : int       the search stopped at its budget (DP runs or time)
     empty_frames : int         judged to hold no person (labelled all missing)
+    crowded_frames : int       over the limit of candidates a frame (`biomotion.limits`,
+                               ``candidates``; default 256): not searched, labelled all missing
     max_frame_seconds : float  the slowest frame's labelling time (its tables, relaxed DP and
                                search; the per-window view and scale search not included)
     dp_runs : int              DP solutions computed (1 per frame when no candidate is contested)
@@ -66,6 +69,7 @@ class LabelStats:
     infeasible_frames: int = 0
     inexact_frames: int = 0
     empty_frames: int = 0
+    crowded_frames: int = 0
     max_frame_seconds: float = 0.0
     dp_runs: int = 0
     scales: list = field(default_factory=list)
@@ -210,6 +214,13 @@ class SequenceLabeller:
             raise BiomotionError("the online temporal labeller needs candidate tracks (the track column of "
                                  "a candidates file written by detect)", params=("temporal",))
         t0 = time.perf_counter()
+        cap = limit("candidates")  # one frame's DP costs O(m^3): about 0.3 s at m = 256, 3 s at 500
+        crowded = [len(f) > cap for f in frames]
+        if any(crowded):  # such a frame is labelled as if it had no candidates
+            frames = [f[:0] if c else f for f, c in zip(frames, crowded)]
+            if tracks is not None:
+                tracks = [tr[:0] if c else tr for tr, c in zip(tracks, crowded)]
+            self.stats.crowded_frames += sum(crowded)
         if frames and (self.scale == "auto" or len(self.cms) > 1):
             got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
                                         search=self.search)
@@ -365,7 +376,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         seq.stats.seconds += time.perf_counter() - t0
     if windows is not None:
         windows.extend(wins)
-    return Labels(cand, vals, labelled=seq.labelled.copy()), seq.stats
+    return Labels(cand, vals, labelled=seq.labelled.copy(), frame_numbers=cands.frame_numbers), seq.stats
 
 
 def training_truths(motions: list, azimuths: list[float], *, elevation: float = 0.0,
@@ -381,6 +392,10 @@ def training_truths(motions: list, azimuths: list[float], *, elevation: float = 
     from ..camera import project_motion, subject_camera
     from ..motion.normalise import facing_azimuth, world_azimuth
 
+    if not (np.isfinite(dropout) and 0 <= dropout < 1):
+        raise BiomotionError(f"dropout must be a probability in [0, 1), got {dropout}", params=("dropout",))
+    if seed < 0:
+        raise BiomotionError(f"seed must be >= 0, got {seed}", params=("seed",))
     rng = np.random.default_rng(seed)
     out = []
     for motion in motions:

@@ -18,8 +18,11 @@ labelling everything missing cheap (the missing-part volumes shrink as s⁴). Fo
 present biases s upwards a little (a part that is not seen takes a clutter point, which a larger
 s makes cheaper), so the fine grid, within one coarse step of the best, allows missing parts,
 and a parabola through the best fine point and its neighbours (in log s) gives the estimate.
-Frames with fewer candidates than parts are not used; a window with none keeps the previous
-window's scale.
+Frames with fewer candidates than parts are not used, nor frames with more than
+``ScaleSearch.max_candidates`` (64): the search runs the O(m³) DP on each sampled frame at every
+grid scale and for every view component (12 × 22 × 12 runs at most per window), which at m = 500
+would take hours; such a frame is still labelled, with the view and scale of its window. A
+window with no usable frame keeps the previous window's view and scale.
 """
 
 from __future__ import annotations
@@ -37,7 +40,8 @@ __all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_sc
 @dataclass(frozen=True)
 class ScaleSearch:
     """Settings of the scale search: the factor range [lo, hi], grid sizes, frames sampled per
-    window and the per-frame clip of the cost excess (nats)."""
+    window, the per-frame clip of the cost excess (nats), and the most candidates a sampled
+    frame may have."""
 
     lo: float = 0.25
     hi: float = 4.0
@@ -45,6 +49,7 @@ class ScaleSearch:
     fine: int = 9
     sample: int = 12
     clip: float = 40.0
+    max_candidates: int = 64
 
     def __post_init__(self) -> None:
         if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
@@ -80,8 +85,8 @@ def _totals(costs: np.ndarray, clip: float) -> np.ndarray:
     return np.nansum(np.where(np.isnan(excess), clip, excess), axis=1)
 
 
-def _sample(frames: list, n_parts: int, k: int) -> list:
-    usable = [i for i, f in enumerate(frames) if len(f) >= n_parts]
+def _sample(frames: list, n_parts: int, k: int, most: int) -> list:
+    usable = [i for i, f in enumerate(frames) if n_parts <= len(f) <= most]
     if not usable:
         return []
     pick = np.unique(np.linspace(0, len(usable) - 1, min(k, len(usable))).round().astype(int))
@@ -115,10 +120,11 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
 
     Returns
     -------
-    (component index, scale) or None when no frame has as many candidates as parts.
+    (component index, scale) or None when no frame has as many candidates as parts (and at
+    most ``search.max_candidates``).
     """
     search = search or ScaleSearch()
-    sample = _sample(frames, len(cms[0].parts), search.sample)
+    sample = _sample(frames, len(cms[0].parts), search.sample, search.max_candidates)
     if not sample:
         return None
     if scale is not None:

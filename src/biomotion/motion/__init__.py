@@ -62,10 +62,16 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
     the stature must be plausible. A neck the skeleton lacks is derived from the shoulders.
     ``meta["unit_note"]`` and ``meta["derived_parts"]`` say what was done.
     """
+    from ..limits import FPS_RANGE, check_fps, check_limit
+
     if n_frames is not None and n_frames < 1:
         raise BiomotionError(f"n_frames must be at least 1, got {n_frames}", params=("n_frames",))
-    if fps is not None and not (np.isfinite(fps) and 0 < fps <= 10000):
-        raise BiomotionError(f"fps must be a frame rate in (0, 10000] Hz, got {fps}", params=("fps",))
+    if n_frames is not None:
+        check_limit(n_frames, "frames", what="n_frames", param="n_frames")
+    if fps is not None:
+        check_fps(fps)
+    if seed < 0:
+        raise BiomotionError(f"seed must be >= 0, got {seed}", params=("seed",))
     if scale is not None and not (np.isfinite(scale) and scale > 0):
         raise BiomotionError(f"scale must be a positive number of metres per file unit, got {scale}",
                              params=("scale",))
@@ -106,6 +112,9 @@ def load_motion(source: str, *, seed: int = 0, n_frames: int | None = None, fps:
     m.meta["unit_note"] = note
     if fps is not None and ext in (".c3d", ".csv"):
         m = resample(m, fps)  # no skeleton: positions interpolated linearly
+    if fps is None and not FPS_RANGE[0] <= m.fps <= FPS_RANGE[1]:
+        raise BiomotionError(f"{source}: the file's frame rate {m.fps:g} Hz is outside [{FPS_RANGE[0]:g}, "
+                             f"{FPS_RANGE[1]:g}] Hz; give one with fps", params=("fps",))
     if n_frames is not None:
         m = m.slice(0, n_frames)
     return m

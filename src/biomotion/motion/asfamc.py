@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from ..body import PARTS
 from ..errors import BiomotionError
-from .core import Motion, resample_transforms
+from .core import Motion, kinematic_reader, resample_transforms
 
 __all__ = ["read_asf_amc", "ASF_PARTS"]
 
@@ -45,6 +45,9 @@ class _Bone:
     axis_order: str = "XYZ"
     dof: list[str] = field(default_factory=list)
     parent: str | None = None
+
+
+_DOFS = {"rx", "ry", "rz", "tx", "ty", "tz", "l"}
 
 
 def _parse_asf(path: Path) -> tuple[dict[str, _Bone], float, bool, list[str]]:
@@ -71,6 +74,8 @@ def _parse_asf(path: Path) -> tuple[dict[str, _Bone], float, bool, list[str]]:
             if section == "units":
                 if words[0] == "length":
                     length_unit = float(words[1])
+                    if not (np.isfinite(length_unit) and length_unit > 0):
+                        raise ValueError(f":units length must be a positive number, got {words[1]}")
                 elif words[0] == "angle":
                     degrees = words[1].startswith("deg")
             elif section == "root":
@@ -96,11 +101,16 @@ def _parse_asf(path: Path) -> tuple[dict[str, _Bone], float, bool, list[str]]:
                         cur.direction = np.array([float(w) for w in words[1:4]])
                     elif key == "length":
                         cur.length = float(words[1])
+                        if not (np.isfinite(cur.length) and cur.length >= 0):
+                            raise ValueError(f"bone {cur.name!r}: length must be a number >= 0, got {words[1]}")
                     elif key == "axis":
                         cur.axis = np.array([float(w) for w in words[1:4]])
                         cur.axis_order = words[4].upper() if len(words) > 4 else "XYZ"
                     elif key == "dof":
                         cur.dof = [w.lower() for w in words[1:]]
+                        if len(set(cur.dof)) != len(cur.dof) or not set(cur.dof) <= _DOFS:
+                            raise ValueError(f"bone {cur.name!r}: dof must name distinct channels of "
+                                             f"{', '.join(sorted(_DOFS))}, got {' '.join(cur.dof)}")
             elif section == "hierarchy":
                 if words[0] in ("begin", "end"):
                     continue
@@ -113,6 +123,14 @@ def _parse_asf(path: Path) -> tuple[dict[str, _Bone], float, bool, list[str]]:
         raise BiomotionError(f"{path}: malformed ASF ({exc})") from None
     if len(bones) < 2:
         raise BiomotionError(f"{path}: malformed ASF (no bones)")
+    if len(set(root_order)) != len(root_order) or not set(root_order) <= {"TX", "TY", "TZ", "RX", "RY", "RZ"}:
+        raise BiomotionError(f"{path}: malformed ASF (root order {' '.join(root_order)})")
+    for b in bones.values():
+        if sorted(b.axis_order) != ["X", "Y", "Z"] or np.shape(b.axis) != (3,) or np.shape(b.direction) != (3,):
+            raise BiomotionError(f"{path}: malformed ASF (bone {b.name!r}: axis or direction is not 3 numbers "
+                                 "with an order of X, Y and Z)")
+        if not (np.isfinite(b.axis).all() and np.isfinite(b.direction).all()):
+            raise BiomotionError(f"{path}: NaN or infinite axis or direction for bone {b.name!r}")
     if bones["root"].parent is not None:
         raise BiomotionError(f"{path}: malformed ASF (the hierarchy makes the root a child of "
                              f"{bones['root'].parent!r}: a cycle through the root)")
@@ -159,6 +177,7 @@ def _parse_amc(path: Path, bones: dict[str, _Bone]) -> list[dict[str, np.ndarray
     return frames
 
 
+@kinematic_reader
 def read_asf_amc(asf_path: str | Path, amc_path: str | Path, *, fps: float = 120.0,
                  scale: float | None = None, out_fps: float | None = None) -> Motion:
     """Read an ASF skeleton and an AMC motion and map them to the 16 parts.
@@ -188,6 +207,12 @@ def read_asf_amc(asf_path: str | Path, amc_path: str | Path, *, fps: float = 120
         if b.parent is not None:
             children.setdefault(b.parent, []).append(b.name)
 
+    for i, fr in enumerate(frames):  # every frame gives each bone as many values as its dof
+        for name, vals in fr.items():
+            want = len(root_order) if name == "root" else len(bones[name].dof)
+            if len(vals) != want:
+                raise BiomotionError(f"{amc_path}: frame {i + 1}: bone {name!r} has {len(vals)} values, "
+                                     f"its ASF {'order' if name == 'root' else 'dof'} has {want}")
     # Local rotations L_b = C_b · M_b · C_b⁻¹ of every bone (root first), then resampling.
     root_vals = np.array([fr.get("root", np.zeros(len(root_order))) for fr in frames])
     if root_vals.shape[1] != len(root_order):

@@ -20,8 +20,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..body import PARTS
-from ..errors import BiomotionError
-from .core import Motion, resample_transforms
+from ..errors import BiomotionError, warn
+from .core import Motion, kinematic_reader, resample_transforms
 
 __all__ = ["CONVENTIONS", "read_bvh", "parse_bvh", "BvhJoint"]
 
@@ -123,8 +123,12 @@ def parse_bvh(text: str, *, source: str = "BVH") -> tuple[list[BvhJoint], np.nda
                 pending_end = False
         elif tok == "OFFSET":
             off = floats(need(3), "OFFSET")
+            if not stack:
+                raise BiomotionError(f"{source}: malformed BVH (OFFSET outside a joint)")
             if pending_end:
-                parent = next(j for j in reversed(stack) if j >= 0)
+                parent = next((j for j in reversed(stack) if j >= 0), None)
+                if parent is None:
+                    raise BiomotionError(f"{source}: malformed BVH (End Site outside a joint)")
                 joints[parent].end_offset = off
             else:
                 joints[stack[-1]].offset = off
@@ -133,13 +137,21 @@ def parse_bvh(text: str, *, source: str = "BVH") -> tuple[list[BvhJoint], np.nda
             try:
                 k = int(count)
             except ValueError:
-                raise BiomotionError(f"{source}: malformed BVH (CHANNELS count {count!r})") from None
+                k = -1
+            if not 0 <= k <= 6:
+                raise BiomotionError(f"{source}: malformed BVH (CHANNELS count {count[:20]!r}: expected 0 to 6)")
             chans = need(k)
             bad = [c for c in chans if c.lower() not in
                    ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")]
             if bad:
                 raise BiomotionError(f"{source}: malformed BVH (unknown channel {bad[0]!r})")
+            if len({c.lower() for c in chans}) != len(chans):
+                raise BiomotionError(f"{source}: malformed BVH (a channel listed twice: {' '.join(chans)})")
+            if not stack or stack[-1] < 0:
+                raise BiomotionError(f"{source}: malformed BVH (CHANNELS outside a joint)")
             j = joints[stack[-1]]
+            if j.channels:
+                raise BiomotionError(f"{source}: malformed BVH (joint {j.name!r} has CHANNELS twice)")
             j.channels, j.channel_start = [c.lower() for c in chans], n_channels
             n_channels += k
         elif tok == "MOTION":
@@ -164,6 +176,9 @@ def parse_bvh(text: str, *, source: str = "BVH") -> tuple[list[BvhJoint], np.nda
     if len(data) < n_frames * n_channels:
         raise BiomotionError(f"{source}: malformed BVH (expected {n_frames} frames of {n_channels} "
                              f"values, got {len(data)} values)")
+    if n_channels and len(data) > n_frames * n_channels:
+        warn(f"{source}: its header says Frames: {n_frames} but it holds {len(data) / max(n_channels, 1):.0f} "
+             f"frames of data; reading the first {n_frames}")
     try:
         motion = np.array(data[:n_frames * n_channels], dtype=np.float64).reshape(n_frames, n_channels)
     except ValueError:
@@ -237,6 +252,7 @@ def _detect_convention(names: set[str]) -> tuple[str, float, dict[str, str]]:
     return best, unit, mapping
 
 
+@kinematic_reader
 def read_bvh(path: str | Path, *, scale: float | None = None, fps: float | None = None) -> Motion:
     """Read a BVH file and map it to the 16 parts.
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..body import PARTS
-from ..errors import BiomotionError
+from ..errors import BiomotionError, warn
 from .core import Motion
 
 __all__ = ["read_c3d", "read_c3d_mapping", "UNIT_SCALE"]
@@ -31,11 +31,15 @@ def read_c3d_mapping(path: str | Path) -> tuple[dict[str, list[str]], str]:
     """Read a mapping JSON; return ({part: [marker, ...]}, up axis)."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise BiomotionError(f"cannot read mapping {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise BiomotionError(f"{path}: not a mapping file (not UTF-8 text)") from None
     except json.JSONDecodeError as exc:
         raise BiomotionError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    except RecursionError:
+        raise BiomotionError(f"{path}: not a mapping file (JSON nested too deep)") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("parts"), dict):
         raise BiomotionError(f"{path}: mapping must be a JSON object with a 'parts' object")
     mapping = {}
@@ -43,7 +47,7 @@ def read_c3d_mapping(path: str | Path) -> tuple[dict[str, list[str]], str]:
         if part not in PARTS:
             raise BiomotionError(f"{path}: unknown part {part!r}")
         markers = [markers] if isinstance(markers, str) else markers
-        if not markers or not all(isinstance(m, str) for m in markers):
+        if not isinstance(markers, list) or not markers or not all(isinstance(m, str) for m in markers):
             raise BiomotionError(f"{path}: part {part!r} must map to a marker name or a list of names")
         mapping[part] = list(markers)
     up = str(doc.get("up", "z")).lower()
@@ -59,6 +63,20 @@ def _to_y_up(xyz: np.ndarray, up: str) -> np.ndarray:
     if up == "z":
         return np.stack([x, z, -y], -1)
     return np.stack([-y, x, z], -1)  # x up: rotate about z by +90°
+
+
+def _header_frames(path: Path) -> int | None:
+    """The frame count the C3D header announces (its first and last frame numbers, 16-bit words
+    3 and 4), read from the file itself: ezc3d adjusts its copy to the frames it could read.
+    None when the header does not look like a little-endian one."""
+    import struct
+
+    with open(path, "rb") as fh:
+        head = fh.read(10)
+    if len(head) < 10 or head[1] != 0x50:
+        return None
+    first, last = struct.unpack("<HH", head[6:10])
+    return last - first + 1 if 1 <= first <= last else None
 
 
 def read_c3d(path: str | Path, mapping_path: str | Path) -> Motion:
@@ -86,6 +104,10 @@ def read_c3d(path: str | Path, mapping_path: str | Path) -> Motion:
     xyz = pts[:3].transpose(2, 1, 0).copy()  # (F, n, 3)
     xyz[residuals[0].T < 0] = np.nan
     F = xyz.shape[0]
+    announced = _header_frames(path)
+    if announced is not None and F < announced:
+        warn(f"{path}: only {F} of the {announced} frames its header announces could be read (a truncated file?); "
+             "using those")
     out = np.full((F, len(PARTS), 3), np.nan)
     lacking = []
     for p_i, part in enumerate(PARTS):

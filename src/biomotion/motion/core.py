@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from ..body import PARTS
 from ..errors import BiomotionError
 
-__all__ = ["Motion", "resample", "resample_transforms"]
+__all__ = ["Motion", "resample", "resample_transforms", "kinematic_reader"]
 
 
 @dataclass
@@ -83,6 +83,15 @@ class Motion:
         return Motion(self.positions[start:stop].copy(), self.fps, self.parts, self.source, dict(self.meta))
 
 
+def _resampled_count(duration: float, fps: float) -> int:
+    """Frames of a motion of ``duration`` seconds at ``fps``, checked against the frame limit."""
+    from ..limits import check_limit
+
+    n = float(np.floor(duration * fps + 1e-9)) + 1
+    check_limit(n, "frames", what=f"resampled to {fps:g} Hz, the motion would have", param="fps")
+    return int(n)
+
+
 def resample(motion: Motion, fps: float) -> Motion:
     """Resample ``motion`` to ``fps`` frames per second by linear interpolation in time.
 
@@ -94,7 +103,7 @@ def resample(motion: Motion, fps: float) -> Motion:
     if abs(fps - motion.fps) < 1e-9:
         return motion
     t_old = motion.times
-    n_new = int(np.floor(t_old[-1] * fps + 1e-9)) + 1
+    n_new = _resampled_count(t_old[-1], fps)
     t_new = np.arange(n_new) / fps
     # Position of each new time between old samples.
     u = t_new * motion.fps
@@ -130,7 +139,7 @@ def resample_transforms(rot: Rotation, trans: np.ndarray, src_fps: float, fps: f
     if abs(fps - src_fps) < 1e-9 or F < 2:
         return rot.as_matrix().reshape(F, J, 3, 3), trans
     t_old = np.arange(F) / src_fps
-    n_new = int(np.floor(t_old[-1] * fps + 1e-9)) + 1
+    n_new = _resampled_count(t_old[-1], fps)
     t_new = np.minimum(np.arange(n_new) / fps, t_old[-1])
     quats = rot.as_quat().reshape(F, J, 4)
     out_r = np.empty((n_new, J, 3, 3))
@@ -142,3 +151,20 @@ def resample_transforms(rot: Rotation, trans: np.ndarray, src_fps: float, fps: f
     w = (u - i0)[:, None, None]
     out_t = (1 - w) * trans[i0] + w * trans[i1]
     return out_r, out_t
+
+
+def kinematic_reader(read):
+    """Wrap a skeleton reader (BVH, ASF/AMC): numbers so large that forward kinematics
+    overflows give one `BiomotionError` instead of numpy warnings and infinite positions."""
+    import functools
+
+    @functools.wraps(read)
+    def wrapper(*args, **kwargs) -> Motion:
+        with np.errstate(over="ignore", invalid="ignore"):
+            m = read(*args, **kwargs)
+        present = [i for i, p in enumerate(m.parts) if p not in m.meta.get("lacking_parts", ())]
+        if not np.isfinite(m.positions[:, present]).all():
+            raise BiomotionError(f"{m.source}: values too large: the joint positions overflow")
+        return m
+
+    return wrapper

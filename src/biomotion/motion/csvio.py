@@ -41,38 +41,50 @@ def read_motion_csv(path: str | Path) -> Motion:
     """Read a motion CSV into a `Motion` over the 16 parts (absent rows are NaN)."""
     path = Path(path)
     try:
-        fh = open(path, newline="", encoding="utf-8")
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise BiomotionError(f"cannot read {path}: {exc.strerror}") from None
-    with fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise BiomotionError(f"{path}: empty file")
-        if tuple(h.strip() for h in header) != MOTION_COLUMNS:
-            raise BiomotionError(f"{path}: not a motion CSV (expected columns {','.join(MOTION_COLUMNS)})")
-        frames, times, parts, xyz = [], [], [], []
-        for line_no, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            try:
-                f, t, part, x, y, z = row
-                frames.append(int(f))
-                times.append(float(t))
-                xyz.append((float(x), float(y), float(z)))
-            except ValueError:
-                raise BiomotionError(f"{path}:{line_no}: malformed row {','.join(row)!r}") from None
-            if part not in PART_INDEX:
-                raise BiomotionError(f"{path}:{line_no}: unknown part {part!r}")
-            if not np.isfinite(xyz[-1]).all():
-                raise BiomotionError(f"{path}:{line_no}: NaN or infinite coordinate")
-            parts.append(PART_INDEX[part])
+    except UnicodeDecodeError:
+        raise BiomotionError(f"{path}: not a motion CSV (not UTF-8 text)") from None
+    try:
+        rows = list(csv.reader(text.splitlines()))
+    except csv.Error as exc:
+        raise BiomotionError(f"{path}: not a motion CSV ({exc})") from None
+    if not rows:
+        raise BiomotionError(f"{path}: empty file")
+    if tuple(h.strip() for h in rows[0]) != MOTION_COLUMNS:
+        raise BiomotionError(f"{path}: not a motion CSV (expected columns {','.join(MOTION_COLUMNS)})")
+    frames, times, parts, xyz = [], [], [], []
+    for line_no, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        try:
+            f, t, part, x, y, z = row
+            frames.append(int(f))
+            times.append(float(t))
+            xyz.append((float(x), float(y), float(z)))
+        except ValueError:
+            raise BiomotionError(f"{path}:{line_no}: malformed row {','.join(row)[:80]!r}") from None
+        if part not in PART_INDEX:
+            raise BiomotionError(f"{path}:{line_no}: unknown part {part[:40]!r}")
+        if not (np.isfinite(xyz[-1]).all() and np.isfinite(times[-1])):
+            raise BiomotionError(f"{path}:{line_no}: NaN or infinite value")
+        parts.append(PART_INDEX[part])
     if not frames:
         raise BiomotionError(f"{path}: no data rows")
     frames_a, times_a = np.array(frames), np.array(times)
     if frames_a.min() < 0:
         raise BiomotionError(f"{path}: negative frame number")
-    n = frames_a.max() + 1
+    from ..limits import check_limit
+
+    n = int(frames_a.max()) + 1  # a motion is sampled regularly: a frame without rows is a gap
+    check_limit(n, "frames", what=f"{path}: frame numbers up to")
+    key = frames_a * len(PARTS) + np.array(parts)
+    uniq_k, counts = np.unique(key, return_counts=True)
+    if (counts > 1).any():
+        k = int(uniq_k[np.argmax(counts > 1)])
+        line = int(np.flatnonzero(key == k)[1]) + 2
+        raise BiomotionError(f"{path}:{line}: frame {k // len(PARTS)} part {PARTS[k % len(PARTS)]} appears twice")
     pos = np.full((n, len(PARTS), 3), np.nan)
     pos[frames_a, np.array(parts)] = np.array(xyz)
     uniq_f, first = np.unique(frames_a, return_index=True)

@@ -5,19 +5,27 @@ the plain files of docs/FORMATS.md. A user mistake (missing file, bad format, ba
 with one ``biomotion: error: ...`` line on stderr and exit status 2; outputs are written
 atomically, so a failed command leaves no file behind. Library errors name parameters
 (``px_per_m``); here they are shown with the command's own flag (``--px-per-m``).
+
+Before any work, every output is checked: it must not be (or resolve to) an input or another
+output, and its folder must be writable. SIGTERM and SIGHUP stop a command as Ctrl-C does
+(exit status 128 + the signal's number), so their temporary files are removed too.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import signal
 import sys
+import warnings
 
 from .. import __version__
-from ..errors import BiomotionError
+from ..errors import BiomotionError, BiomotionWarning
 from .commands import COMMANDS
 
 __all__ = ["main", "build_parser"]
+
+_python_showwarning = warnings.showwarning
 
 #: Library parameter names whose flag is not simply the name with dashes.
 _FLAG_ALIASES = {"radius_m": "--radius", "glow_px": "--glow", "n_frames": "--frames", "synth_options": "--synth"}
@@ -63,13 +71,24 @@ _FOLDER_OUTPUTS = ("run", "batch")
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
-    """Refuse an output that is (or resolves to, through links) an input or another output."""
+    """Refuse an output that is (or resolves to, through links) an input or another output, or
+    that cannot be written."""
     from pathlib import Path
+
+    from ..fileio import check_writable
+
+    import os
 
     inputs = {}
     for dest in _INPUT_DESTS:
         values = getattr(args, dest, None)
         for v in values if isinstance(values, list) else [values]:
+            if isinstance(v, str) and os.path.islink(v) and not os.path.exists(v):
+                try:
+                    os.stat(v)
+                except OSError as exc:
+                    what = "a loop of symbolic links" if exc.errno == 40 else "a broken symbolic link"
+                    raise BiomotionError(f"cannot read {v}: {what}") from None
             if isinstance(v, str) and Path(v).is_file():
                 inputs[Path(v).resolve()] = args._flags.get(dest, dest)
     outputs = []
@@ -82,9 +101,15 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
         _, truth, meta = output_paths(args.out)
         outputs += [(truth, "--out (its truth CSV)"), (meta, "--out (its settings JSON)")]
+    if args.command in _FOLDER_OUTPUTS and isinstance(getattr(args, "out", None), str):
+        check_writable(args.out, folder=True)
     seen = {}
     for path, flag in outputs:
-        r = path.resolve()
+        check_writable(path)
+        try:
+            r = path.resolve()
+        except RuntimeError:  # a loop of links (Python < 3.13)
+            raise BiomotionError(f"{path}: a loop of symbolic links") from None
         if r in inputs:
             raise BiomotionError(f"{path}: {flag} would overwrite the input given as {inputs[r]}; choose another name")
         if r in seen:
@@ -92,21 +117,91 @@ def _check_outputs(args: argparse.Namespace) -> None:
         seen[r] = flag
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread like Ctrl-C's KeyboardInterrupt."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate(signum, frame):
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> dict:
+    """Make SIGTERM and SIGHUP raise `Terminated` (in the main thread only); return the old handlers."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        old[sig] = signal.signal(sig, _terminate)
+    return old
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """A `BiomotionWarning` as one line; anything else as Python shows it."""
+    if issubclass(category, BiomotionWarning):
+        print(f"biomotion: warning: {message}", file=sys.stderr, flush=True)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    old = _install_signal_handlers()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", BiomotionWarning)
+            warnings.showwarning = _show_warning
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            return _run(args)
+    except Terminated as exc:
+        print(f"biomotion: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
+    except KeyboardInterrupt:
+        print("biomotion: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a signal that arrived inside a library (numba) comes out wrapped
+        cause = _signal_inside(exc)
+        if cause is None:
+            raise
+        print(f"biomotion: terminated by {signal.Signals(cause.signum).name}" if isinstance(cause, Terminated)
+              else "biomotion: interrupted", file=sys.stderr)
+        return 128 + cause.signum if isinstance(cause, Terminated) else 130
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _signal_inside(exc: BaseException) -> KeyboardInterrupt | None:
+    """The `Terminated` or KeyboardInterrupt an exception was raised while handling, if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The command, with user mistakes and failed writes turned into one line and status 2."""
     try:
         _check_outputs(args)
         return int(args.func(args) or 0)
     except BiomotionError as exc:
         print(f"biomotion: error: {_with_flags(exc, args._flags)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("biomotion: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
         return 1
+    except OSError as exc:  # an output that could not be written, or a file that vanished
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"biomotion: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

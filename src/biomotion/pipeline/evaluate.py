@@ -12,6 +12,11 @@ label-by-label error = wrong parts / all parts; frame-by-frame error = frames wi
 wrong part / all frames. "Modulo left/right swap" scores each frame against the truth and
 against the truth with every left part exchanged for its right twin, and keeps the better
 (a side view cannot tell left from right, paper §4.3).
+
+Frames are matched by their numbers (``frame_numbers`` of the labels or candidates and of the
+truth); frames only one side holds are not scored, and are counted in the result
+(``frames_only_in_labels``, ``frames_only_in_truth``) and in its note. No frame in common is an
+error.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import numpy as np
 
 from ..body import LEFT_RIGHT_SWAP, PARTS
 from ..errors import BiomotionError
-from ..tracks import Labels, Truth
+from ..tracks import Labels, Truth, match_frames
 
 __all__ = ["evaluate_labels", "format_report", "evaluate_detections", "format_detection_report"]
 
@@ -44,18 +49,13 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     """
     if not (np.isfinite(radius) and radius > 0):
         raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
-    n_frames = min(labels.n_frames, truth.n_frames)
-    if n_frames == 0:
-        raise BiomotionError("no frames in common between labels and truth")
-    if labels.n_frames != truth.n_frames:
-        note = f"labels have {labels.n_frames} frames, truth {truth.n_frames}: scoring the first {n_frames}"
-    else:
-        note = ""
+    il, it, only_l, only_t, note = _matched(labels.frame_numbers, truth.frame_numbers, "labels")
+    n_frames = len(il)
     cols = np.flatnonzero(labels.labelled)
-    chosen = labels.values[:n_frames, :, :2]
-    miss = labels.candidate[:n_frames] < 0
-    vis = truth.visible[:n_frames]
-    txy = truth.xy[:n_frames]
+    chosen = labels.values[il, :, :2]
+    miss = labels.candidate[il] < 0
+    vis = truth.visible[it]
+    txy = truth.xy[it]
     out = _outcomes(chosen[:, cols], miss[:, cols], txy[:, cols], vis[:, cols], radius)
     swap = np.array(LEFT_RIGHT_SWAP)
     # Swapped truth: part n is compared with the truth of its twin.
@@ -68,7 +68,8 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     n_parts = len(cols)
     total = n_frames * n_parts
     res = {
-        "frames": int(n_frames), "parts": [PARTS[c] for c in cols], "radius_px": radius,
+        "frames": int(n_frames), "frames_only_in_labels": only_l, "frames_only_in_truth": only_t,
+        "parts": [PARTS[c] for c in cols], "radius_px": radius,
         "label_error": float(per_frame.sum() / total), "frame_error": float((per_frame > 0).mean()),
         "label_error_mod_swap": float(per_frame_sw.sum() / total),
         "frame_error_mod_swap": float((per_frame_sw > 0).mean()),
@@ -84,6 +85,25 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     if note:
         res["note"] = note
     return res
+
+
+def _span(numbers: np.ndarray) -> str:
+    return f"{numbers[0]}–{numbers[-1]}" if len(numbers) else "none"
+
+
+def _matched(a: np.ndarray, truth: np.ndarray, what: str):
+    """Indices of the frames ``a`` and the truth share; counts of the others; a note on them."""
+    ia, it, only_a, only_t = match_frames(a, truth)
+    if len(ia) == 0:
+        raise BiomotionError(f"no frame numbers in common between the {what} (frames {_span(a)}) "
+                             f"and the truth (frames {_span(truth)})")
+    parts = []
+    if only_a:
+        parts.append(f"{only_a} frame(s) of the {what} have no truth")
+    if only_t:
+        parts.append(f"{only_t} frame(s) of the truth have no {what}")
+    note = "; ".join(parts) + f": scoring the {len(ia)} frames both hold" if parts else ""
+    return ia, it, int(only_a), int(only_t), note
 
 
 def format_report(r: dict) -> str:
@@ -118,11 +138,12 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
         raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
     from scipy.spatial import cKDTree
 
-    n_frames = min(cands.n_frames, truth.n_frames)
+    ic, itr, only_c, only_t, note = _matched(cands.frame_numbers, truth.frame_numbers, "candidates")
+    n_frames = len(ic)
     found = visible = merged = spurious = 0
     pos_err, vel_err = [], []
-    for t in range(n_frames):
-        c = cands.frames[t]
+    for k, t in zip(ic.tolist(), itr.tolist()):
+        c = cands.frames[k]
         vis = np.flatnonzero(truth.visible[t])
         visible += len(vis)
         if len(c) == 0:
@@ -145,10 +166,11 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
     def q(a, p):
         return float(np.percentile(a, p)) if len(a) else float("nan")
 
-    return {"frames": int(n_frames), "visible_markers": int(visible), "found": int(found),
+    return {"frames": int(n_frames), "frames_only_in_candidates": only_c, "frames_only_in_truth": only_t,
+            **({"note": note} if note else {}), "visible_markers": int(visible), "found": int(found),
             "recall": found / visible if visible else float("nan"), "merged_markers": int(merged),
             "spurious_per_frame": spurious / n_frames if n_frames else 0.0,
-            "candidates_per_frame": float(np.mean([len(c) for c in cands.frames[:n_frames]])) if n_frames else 0.0,
+            "candidates_per_frame": float(np.mean([len(cands.frames[k]) for k in ic])),
             "position_error_median_px": q(pos_err, 50), "position_error_p95_px": q(pos_err, 95),
             "velocity_error_median_px_per_frame": q(vel_err, 50), "velocity_error_p95_px_per_frame": q(vel_err, 95),
             "radius_px": radius}
@@ -157,6 +179,7 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
 def format_detection_report(r: dict) -> str:
     return "\n".join([
         f"frames {r['frames']}, visible markers {r['visible_markers']}, radius {r['radius_px']:g} px",
+        *(["note: " + r["note"]] if r.get("note") else []),
         f"recall {r['recall']:.3%} ({r['found']} found), merged markers {r['merged_markers']}",
         f"candidates per frame {r['candidates_per_frame']:.2f}, spurious per frame {r['spurious_per_frame']:.2f}",
         f"position error median {r['position_error_median_px']:.3f} px, 95th {r['position_error_p95_px']:.3f} px",

@@ -66,7 +66,7 @@ def write_overlay(video: str | Path, labels: Labels, out: str | Path, *, candida
     codec = codec_for(out, None)
     n = 0
     with atomic_path(out) as tmp, VideoWriter(tmp, fps=info["fps"] or 30.0, size=(info["width"], info["height"]),
-                                              codec=codec) as w:
+                                              codec=codec, name=out) as w:
         for t, grey in enumerate(read_video_frames(video)):
             if t < labels.n_frames:
                 c = candidates.frames[t] if candidates is not None and t < candidates.n_frames else None

@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from .. import __version__
 from ..errors import BiomotionError
-from ..fileio import atomic_path, atomic_write
+from ..fileio import atomic_paths, atomic_write
 from ..label.run import DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET
 from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_rows, frame_record_rows, label_rows
 
@@ -162,12 +162,12 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
     n = 0
     bar = tqdm(total=info["frames"] or None, desc=video.name, unit="frame", disable=not progress, leave=False)
     with contextlib.ExitStack() as stack:
-        cand_tmp = stack.enter_context(atomic_path(out_dir / "candidates.csv"))
-        frames_tmp = stack.enter_context(atomic_path(out_dir / "frames.csv"))
+        # all four outputs are published together, after the files and the encoder are closed
+        names = ["candidates.csv", "frames.csv", "labels.csv"] + (["overlay.mp4"] if overlay else [])
+        cand_tmp, frames_tmp, lab_tmp, *ov_tmp = stack.enter_context(atomic_paths(*(out_dir / f for f in names)))
         frames_fh = stack.enter_context(open(frames_tmp, "w", newline="", encoding="utf-8"))
         fw = csv.writer(frames_fh, lineterminator="\n")
         fw.writerow(FRAME_COLUMNS)
-        lab_tmp = stack.enter_context(atomic_path(out_dir / "labels.csv"))
         cand_fh = stack.enter_context(open(cand_tmp, "w", newline="", encoding="utf-8"))
         lab_fh = stack.enter_context(open(lab_tmp, "w", newline="", encoding="utf-8"))
         cw, lw = csv.writer(cand_fh, lineterminator="\n"), csv.writer(lab_fh, lineterminator="\n")
@@ -175,9 +175,9 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         lw.writerow(LABEL_COLUMNS)
         writer = None
         if overlay:
-            ov_tmp = stack.enter_context(atomic_path(out_dir / "overlay.mp4"))
             writer = stack.enter_context(ThreadedWriter(
-                VideoWriter(ov_tmp, fps=fps, size=(info["width"], info["height"]), codec="mp4v"),
+                VideoWriter(ov_tmp[0], fps=fps, size=(info["width"], info["height"]), codec="mp4v",
+                            name=out_dir / "overlay.mp4"),
                 prepare=lambda item: draw_labels(*item[:4], candidates=item[4])))
             originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=True)))
         frames = read_video_frames(video, threaded=True)
@@ -197,7 +197,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
                         raise BiomotionError(f"{video}: the second decoding pass gave fewer frames")
                     writer.write((grey, res.candidate[i], res.values[i], seq.labelled, arr))
                     t_overlay += time.perf_counter() - t0
-            fw.writerows(frame_record_rows(n, res, [len(a) for a, _ in win]))
+            fw.writerows(frame_record_rows(range(n, n + len(win)), res, [len(a) for a, _ in win]))
             costs.extend(float(c) for c in res.cost)
             counts.extend(len(a) for a, _ in win)
             inexact.extend(n + int(i) for i in np.flatnonzero(~res.exact))

@@ -41,7 +41,8 @@ from tqdm import tqdm
 from .. import __version__
 from ..camera import OrthoCamera, project_motion
 from ..errors import BiomotionError
-from ..fileio import atomic_path, atomic_write, check_output_path
+from ..fileio import atomic_paths, atomic_write, check_output_path
+from ..limits import check_limit
 from ..motion import Motion
 from ..tracks import write_truth
 from ..video import ThreadedWriter, VideoWriter, codec_for
@@ -79,6 +80,9 @@ class SynthSettings:
             raise BiomotionError(f"dropout must be a probability in [0, 1], got {self.dropout}", params=("dropout",))
         if self.distractors < 0:
             raise BiomotionError("distractors must be >= 0", params=("distractors",))
+        check_limit(self.distractors, "points", what="distractors", param="distractors")
+        if self.seed < 0:
+            raise BiomotionError(f"seed must be >= 0, got {self.seed}", params=("seed",))
         lo, hi = self.distractor_speed_px
         if not 0 <= lo <= hi:
             raise BiomotionError("distractor speed range must satisfy 0 <= min <= max")
@@ -119,6 +123,8 @@ class SyntheticVideo:
         st, cam = self.settings, self.camera
         rng = np.random.default_rng(st.seed)
         T, N = self.motion.n_frames, len(self.motion.parts)
+        check_limit(T * st.distractors, "point_frames", what=f"{st.distractors} distractors x {T} frames =",
+                    param="distractors")
         self.centres = cam.centres(self.motion)                     # (T, 3)
         truth = project_motion(self.motion, cam)
         _, depth = cam.project(self.motion)
@@ -149,9 +155,13 @@ class SyntheticVideo:
         depth_all = np.concatenate([depth, np.broadcast_to(dist_depth, (T, K))], 1)
         shown = np.concatenate([~np.isnan(truth.xy[..., 0]) & ~self.dropped, ~np.isnan(dist_xy[..., 0])], 1)
         r_px = self.sphere_radii_m * cam.px_per_m
-        cover = disc_coverage(truth.xy[:, :, None, :], r_px[None, :N, None], xy_all[:, None, :, :], r_px[None, None, :])
-        nearer = depth_all[:, None, :] < depth[:, :, None]
-        hidden = ((cover > 0.5) & nearer & shown[:, None, :]).any(axis=2)
+        hidden = np.zeros((T, N), bool)
+        for a in range(0, T, 4096):  # in chunks of frames: (frames, N, N + K) at a time
+            b = min(a + 4096, T)
+            cover = disc_coverage(truth.xy[a:b, :, None, :], r_px[None, :N, None], xy_all[a:b, None, :, :],
+                                  r_px[None, None, :])
+            nearer = depth_all[a:b, None, :] < depth[a:b, :, None]
+            hidden[a:b] = ((cover > 0.5) & nearer & shown[a:b, None, :]).any(axis=2)
         truth.visible = truth.visible & ~self.dropped & ~hidden
         self.truth = truth
         self.shown = shown
@@ -309,33 +319,35 @@ def write_synthetic_video(video: SyntheticVideo, out: str | Path, *, codec: str 
     progress = sys.stderr.isatty() if progress is None else progress
     t0 = time.perf_counter()
     cam = video.camera
-    with atomic_path(vid_path) as tmp, atomic_path(truth_path) as tmp_truth, \
-            ThreadPoolExecutor(1) as pool:
-        # The main thread renders; a writer thread prepares the background (while the first
-        # frame's shaders compile), then blends and encodes each frame — on frames larger than
-        # 0.6 Mpx the encoding gets a thread of its own (1280×720: 49 → 54 frames/s; at 640×480
-        # the extra hand-off costs more than it gains: 122 → 114); the truth CSV is written beside.
-        truth_done = pool.submit(write_truth, video.truth, tmp_truth)
-        writer = VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec)
-        if cam.width * cam.height > 600_000:
-            writer = ThreadedWriter(writer)
-        with ThreadedWriter(writer, prepare=lambda item: video.compose(item[1], item[0], boxes=item[2]),
-                            setup=video.prepare_background) as w:
-            for item in video.coverages(progress=progress):
-                w.write(item)
-        truth_done.result()
-        if not tmp.exists() or tmp.stat().st_size == 0:
-            raise BiomotionError(f"the video writer produced no data for {out}")
-    dt = time.perf_counter() - t0
-    meta = video.metadata()
-    if view is not None:
-        meta["view"] = view
-    meta.update(command=command, codec=codec, video=str(vid_path), truth=str(truth_path),
-                render_seconds=dt, render_fps=video.motion.n_frames / dt if dt > 0 else None,
-                shader_programs=getattr(video, "program_count", None), pid=os.getpid())
-    with atomic_write(meta_path) as fh:
-        json.dump({k: v for k, v in meta.items() if k not in ("render_seconds", "render_fps", "pid")},
-                  fh, indent=1, default=str)
-        fh.write("\n")
+    with atomic_paths(vid_path, truth_path, meta_path) as (tmp, tmp_truth, tmp_meta):
+        with ThreadPoolExecutor(1) as pool:
+            # The main thread renders; a writer thread prepares the background (while the first
+            # frame's shaders compile), then blends and encodes each frame — on frames larger
+            # than 0.6 Mpx the encoding gets a thread of its own (1280×720: 49 → 54 frames/s; at
+            # 640×480 the extra hand-off costs more than it gains: 122 → 114); the truth CSV is
+            # written beside. The writer checks on closing that the video reads back whole.
+            truth_done = pool.submit(write_truth, video.truth, tmp_truth)
+            writer = VideoWriter(tmp, fps=video.motion.fps, size=(cam.width, cam.height), codec=codec,
+                                 name=vid_path)
+            if cam.width * cam.height > 600_000:
+                writer = ThreadedWriter(writer)
+            try:
+                with ThreadedWriter(writer, prepare=lambda item: video.compose(item[1], item[0], boxes=item[2]),
+                                    setup=video.prepare_background) as w:
+                    for item in video.coverages(progress=progress):
+                        w.write(item)
+            finally:
+                truth_done.result()
+        dt = time.perf_counter() - t0
+        meta = video.metadata()
+        if view is not None:
+            meta["view"] = view
+        meta.update(command=command, codec=codec, video=str(vid_path), truth=str(truth_path),
+                    render_seconds=dt, render_fps=video.motion.n_frames / dt if dt > 0 else None,
+                    shader_programs=getattr(video, "program_count", None), pid=os.getpid())
+        with atomic_write(tmp_meta) as fh:
+            json.dump({k: v for k, v in meta.items() if k not in ("render_seconds", "render_fps", "pid")},
+                      fh, indent=1, default=str)
+            fh.write("\n")
     return meta
 

@@ -110,6 +110,8 @@ def parse_seeds(text: str) -> list[int]:
         raise BiomotionError(f"bad --seeds {text!r}: expected integers, e.g. 1,2,3") from None
     if not out:
         raise BiomotionError("--seeds needs at least one seed")
+    if min(out) < 0:
+        raise BiomotionError(f"bad --seeds {text!r}: seeds must be 0 or more")
     return out
 
 

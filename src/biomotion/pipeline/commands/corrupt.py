@@ -27,14 +27,16 @@ def add_parser(sub):
 
 def main(args) -> int:
     from ...corrupt import corrupt
+    from ...fileio import atomic_paths
     from ...tracks import read_truth, write_candidates, write_truth
 
     truth = read_truth(args.truth)
     cands, source, kept = corrupt(truth, spurious=args.spurious, drop=args.drop, drop_per_frame=args.drop_per_frame,
                                   jitter=args.jitter, seed=args.seed)
-    write_candidates(cands, args.out)
-    if args.truth_out:
-        write_truth(kept, args.truth_out)
+    with atomic_paths(*[p for p in (args.out, args.truth_out) if p]) as tmps:  # both or neither
+        write_candidates(cands, tmps[0])
+        if args.truth_out:
+            write_truth(kept, tmps[1])
     counts = cands.counts()
     say(f"{cands.n_frames} frames, {counts.mean():.1f} candidates per frame "
         f"({(source >= 0).sum(1).mean():.1f} real, {(source == -1).sum(1).mean():.1f} spurious) -> {args.out}")

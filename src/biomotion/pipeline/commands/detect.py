@@ -94,7 +94,7 @@ def main(args) -> int:
     write_candidates(cands, args.out)
     n = max(st.frames, 1)
     say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
-        f"sigma {st.noise_sigma:.2f}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
+        f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
         f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
         f"decoding, detection and tracking on three threads (busy {st.seconds_detect / n * 1e3:.2f} ms "
         f"detecting, {st.seconds_track / n * 1e3:.2f} ms tracking a frame) -> {args.out}")

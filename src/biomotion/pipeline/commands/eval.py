@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import say, write_json
+from .common import say, warn, write_json
 
 NAME = "eval"
 
@@ -26,6 +26,8 @@ def main(args) -> int:
     from ..evaluate import evaluate_labels, format_report
 
     res = evaluate_labels(read_labels(args.labels), read_truth(args.truth), radius=args.radius)
+    if res.get("note"):
+        warn(res["note"])
     say(format_report(res))
     if args.json:
         write_json(args.json, res)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import say, write_json
+from .common import say, warn, write_json
 
 NAME = "eval-detect"
 
@@ -23,7 +23,9 @@ def main(args) -> int:
     from ..evaluate import evaluate_detections, format_detection_report
 
     truth = read_truth(args.truth)
-    res = evaluate_detections(read_candidates(args.candidates, n_frames=truth.n_frames), truth, radius=args.radius)
+    res = evaluate_detections(read_candidates(args.candidates), truth, radius=args.radius)
+    if res.get("note"):
+        warn(res["note"])
     say(format_detection_report(res))
     if args.json:
         write_json(args.json, res)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from ...errors import BiomotionError
+from ...limits import limit
 from .common import parse_label_scale, say, warn
 
 NAME = "label"
@@ -86,6 +87,9 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str) -> None:
     if st.infeasible_frames:
         warn(f"{st.infeasible_frames} frame(s) had fewer candidates than the {n_parts} parts and were "
              "labelled all missing (use --allow-missing)")
+    if st.crowded_frames:
+        warn(f"{st.crowded_frames} frame(s) had more than {limit('candidates')} candidates and were labelled all "
+             "missing without a search (set BIOMOTION_MAX_CANDIDATES to raise the limit)")
     if st.inexact_frames:
         warn(f"{st.inexact_frames} of {st.frames} frame(s) ({100 * st.inexact_frames / max(st.frames, 1):.2g}%) "
              "hit the search budget (--max-nodes, --time-budget); their labels are distinct but may not be the "
@@ -127,7 +131,8 @@ def main(args) -> int:
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
                                   temporal=args.temporal, windows=windows, **search_settings(args))
     if args.frames_out:
-        write_frame_records(windows, [len(f) for f in cands.frames], args.frames_out)
+        write_frame_records(windows, [len(f) for f in cands.frames], args.frames_out,
+                            frame_numbers=cands.frame_numbers)
     write_labels(labels, args.out)
     report(st, n_parts=len(cms[0].parts), model_name=name, scale=scale, out=args.out)
     return 0

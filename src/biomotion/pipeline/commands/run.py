@@ -51,6 +51,7 @@ def describe(rec: dict) -> str:
 
 
 def main(args) -> int:
+    from ...limits import limit
     from ..run import run_video
 
     kw = settings_from(args)
@@ -64,6 +65,9 @@ def main(args) -> int:
     if lab["infeasible_frames"]:
         warn(f"{lab['infeasible_frames']} frame(s) had fewer candidates than parts and were labelled all missing "
              "(use --allow-missing)")
+    if lab["crowded_frames"]:
+        warn(f"{lab['crowded_frames']} frame(s) had more than {limit('candidates')} candidates and were labelled all "
+             "missing without a search (set BIOMOTION_MAX_CANDIDATES to raise the limit)")
     if lab["inexact_frames"]:
         warn(f"{lab['inexact_frames']} of {rec['frames']} frame(s) hit the search budget (--max-nodes, --time-budget); "
              "their labels are distinct but may not be the best labelling")

@@ -80,6 +80,11 @@ def main(args) -> int:
             raise BiomotionError(f"--{name.replace('_', '-')} must be in [0, 1), got {v}")
     if args.augment < 0:
         raise BiomotionError(f"--augment must be 0 or more copies, got {args.augment}")
+    if not (np.isfinite(args.dropout) and 0 <= args.dropout < 1):
+        raise BiomotionError(f"--dropout must be a probability in [0, 1), got {args.dropout}")
+    for flag, v in (("--augment-seed", args.augment_seed), ("--dropout-seed", args.dropout_seed)):
+        if v < 0:
+            raise BiomotionError(f"{flag} must be 0 or more, got {v}")
     if args.views and args.truth:
         raise BiomotionError("--views needs --motion (it projects the motion round the circle)")
     cameras = {"follow": (True,), "static": (False,), "both": (True, False)}[args.camera]
