@@ -443,10 +443,11 @@ def test_a_model_field_out_of_range_is_refused(work, tmp_path, mass):
     doc = json.loads((work / "model.json").read_text())
     doc["missing_mass"] = mass
     (tmp_path / "m.json").write_text(json.dumps(doc).replace('"NaN"', "NaN"))
+    before = _snapshot(tmp_path)
     code, _, err = run_cli("label", "--candidates", work / "ok.c.csv", "--model", tmp_path / "m.json",
                            "--allow-missing", "--out", tmp_path / "l.csv")
     _one_error(code, err, "missing_mass must be a probability in (0, 1)")
-    assert not (tmp_path / "l.csv").exists()
+    assert _snapshot(tmp_path) == before
 
 
 @pytest.mark.parametrize("field,value,words", [("var_floor", -1, "var_floor"), ("presence_floor", 0.7, "presence_floor")])
@@ -454,9 +455,11 @@ def test_other_model_fields_are_checked(work, tmp_path, field, value, words):
     doc = json.loads((work / "model.json").read_text())
     doc[field] = value
     (tmp_path / "m.json").write_text(json.dumps(doc))
+    before = _snapshot(tmp_path)
     code, _, err = run_cli("label", "--candidates", work / "ok.c.csv", "--model", tmp_path / "m.json",
                            "--out", tmp_path / "l.csv")
     _one_error(code, err, words)
+    assert _snapshot(tmp_path) == before
 
 
 def _labels(work, d):
@@ -470,8 +473,11 @@ def test_eval_matches_frames_by_number(work, tmp_path):
     lines = _labels(work, tmp_path)
     shifted = [lines[0]] + [f"{int(ln.split(',', 1)[0]) + 30},{ln.split(',', 1)[1]}" for ln in lines[1:]]
     (tmp_path / "late.csv").write_text("\n".join(shifted) + "\n")
-    code, _, err = run_cli("eval", "--labels", tmp_path / "late.csv", "--truth", work / "ok.truth.csv")
+    before = _snapshot(tmp_path)
+    code, _, err = run_cli("eval", "--labels", tmp_path / "late.csv", "--truth", work / "ok.truth.csv",
+                           "--json", tmp_path / "late.json")
     _one_error(code, err, "no frame numbers in common", "frames 30–59", "frames 0–29")
+    assert _snapshot(tmp_path) == before
     half = [lines[0]] + [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) < 20]
     (tmp_path / "half.csv").write_text("\n".join(half) + "\n")
     code, out, err = run_cli("eval", "--labels", tmp_path / "half.csv", "--truth", work / "ok.truth.csv",
@@ -551,8 +557,10 @@ def test_more_bad_numbers_get_one_line(work, tmp_path, argv, words):
 def test_duplicate_rows_are_refused(work, tmp_path):
     truth = (work / "ok.truth.csv").read_text().splitlines()
     (tmp_path / "t.csv").write_text("\n".join(truth + [truth[3]]) + "\n")
-    code, _, err = run_cli("eval-detect", "--candidates", work / "ok.c.csv", "--truth", tmp_path / "t.csv")
+    code, _, err = run_cli("eval-detect", "--candidates", work / "ok.c.csv", "--truth", tmp_path / "t.csv",
+                           "--json", tmp_path / "e.json")
     _one_error(code, err, "appears twice", f"{len(truth) + 1}")
+    assert not (tmp_path / "e.json").exists()
     labels = _labels(work, tmp_path)
     (tmp_path / "l2.csv").write_text("\n".join(labels + [labels[5]]) + "\n")
     code, _, err = run_cli("eval", "--labels", tmp_path / "l2.csv", "--truth", work / "ok.truth.csv")
@@ -628,9 +636,10 @@ def test_malformed_files_get_one_line(work, tmp_path, case):
         (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
         argv = ["label", "--candidates", work / "ok.c.csv", "--model", tmp_path / "deep.json", "--out", out]
     argv = argv or ["project", "--motion", src, "--azimuth", "0", "--out", out]
+    before = _snapshot(tmp_path)
     p = _child(*argv, timeout=60)
     _one_error(p.returncode, p.stderr)
-    assert not out.exists()
+    assert _snapshot(tmp_path) == before  # inputs untouched, nothing written
 
 
 # ---------------------------------------------------------------- item 11: messages that say what is wrong
