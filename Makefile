@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 
-.PHONY: setup osmesa demo test test-fast bench generalize default-model clean
+.PHONY: setup osmesa demo test test-fast bench generalize default-model reproduce clean
 
 setup: osmesa $(STAMP)
 
@@ -52,3 +52,9 @@ default-model: setup
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache
+
+# The paper's experiments (docs/RESULTS.md), clean and from pixels, synthetic subject and (when the
+# motion capture is there: BIOMOTION_MOCAP or ../shared) the Bandai-Namco actor.
+RESULTS ?= docs/results
+reproduce: setup
+	$(BIN)/python benchmarks/reproduce.py --out $(RESULTS)

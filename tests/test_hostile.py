@@ -426,8 +426,8 @@ def test_a_kill_leaves_nothing_or_the_complete_outputs(kill_inputs, tmp_path, co
         left = set(os.listdir(out))
         if p.returncode == 0:  # finished before the signal
             assert left == _COMPLETE[command], left
-        elif p.returncode == -sig:  # still importing: the default action, before any work
-            assert left == set(), left
+        elif p.returncode == -sig:  # the default action: still importing, or already exiting after the work
+            assert left in (set(), _COMPLETE[command]), left
         else:
             assert p.returncode == 128 + sig, (p.returncode, err)
             assert err.strip().endswith(f"terminated by {sig.name}"), err

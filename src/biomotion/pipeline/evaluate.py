@@ -81,6 +81,8 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
         "visible_fraction": float(vis[:, cols].mean()),
         "per_part_error": {PARTS[c]: float(wrong[:, n].mean()) for n, c in enumerate(cols)},
         "per_part_error_mod_swap": {PARTS[c]: float(wrong_mod[:, n].mean()) for n, c in enumerate(cols)},
+        **{f"per_part_{kind}": {PARTS[c]: float(out[kind][:, n].mean()) for n, c in enumerate(cols)}
+           for kind in ("false_accept", "false_reject", "wrong_label")},
     }
     if note:
         res["note"] = note

@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import BiomotionError
 from ..fileio import atomic_path
 
-__all__ = ["plot_part_errors", "plot_view_errors", "plot_file_errors"]
+__all__ = ["plot_part_errors", "plot_view_errors", "plot_file_errors", "plot_experiment"]
 
 
 def _figure(width: float, height: float):
@@ -98,4 +98,77 @@ def plot_file_errors(rows: list[dict], out: str | Path) -> Path:
     ax.set_title(f"label error per file ({len(rows)} files)")
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
+    return _save(plt, fig, out)
+
+
+def plot_experiment(results: dict, out: str | Path) -> Path:
+    """The figure of one `biomotion.experiments` result (Fig. 5, 7, 8, 9 styles; Tables 1 and 4 as bars)."""
+    from ..body import PARTS
+
+    name = results["experiment"]
+    title = f"{name}: {results['subject']} subject, {results['mode']}"
+    plt, (fig, ax) = _figure(9, 4)
+    if name == "fig5":
+        fig.clf()
+        for col, key in enumerate(("joint_error", "conditional_error")):
+            a = fig.add_subplot(1, 2, col + 1)
+            for g, marker in (("a", "+"), ("b", "o")):
+                e = np.array(results["graphs"][g][key]) * 100
+                a.plot(np.arange(1, len(e) + 1), e, marker, label=f"graph ({g})", mfc="none")
+            a.set_xlabel("triangle")
+            a.set_ylabel("error (%)")
+            a.set_title(("(a) joint" if col == 0 else "(b) conditional") + " density")
+            a.legend()
+        fig.suptitle(title)
+    elif name == "fig7":
+        fig.clf()
+        panels = ((("train 90", "train 30+90+150"), "(a)"), (("train 0",), "(b)"))
+        for col, (curves, tag) in enumerate(panels):
+            a = fig.add_subplot(1, 2, col + 1)
+            for curve in curves:
+                pts = results["curves"][curve]
+                az = [p["azimuth"] for p in pts]
+                a.plot(az, [100 * (1 - p["frame_error"]) for p in pts], "-o", ms=3, label=f"{curve} strict")
+                a.plot(az, [100 * (1 - p["frame_error_mod_swap"]) for p in pts], "--", label=f"{curve} mod L/R")
+            a.set_xlabel("test azimuth (deg)")
+            a.set_ylabel("frames labelled correctly (%)")
+            a.set_ylim(0, 101)
+            a.set_title(tag)
+            a.legend(fontsize=7)
+        fig.suptitle(title)
+    elif name in ("table2", "table3"):
+        x = np.arange(len(PARTS))
+        res = results["results"]
+        if name == "table2":
+            for k, seq in enumerate(("W3", "HW", "DA")):
+                ax.bar(x + (k - 1) * 0.27, [100 * res[seq]["per_part_error"][p] for p in PARTS], 0.27, label=seq)
+            ax.set_ylabel("label error (%)")
+        else:
+            a = res["ALL"]
+            fa = np.array([100 * a["per_part_false_accept"][p] for p in PARTS])
+            wl = np.array([100 * a["per_part_wrong_label"][p] for p in PARTS])
+            ax.bar(x, fa, 0.6, label="false accept")
+            ax.bar(x, wl, 0.6, bottom=fa, label="wrong label")
+            ax.set_ylabel("error, all sequences (%)")
+        ax.set_xticks(x, [p.replace("_", " ") for p in PARTS], rotation=60, fontsize=7)
+        ax.legend()
+        ax.set_title(title)
+    elif name == "table4":
+        names = list(results["runs"])
+        ax.bar(np.arange(len(names)), [100 * results["runs"][n]["ALL"]["label_error"] for n in names])
+        ax.set_xticks(np.arange(len(names)), [n.replace("_", " ") for n in names], rotation=60, fontsize=7)
+        ax.set_xlabel("part removed")
+        ax.set_ylabel("label error (%)")
+        ax.set_title(title)
+    else:  # table1
+        from ..experiments import PAPER
+
+        graphs = list(results["results"])
+        x = np.arange(len(graphs))
+        ax.bar(x - 0.2, [100 * results["results"][g]["label_error"] for g in graphs], 0.4, label="ours")
+        ax.bar(x + 0.2, [PAPER["table1"][g][0] for g in graphs], 0.4, label="paper")
+        ax.set_xticks(x, [f"graph ({g})" for g in graphs])
+        ax.set_ylabel("label-by-label error (%)")
+        ax.legend()
+        ax.set_title(title)
     return _save(plt, fig, out)
