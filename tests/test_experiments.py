@@ -81,8 +81,10 @@ def test_table4_removed_parts():
 
 
 def test_from_pixels_uses_rendered_video(tmp_path):
-    res, _ = run_experiment("table1", quick=True, from_pixels=True, out=tmp_path)
-    assert res["mode"] == "pixels" and list((tmp_path / "cache").glob("*.c.csv"))
+    code, out, err = run_cli("experiment", "table1", "--quick", "--from-pixels", "--out", tmp_path)
+    assert code == 0, err
+    res = json.loads((tmp_path / "table1-synthetic-pixels-quick.json").read_text())
+    assert res["mode"] == "pixels" and list((tmp_path / "cache").glob("*.c.csv"))  # rendered, detected, cached
     a = res["results"]["a"]
     assert 0 < a["frames"] and _rate(a["label_error"]) < 0.2
 

@@ -24,7 +24,8 @@ The protocols (paper §4.1–§5):
   with a model from the other eleven; errors per sequence and per part.
 * ``table3`` (with Fig. 9) — the same, with the missing-part state allowed.
 * ``table4`` — the same with missing allowed, once with every part present and once with each
-  of the 16 parts removed in turn; false accept, false reject and wrong label per part.
+  of the 16 parts removed in turn (tested on every sixth frame, to keep the 17 runs short);
+  false accept, false reject and wrong label per part.
 
 Azimuths are relative to the subject's facing at its first frame (0 = right side, 90 = front);
 the camera follows the pelvis (a 7,000-frame walk leaves any static image); features are the
@@ -242,36 +243,52 @@ def _fig5(seqs, *, from_pixels, cache, quick):
 
     train = project_sequence(seqs["W1"], [TEST_AZIMUTH])
     cands, truth = test_data(seqs["W2"], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache,
-                             max_frames=200 if quick else 1500)
-    rows = {}
-    for g in ("a", "b"):
-        model = fit_model([train], get_graph(g), features="paper")
-        joint_err, cond_err = [], []
-        for tri in model.triangles:
-            idx = [PARTS.index(p) for p in tri.parts]
-            prec = np.linalg.inv(tri.cov)
-            bad_joint = bad_cond = n = 0
-            for t, c in enumerate(cands.frames):
-                correct = _correct_candidates(c, truth, t, idx)
-                if correct is None or len(c) < 3:
+                             max_frames=200 if quick else 1000)
+    models = {g: fit_model([train], get_graph(g), features="paper") for g in ("a", "b")}
+    # per triangle: its parts' indices and a square root of its precision (q = |x W|^2)
+    tris = {g: [([PARTS.index(p) for p in tri.parts], tri.mean, np.linalg.cholesky(np.linalg.inv(tri.cov)))
+                for tri in m.triangles] for g, m in models.items()}
+    bad = {g: np.zeros((len(t), 2)) for g, t in tris.items()}
+    seen = {g: np.zeros(len(t)) for g, t in tris.items()}
+    for t, c in enumerate(cands.frames):
+        if len(c) < 3:
+            continue
+        nearest = _nearest_candidates(c, truth, t)
+        i, j, k = _triplets(len(c))
+        for g, items in tris.items():
+            for n, (idx, mean, w) in enumerate(items):
+                correct = nearest[idx]
+                if (correct < 0).any() or len(set(correct.tolist())) < 3:
                     continue
-                n += 1
-                i, j, k = _triplets(len(c))
-                x = triangle_features(c[i], c[j], c[k]) - tri.mean
-                q = np.einsum("nd,de,ne->n", x, prec, x)  # smaller = more probable
+                seen[g][n] += 1
+                x = triangle_features(c[i], c[j], c[k]) - mean
+                q = ((x @ w) ** 2).sum(1)  # Mahalanobis distance: smaller is more probable
                 best = int(np.argmin(q))
-                bad_joint += (i[best], j[best], k[best]) != tuple(correct)
+                bad[g][n, 0] += (i[best], j[best], k[best]) != tuple(correct)
                 sel = (j == correct[1]) & (k == correct[2])
-                bad_cond += i[sel][int(np.argmin(q[sel]))] != correct[0]
-            joint_err.append(bad_joint / max(n, 1))
-            cond_err.append(bad_cond / max(n, 1))
-        rows[g] = {"triangles": [list(t.parts) for t in model.triangles], "joint_error": joint_err,
-                   "conditional_error": cond_err, "frames": n}
+                bad[g][n, 1] += i[sel][int(np.argmin(q[sel]))] != correct[0]
+    rows = {g: {"triangles": [list(t.parts) for t in models[g].triangles],
+                "joint_error": (bad[g][:, 0] / np.maximum(seen[g], 1)).tolist(),
+                "conditional_error": (bad[g][:, 1] / np.maximum(seen[g], 1)).tolist(),
+                "frames": seen[g].astype(int).tolist()} for g in tris}
     lines = ["| graph | triangle | parts | joint error | conditional error |", "|---|---|---|---|---|"]
     for g, r in rows.items():
         for k, (parts, je, ce) in enumerate(zip(r["triangles"], r["joint_error"], r["conditional_error"])):
             lines.append(f"| ({g}) | {k + 1} | {', '.join(parts)} | {je:.2%} | {ce:.2%} |")
     return {"graphs": rows}, "\n".join(lines)
+
+
+def _nearest_candidates(c: np.ndarray, truth: Truth, t: int, radius: float = 3.0) -> np.ndarray:
+    """For each part, the candidate nearest its true position within ``radius`` px (−1: none,
+    or the part is not visible)."""
+    out = np.full(len(PARTS), -1)
+    if not len(c):
+        return out
+    d = np.linalg.norm(c[None, :, :2] - truth.xy[t][:, None, :], axis=2)
+    k = np.argmin(np.where(np.isnan(d), np.inf, d), axis=1)
+    ok = truth.visible[t] & (np.take_along_axis(d, k[:, None], 1)[:, 0] <= radius)
+    out[ok] = k[ok]
+    return out
 
 
 _TRIPLETS: dict = {}
@@ -284,20 +301,6 @@ def _triplets(m: int):
         ok = (i != j) & (j != k) & (i != k)
         _TRIPLETS[m] = (i[ok], j[ok], k[ok])
     return _TRIPLETS[m]
-
-
-def _correct_candidates(c: np.ndarray, truth: Truth, t: int, idx: list[int], radius: float = 3.0):
-    """The candidate nearest each part's true position (within ``radius``), or None if any is unseen."""
-    out = []
-    for p in idx:
-        if not truth.visible[t, p]:
-            return None
-        d = np.linalg.norm(c[:, :2] - truth.xy[t, p], axis=1) if len(c) else np.array([np.inf])
-        k = int(np.argmin(d))
-        if d[k] > radius or k in out:
-            return None
-        out.append(k)
-    return out
 
 
 def _table1(seqs, *, from_pixels, cache, quick):
@@ -320,7 +323,7 @@ def _brief(r: dict) -> dict:
 
 def _fig7(seqs, *, from_pixels, cache, quick):
     step = 30 if quick else 10
-    n = 150 if quick else (600 if from_pixels else None)
+    n = 150 if quick else 400  # test frames per azimuth (57 azimuths in all)
     curves = {"train 90": ([90.0], list(range(0, 181, step))),
               "train 0": ([0.0], list(range(-90, 91, step))),
               "train 30+90+150": ([30.0, 90.0, 150.0], list(range(0, 181, step)))}
@@ -342,23 +345,32 @@ def _fig7(seqs, *, from_pixels, cache, quick):
     return {"curves": out}, "\n".join(lines)
 
 
-def _segments(seqs, *, from_pixels, cache, quick, allow_missing, remove: int | None = None):
-    """Leave-one-segment-out over W3, HW and DA (4 segments each); returns per-sequence results."""
+def _segment_models(seqs) -> dict:
+    """The leave-one-segment-out models over W3, HW and DA (4 segments each): (sequence, k) -> model."""
     names = ("W3", "HW", "DA")
-    train = {s: project_sequence(seqs[s], [TEST_AZIMUTH], dropout=0.0) for s in names}
-    tests = {s: test_data(seqs[s], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache) for s in names}
+    train = {s: project_sequence(seqs[s], [TEST_AZIMUTH]) for s in names}
+    return {(s, k): fit(_concat([_take(train[o], _cut(train[o], j, SEGMENTS)) for o in names
+                                 for j in range(SEGMENTS) if (o, j) != (s, k)]))
+            for s in names for k in range(SEGMENTS)}
+
+
+def _segments(seqs, *, from_pixels, cache, allow_missing, remove: int | None = None, models=None,
+              stride: int = 1):
+    """Leave-one-segment-out over W3, HW and DA (4 segments each); returns per-sequence results.
+
+    ``models`` (from `_segment_models`) saves refitting; ``stride`` tests every stride-th frame."""
+    names = ("W3", "HW", "DA")
+    models = models or _segment_models(seqs)
     per_seq = {s: [] for s in names}
     for s in names:
+        cands, truth = test_data(seqs[s], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache)
         for k in range(SEGMENTS):
-            others = [_take(train[o], _cut(train[o], j, SEGMENTS)) for o in names for j in range(SEGMENTS)
-                      if (o, j) != (s, k)]
-            cm = fit(_concat(others))
-            cands, truth = tests[s]
-            sl = _cut(truth, k, SEGMENTS)
+            cut = _cut(truth, k, SEGMENTS)
+            sl = slice(cut.start, cut.stop, stride)
             c, t = _take_cands(cands, sl), _take(truth, sl)
             if remove is not None:
                 c, t = _remove_part(c, t, remove)
-            per_seq[s].append(label_and_score(cm, c, t, allow_missing=allow_missing))
+            per_seq[s].append(label_and_score(models[(s, k)], c, t, allow_missing=allow_missing))
     res = {s: _pooled(v) for s, v in per_seq.items()}
     res["ALL"] = _pooled([r for v in per_seq.values() for r in v])
     return res
@@ -393,12 +405,12 @@ def _sequence_table(res: dict, paper: dict) -> str:
 
 def _table2(seqs, *, from_pixels, cache, quick):
     # from pixels, occluded markers are absent, so the missing state is always allowed there
-    res = _segments(seqs, from_pixels=from_pixels, cache=cache, quick=quick, allow_missing=from_pixels)
+    res = _segments(seqs, from_pixels=from_pixels, cache=cache, allow_missing=from_pixels)
     return {"results": res}, _sequence_table(res, PAPER["table2"])
 
 
 def _table3(seqs, *, from_pixels, cache, quick):
-    res = _segments(seqs, from_pixels=from_pixels, cache=cache, quick=quick, allow_missing=True)
+    res = _segments(seqs, from_pixels=from_pixels, cache=cache, allow_missing=True)
     table = _sequence_table(res, PAPER["table3"])
     a = res["ALL"]
     lines = ["", "| part | false accept | wrong label |", "|---|---|---|"]
@@ -410,8 +422,11 @@ def _table4(seqs, *, from_pixels, cache, quick):
     removed = [None] + list(range(len(PARTS)))
     if quick:
         removed = [None, PARTS.index("left_wrist"), PARTS.index("right_knee")]
-    runs = {("none" if p is None else PARTS[p]): _segments(seqs, from_pixels=from_pixels, cache=cache, quick=quick,
-                                                           allow_missing=True, remove=p) for p in removed}
+    models = _segment_models(seqs)
+    # every frame with all parts present; each of the 16 removals on every sixth frame (the runtime)
+    runs = {("none" if p is None else PARTS[p]): _segments(seqs, from_pixels=from_pixels, cache=cache,
+                                                           allow_missing=True, remove=p, models=models,
+                                                           stride=1 if p is None else 6) for p in removed}
     cols = ("ALL", "W3", "HW", "DA")
     overall = {c: {k: float(np.mean([r[c][k] for r in runs.values()])) for k in ("label_error", "frame_error",
                                                                                   "label_error_mod_swap")}

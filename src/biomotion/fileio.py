@@ -20,7 +20,7 @@ from typing import IO, Iterator
 from .errors import BiomotionError
 
 __all__ = ["atomic_write", "atomic_path", "atomic_paths", "check_output_path", "check_writable",
-           "is_temporary", "write_error"]
+           "is_temporary", "write_error", "read_csv_rows"]
 
 #: errno values that mean "this output cannot be written" (rather than a bug or a bad input)
 _WRITE_ERRORS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
@@ -156,3 +156,25 @@ def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO]:
             raise write_error(path, exc) from None
         with fh:
             yield fh
+
+
+def read_csv_rows(path: str | Path, kind: str) -> list[list[str]]:
+    """Every row of a UTF-8 CSV file (the header first); one `BiomotionError` for a file that is
+    missing, a folder, unreadable, not UTF-8 or not CSV (``kind`` names the file in messages)."""
+    import csv
+
+    path = Path(path)
+    if not path.exists():
+        raise BiomotionError(f"cannot read {path}: no such file")
+    if path.is_dir():
+        raise BiomotionError(f"{path} is a folder, not a {kind} file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise BiomotionError(f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise BiomotionError(f"{path}: not a {kind} CSV (not UTF-8 text)") from None
+    try:
+        return list(csv.reader(text.splitlines()))
+    except csv.Error as exc:
+        raise BiomotionError(f"{path}: not a {kind} CSV ({exc})") from None

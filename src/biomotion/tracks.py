@@ -34,7 +34,7 @@ import numpy as np
 
 from .body import PART_INDEX, PARTS
 from .errors import BiomotionError
-from .fileio import atomic_write
+from .fileio import atomic_write, read_csv_rows
 
 __all__ = ["Truth", "Candidates", "Labels", "match_frames", "SPARSE_SLACK", "read_truth", "write_truth", "read_candidates",
            "write_candidates", "read_labels", "write_labels", "TRUTH_COLUMNS", "CANDIDATE_COLUMNS",
@@ -178,18 +178,7 @@ def _index_frames(frames: list[int]) -> tuple[np.ndarray, dict]:
 
 def _open_rows(path: str | Path, columns: tuple[str, ...], kind: str, *, also: tuple = ()):
     path = Path(path)
-    if not path.exists():
-        raise BiomotionError(f"cannot read {path}: no such file")
-    if path.is_dir():
-        raise BiomotionError(f"{path} is a folder, not a {kind} file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BiomotionError(f"cannot read {path}: {exc}") from None
-    try:
-        rows = list(csv.reader(text.splitlines()))
-    except csv.Error as exc:
-        raise BiomotionError(f"{path}: not a {kind} CSV ({exc})") from None
+    rows = read_csv_rows(path, kind)
     if not rows:
         raise BiomotionError(f"{path}: empty file (expected a {kind} CSV with columns {','.join(columns)})")
     header = tuple(h.strip() for h in rows[0])

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..body import PART_INDEX, PARTS
 from ..errors import BiomotionError
-from ..fileio import atomic_write
+from ..fileio import atomic_write, read_csv_rows
 from .core import Motion
 
 __all__ = ["read_motion_csv", "write_motion_csv", "MOTION_COLUMNS"]
@@ -40,16 +40,7 @@ def write_motion_csv(motion: Motion, path: str | Path) -> None:
 def read_motion_csv(path: str | Path) -> Motion:
     """Read a motion CSV into a `Motion` over the 16 parts (absent rows are NaN)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise BiomotionError(f"cannot read {path}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise BiomotionError(f"{path}: not a motion CSV (not UTF-8 text)") from None
-    try:
-        rows = list(csv.reader(text.splitlines()))
-    except csv.Error as exc:
-        raise BiomotionError(f"{path}: not a motion CSV ({exc})") from None
+    rows = read_csv_rows(path, "motion")
     if not rows:
         raise BiomotionError(f"{path}: empty file")
     if tuple(h.strip() for h in rows[0]) != MOTION_COLUMNS:
