@@ -79,19 +79,32 @@ def add_parser(sub):
 
 
 def main(args) -> int:
-    from ...detect import detect_video
-    from ...tracks import write_candidates
+    import csv
+
+    from tqdm import tqdm
+
+    from ...detect import DetectStats, iter_candidates
+    from ...fileio import atomic_write
+    from ...tracks import CANDIDATE_COLUMNS, candidate_rows
     from ...video import read_video_frames, video_info
 
     info = video_info(args.video)
     blob, track = params_from(args)
     t0 = time.perf_counter()
-    cands, st = detect_video(read_video_frames(args.video, threaded=True), blob=blob, track=track,
-                             n_frames=info["frames"] or None, progress=sys.stderr.isatty())
+    st = DetectStats()
+    # rows are written as frames are detected (memory does not grow with the video's length);
+    # the file is published only when the video is done, and never when no frame decoded
+    with atomic_write(args.out) as fh, tqdm(total=info["frames"] or None, desc="detect", unit="frame",
+                                            disable=not sys.stderr.isatty(), leave=False) as bar:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(CANDIDATE_COLUMNS)
+        for t, (arr, ids) in enumerate(iter_candidates(read_video_frames(args.video, threaded=True), blob=blob,
+                                                      track=track, stats=st)):
+            w.writerows(candidate_rows(t, arr, ids))
+            bar.update(1)
+        if st.frames == 0:
+            raise BiomotionError(f"{args.video}: no frames could be decoded")
     wall = time.perf_counter() - t0
-    if st.frames == 0:  # checked before writing: a failed detect leaves no file
-        raise BiomotionError(f"{args.video}: no frames could be decoded")
-    write_candidates(cands, args.out)
     n = max(st.frames, 1)
     say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
         f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
