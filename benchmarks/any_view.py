@@ -1,0 +1,80 @@
+"""Any viewpoint (issue "Any viewpoint..."): an unseen synthetic walker from pixels, all round.
+
+    python benchmarks/any_view.py [--frames 200] [--step 15] [--out benchmarks/results/any_view.txt]
+
+Renders walk (seed 41) at subject-relative azimuths 0, step, ..., 360 − step, and walk-turns
+(seed 42) and dance (seed 43) at 0, 90, 180 and 270 (following camera, 200 px/m, 640×480,
+noise 6, texture, 6 distractors); runs each through `biomotion run --allow-missing` with the
+default 360° model and every other setting at its default; prints the label error, strict and
+modulo left/right, per video. None of these seeds is in the default model's training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from biomotion.pipeline.cli import main as cli
+
+
+def _quiet(*argv) -> int:
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return cli([str(a) for a in argv])
+
+
+def one(work: Path, style: str, seed: int, azimuth: float, frames: int) -> dict:
+    video = work / f"{style}-{seed}-{azimuth:03.0f}.mp4"
+    code = _quiet("synth", "--motion", style, "--seed", seed, "--frames", frames, "--azimuth", azimuth, "--follow",
+                  "--px-per-m", 200, "--noise", 6, "--texture", "--distractors", 6, "--out", video)
+    assert code == 0, (style, azimuth)
+    out = work / video.stem
+    t0 = time.perf_counter()
+    code = _quiet("run", video, "--out", out, "--allow-missing", "--no-overlay")
+    assert code == 0, (style, azimuth)
+    rec = json.loads((out / "run.json").read_text())
+    ev = json.loads((out / "eval.json").read_text())
+    return {"style": style, "seed": seed, "azimuth": azimuth, "frames": ev["frames"],
+            "label_error": ev["label_error"], "label_error_mod_swap": ev["label_error_mod_swap"],
+            "frame_error": ev["frame_error"], "inexact": rec["label"]["inexact_frames"],
+            "seconds": time.perf_counter() - t0}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--step", type=float, default=15.0)
+    ap.add_argument("--out", default="benchmarks/results/any_view.txt")
+    args = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        work = Path(d)
+        for az in np.arange(0.0, 360.0, args.step):
+            rows.append(one(work, "walk", 41, float(az), args.frames))
+            print(rows[-1], flush=True)
+        for style, seed in (("walk-turns", 42), ("dance", 43)):
+            for az in (0.0, 90.0, 180.0, 270.0):
+                rows.append(one(work, style, seed, az, args.frames))
+                print(rows[-1], flush=True)
+    lines = ["| motion | azimuth | label error | mod L/R | frame error | inexact frames |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['style']} {r['seed']} | {r['azimuth']:g} | {r['label_error']:.2%} | {r['label_error_mod_swap']:.2%} "
+              f"| {r['frame_error']:.2%} | {r['inexact']} |" for r in rows]
+    walk = [r for r in rows if r["style"] == "walk"]
+    lines.append(f"\nwalk: mod L/R at most {max(r['label_error_mod_swap'] for r in walk):.2%} "
+                 f"(target <= 2% at every azimuth: {'met' if all(r['label_error_mod_swap'] <= 0.02 for r in walk) else 'not met'}); "
+                 f"strict mean {np.mean([r['label_error'] for r in walk]):.2%}")
+    text = "\n".join(lines)
+    print(text)
+    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
