@@ -41,12 +41,12 @@ bench: setup
 	$(BIN)/python benchmarks/bench_detect.py
 	$(BIN)/python benchmarks/bench_pipeline.py
 
-# Leave-one-subject-out accuracy from rendered pixels (needs the motion capture: BIOMOTION_MOCAP or ../shared).
+# Leave-one-subject-out accuracy from rendered pixels (needs the motion capture: BIOMOTION_MOCAP=DIR).
 generalize: setup
 	$(BIN)/python benchmarks/generalize.py
 
 # Rebuild the default model shipped in the package (src/biomotion/data/default_model.json) from
-# synthetic gaits and the CMU ASF/AMC motion capture (BIOMOTION_MOCAP or ../shared/data/mocap).
+# synthetic gaits and the CMU ASF/AMC motion capture (BIOMOTION_MOCAP=DIR).
 default-model: setup
 	$(BIN)/python -m biomotion.label.default
 
@@ -54,7 +54,7 @@ clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache
 
 # The paper's experiments (docs/RESULTS.md), clean and from pixels, synthetic subject and (when the
-# motion capture is there: BIOMOTION_MOCAP or ../shared) the Bandai-Namco actor.
+# motion capture is found: BIOMOTION_MOCAP=DIR) the Bandai-Namco actor.
 RESULTS ?= docs/results
 reproduce: setup
 	$(BIN)/python benchmarks/reproduce.py --out $(RESULTS)

@@ -3,7 +3,7 @@
     python benchmarks/reproduce.py [--out docs/results] [--quick] [--subjects synthetic,bandai]
 
 For each subject (the synthetic walker always; the Bandai-Namco actor when its motion capture is
-found through BIOMOTION_MOCAP or ../shared/data/mocap) and each mode (clean projections, rendered
+found through BIOMOTION_MOCAP=DIR) and each mode (clean projections, rendered
 pixels), runs fig5, table1, fig7, table2, table3 and table4, writing OUT/NAME-SUBJECT-MODE.{json,md,png}
 and OUT/index.md (every table, with the time each took). `make reproduce` runs this.
 """

@@ -6,7 +6,7 @@ detected in rendered video (noise 10) of the test motion. Data (docs/RESULTS.md 
 
 * **synthetic** subject (always available): one synthetic walker (seed 7). W1 and W2 are the
   two halves of one long walk, W3 ``walk-turns``, HW ``happy-walk``, DA ``dance``.
-* **bandai** subject (the Bandai-Namco actor, ../shared/data/mocap or ``BIOMOTION_MOCAP``;
+* **bandai** subject (the Bandai-Namco actor, from ``BIOMOTION_MOCAP=DIR/bandai-namco-1``;
   30 Hz resampled to 60): W1 the first takes of the 15 walk styles other than happy, W2 their
   second takes, W3 the straight walks to the left and right and the two normal walks (this
   actor has no walk with turns), HW the four happy walks, DA the short dance.
@@ -97,7 +97,7 @@ def subject_sequences(subject: str, *, quick: bool = False) -> dict[str, Sequenc
     d = _bandai_dir()
     if d is None:
         raise BiomotionError("the bandai subject needs the Bandai-Namco motion capture: set BIOMOTION_MOCAP=DIR "
-                             "(a folder holding bandai-namco-1/) or place it in ../shared/data/mocap",
+                             "(a folder holding bandai-namco-1/)",
                              params=("subject",))
     styles = ["active", "angry", "childish", "chimpira", "feminine", "giant", "masculinity", "musical", "normal",
               "not-confident", "old", "proud", "sad", "tired"]

@@ -19,7 +19,7 @@ def add_parser(sub):
                    help=f"the experiment: {', '.join(EXPERIMENTS)} (table2 includes Fig. 8, table3 Fig. 9)")
     p.add_argument("--subject", default="synthetic", choices=SUBJECTS,
                    help="synthetic: the project's own walker (default); bandai: the Bandai-Namco actor "
-                        "(needs BIOMOTION_MOCAP or ../shared/data/mocap)")
+                        "(needs BIOMOTION_MOCAP=DIR, a folder holding bandai-namco-1/)")
     p.add_argument("--from-pixels", action="store_true",
                    help="test on candidates detected in rendered video (noise 10) instead of clean projections")
     p.add_argument("--quick", action="store_true", help="short sequences and coarse sweeps (under a minute)")
