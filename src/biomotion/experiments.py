@@ -128,14 +128,14 @@ def _concat(truths: list[Truth]) -> Truth:
                  np.concatenate([t.visible for t in truths]))
 
 
-def project_sequence(seq: Sequence, azimuths, *, dropout: float = 0.0) -> Truth:
+def project_sequence(seq: Sequence, azimuths) -> Truth:
     """Clean orthographic tracks of every take at every azimuth, concatenated (training data)."""
     from .label.run import training_truths
 
-    return _concat(training_truths(seq.motions, list(azimuths), px_per_m=PX_PER_M, dropout=dropout, follow=True))
+    return _concat(training_truths(seq.motions, list(azimuths), px_per_m=PX_PER_M, follow=True))
 
 
-def test_data(seq: Sequence, azimuth: float, *, from_pixels: bool, cache: Path | None = None,
+def evaluation_data(seq: Sequence, azimuth: float, *, from_pixels: bool, cache: Path | None = None,
               max_frames: int | None = None) -> tuple[Candidates, Truth]:
     """Candidates and truth of ``seq`` seen at ``azimuth``: the clean projections (every part a
     candidate, nothing spurious), or candidates detected in rendered video (noise 10) with the
@@ -143,9 +143,7 @@ def test_data(seq: Sequence, azimuth: float, *, from_pixels: bool, cache: Path |
     from .corrupt import corrupt
 
     if not from_pixels:
-        truth = project_sequence(seq, [azimuth])
-        if max_frames:
-            truth = Truth(truth.xy[:max_frames], truth.v[:max_frames], truth.visible[:max_frames])
+        truth = _take(project_sequence(seq, [azimuth]), slice(0, max_frames))
         cands, _, _ = corrupt(truth)
         return cands, truth
     import zlib
@@ -209,7 +207,7 @@ def label_and_score(cm, cands: Candidates, truth: Truth, *, allow_missing: bool)
     return res
 
 
-def _cut(truth: Truth, k: int, n: int) -> tuple[slice, ...]:
+def _cut(truth: Truth, k: int, n: int) -> slice:
     edges = np.linspace(0, truth.n_frames, n + 1).round().astype(int)
     return slice(edges[k], edges[k + 1])
 
@@ -242,7 +240,7 @@ def _fig5(seqs, *, from_pixels, cache, quick):
     from .label.features import triangle_features
 
     train = project_sequence(seqs["W1"], [TEST_AZIMUTH])
-    cands, truth = test_data(seqs["W2"], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache,
+    cands, truth = evaluation_data(seqs["W2"], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache,
                              max_frames=200 if quick else 1000)
     models = {g: fit_model([train], get_graph(g), features="paper") for g in ("a", "b")}
     # per triangle: its parts' indices and a square root of its precision (q = |x W|^2)
@@ -305,7 +303,7 @@ def _triplets(m: int):
 
 def _table1(seqs, *, from_pixels, cache, quick):
     train = project_sequence(seqs["W1"], [TEST_AZIMUTH])
-    cands, truth = test_data(seqs["W2"], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache,
+    cands, truth = evaluation_data(seqs["W2"], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache,
                              max_frames=300 if quick else None)
     res = {g: label_and_score(fit(train, g), cands, truth, allow_missing=from_pixels) for g in ("a", "b")}
     lines = ["| graph | label-by-label | frame-by-frame | paper label | paper frame |", "|---|---|---|---|---|"]
@@ -332,7 +330,7 @@ def _fig7(seqs, *, from_pixels, cache, quick):
         cm = fit(project_sequence(seqs["W1"], train_az))
         pts = []
         for az in test_az:
-            cands, truth = test_data(seqs["W2"], float(az), from_pixels=from_pixels, cache=cache, max_frames=n)
+            cands, truth = evaluation_data(seqs["W2"], float(az), from_pixels=from_pixels, cache=cache, max_frames=n)
             r = label_and_score(cm, cands, truth, allow_missing=from_pixels)
             pts.append({"azimuth": az, **_brief(r)})
         out[name] = pts
@@ -363,7 +361,7 @@ def _segments(seqs, *, from_pixels, cache, allow_missing, remove: int | None = N
     models = models or _segment_models(seqs)
     per_seq = {s: [] for s in names}
     for s in names:
-        cands, truth = test_data(seqs[s], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache)
+        cands, truth = evaluation_data(seqs[s], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache)
         for k in range(SEGMENTS):
             cut = _cut(truth, k, SEGMENTS)
             sl = slice(cut.start, cut.stop, stride)

@@ -27,9 +27,14 @@ _WRITE_ERRORS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EAC
 _HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
+def _tag() -> str:
+    """What this process's temporary names carry: ``.part-PID``."""
+    return f".part-{os.getpid()}"
+
+
 def write_error(path: str | Path, exc: OSError) -> BiomotionError:
     """The one-line error for an output that could not be written (named by its final name)."""
-    path = Path(str(path).replace(f".part-{os.getpid()}", ""))
+    path = Path(str(path).replace(_tag(), ""))
     hint = {errno.ENOSPC: " (the disk is full)", errno.EDQUOT: " (the disk quota is used up)",
             errno.EFBIG: " (over the file size limit: see ulimit -f)"}.get(exc.errno, "")
     return BiomotionError(f"cannot write {path}: {exc.strerror or exc}{hint}")
@@ -81,12 +86,11 @@ def check_writable(path: str | Path, *, folder: bool = False) -> None:
 
 def is_temporary(path: Path) -> bool:
     """True for a temporary name of this process (written in place, renamed by its owner)."""
-    return f".part-{os.getpid()}" in path.name
+    return _tag() in path.name
 
 
 def _temporary(path: Path, suffix_keep: bool) -> Path:
-    return path.with_name(f"{path.stem}.part-{os.getpid()}{path.suffix}" if suffix_keep
-                          else f"{path.name}.part-{os.getpid()}")
+    return path.with_name(f"{path.stem}{_tag()}{path.suffix}" if suffix_keep else f"{path.name}{_tag()}")
 
 
 @contextlib.contextmanager

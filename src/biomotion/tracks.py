@@ -305,10 +305,7 @@ def read_candidates(path: str | Path) -> Candidates:
         if r[1].strip() == "" and all(v.strip() == "" for v in r[2:]):  # an empty frame
             recs.append((_frame(path, i, r[0]), None))
             continue
-        try:
-            cid = int(r[1])
-        except ValueError:
-            raise BiomotionError(f"{path}:{i}: bad candidate number {r[1]!r}") from None
+        cid = _candidate(path, i, r[1])
         track = -1
         if width == 7 and r[6].strip() != "":
             try:

@@ -97,11 +97,12 @@ class VideoWriter:
 
 def _open_failure(name: str, codec: str, fps: float, size: tuple[int, int]) -> str:
     """Why a video writer would not open, as well as can be told."""
-    import os
+    from .fileio import check_writable
 
-    folder = Path(name).parent
-    if not os.access(folder if str(folder) else ".", os.W_OK):
-        return f"cannot write {name}: permission denied (folder {folder})"
+    try:
+        check_writable(name)
+    except BiomotionError as exc:
+        return str(exc)
     return (f"cannot open a {codec} video writer for {name} at {size[0]}x{size[1]} and {fps:g} frames/s "
             "(OpenCV's encoder refused these settings)")
 

@@ -14,6 +14,8 @@ output, and its folder must be writable. SIGTERM and SIGHUP stop a command as Ct
 from __future__ import annotations
 
 import argparse
+import errno
+import os
 import re
 import signal
 import sys
@@ -77,8 +79,6 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
     from ..fileio import check_writable
 
-    import os
-
     inputs = {}
     for dest in _INPUT_DESTS:
         values = getattr(args, dest, None)
@@ -87,7 +87,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
                 try:
                     os.stat(v)
                 except OSError as exc:
-                    what = "a loop of symbolic links" if exc.errno == 40 else "a broken symbolic link"
+                    what = "a loop of symbolic links" if exc.errno == errno.ELOOP else "a broken symbolic link"
                     raise BiomotionError(f"cannot read {v}: {what}") from None
             if isinstance(v, str) and Path(v).is_file():
                 inputs[Path(v).resolve()] = args._flags.get(dest, dest)
@@ -159,22 +159,25 @@ def main(argv: list[str] | None = None) -> int:
             parser = build_parser()
             args = parser.parse_args(argv)
             return _run(args)
-    except Terminated as exc:
-        print(f"biomotion: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
-        return 128 + exc.signum
-    except KeyboardInterrupt:
-        print("biomotion: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        return _stopped(exc)
     except Exception as exc:  # a signal that arrived inside a library (numba) comes out wrapped
         cause = _signal_inside(exc)
         if cause is None:
             raise
-        print(f"biomotion: terminated by {signal.Signals(cause.signum).name}" if isinstance(cause, Terminated)
-              else "biomotion: interrupted", file=sys.stderr)
-        return 128 + cause.signum if isinstance(cause, Terminated) else 130
+        return _stopped(cause)
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
+
+
+def _stopped(exc: KeyboardInterrupt) -> int:
+    """The one line and the exit status of a command stopped by a signal (Ctrl-C: 130)."""
+    if isinstance(exc, Terminated):
+        print(f"biomotion: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
+    print("biomotion: interrupted", file=sys.stderr)
+    return 130
 
 
 def _signal_inside(exc: BaseException) -> KeyboardInterrupt | None:

@@ -47,8 +47,7 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
 
     Frames present in both files are scored, over the parts the labeller covered.
     """
-    if not (np.isfinite(radius) and radius > 0):
-        raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
+    _check_radius(radius)
     il, it, only_l, only_t, note = _matched(labels.frame_numbers, truth.frame_numbers, "labels")
     n_frames = len(il)
     cols = np.flatnonzero(labels.labelled)
@@ -87,6 +86,11 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     if note:
         res["note"] = note
     return res
+
+
+def _check_radius(radius: float) -> None:
+    if not (np.isfinite(radius) and radius > 0):
+        raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
 
 
 def _span(numbers: np.ndarray) -> str:
@@ -136,8 +140,7 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
     candidate within ``radius`` of no visible marker is *spurious*. Position and velocity errors
     are over found markers (their nearest candidate), in px and px/frame.
     """
-    if not (np.isfinite(radius) and radius > 0):
-        raise BiomotionError(f"radius must be a positive number, got {radius}", params=("radius",))
+    _check_radius(radius)
     from scipy.spatial import cKDTree
 
     ic, itr, only_c, only_t, note = _matched(cands.frame_numbers, truth.frame_numbers, "candidates")

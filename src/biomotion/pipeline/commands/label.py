@@ -84,16 +84,22 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str) -> None:
         + f"; {st.empty_frames} frame(s) judged to hold no person"
         + (f"; temporal {st.temporal}: {st.temporal_resolved} frames labelled again, {st.temporal_changed} changed"
            if st.temporal != "off" else "") + f" -> {out}")
-    if st.infeasible_frames:
-        warn(f"{st.infeasible_frames} frame(s) had fewer candidates than the {n_parts} parts and were "
-             "labelled all missing (use --allow-missing)")
-    if st.crowded_frames:
-        warn(f"{st.crowded_frames} frame(s) had more than {limit('candidates')} candidates and were labelled all "
-             "missing without a search (set BIOMOTION_MAX_CANDIDATES to raise the limit)")
-    if st.inexact_frames:
-        warn(f"{st.inexact_frames} of {st.frames} frame(s) ({100 * st.inexact_frames / max(st.frames, 1):.2g}%) "
-             "hit the search budget (--max-nodes, --time-budget); their labels are distinct but may not be the "
-             "best labelling")
+    warn_about(st.to_dict(), n_parts=n_parts)
+
+
+def warn_about(stats: dict, *, n_parts: int | None = None) -> None:
+    """The warnings of a labelling run, from its `LabelStats` as a dict (``label`` and ``run``)."""
+    if stats["infeasible_frames"]:
+        parts = f"the {n_parts} parts" if n_parts else "the parts"
+        warn(f"{stats['infeasible_frames']} frame(s) had fewer candidates than {parts} and were labelled all "
+             "missing (use --allow-missing)")
+    if stats["crowded_frames"]:
+        warn(f"{stats['crowded_frames']} frame(s) had more than {limit('candidates')} candidates and were labelled "
+             "all missing without a search (set BIOMOTION_MAX_CANDIDATES to raise the limit)")
+    if stats["inexact_frames"]:
+        n, frames = stats["inexact_frames"], stats["frames"]
+        warn(f"{n} of {frames} frame(s) ({100 * n / max(frames, 1):.2g}%) hit the search budget (--max-nodes, "
+             "--time-budget); their labels are distinct but may not be the best labelling")
 
 
 def add_parser(sub):

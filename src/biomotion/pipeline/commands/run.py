@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from .common import parse_label_scale, say, warn
+from .common import parse_label_scale, say
 from .detect import add_detect_args, params_from
-from .label import add_label_args, search_settings
+from .label import add_label_args, search_settings, warn_about
 
 NAME = "run"
 
@@ -51,7 +51,6 @@ def describe(rec: dict) -> str:
 
 
 def main(args) -> int:
-    from ...limits import limit
     from ..run import run_video
 
     kw = settings_from(args)
@@ -61,14 +60,5 @@ def main(args) -> int:
         from pathlib import Path
 
         say((Path(args.out) / "eval.txt").read_text(encoding="utf-8").rstrip())
-    lab = rec["label"]
-    if lab["infeasible_frames"]:
-        warn(f"{lab['infeasible_frames']} frame(s) had fewer candidates than parts and were labelled all missing "
-             "(use --allow-missing)")
-    if lab["crowded_frames"]:
-        warn(f"{lab['crowded_frames']} frame(s) had more than {limit('candidates')} candidates and were labelled all "
-             "missing without a search (set BIOMOTION_MAX_CANDIDATES to raise the limit)")
-    if lab["inexact_frames"]:
-        warn(f"{lab['inexact_frames']} of {rec['frames']} frame(s) hit the search budget (--max-nodes, --time-budget); "
-             "their labels are distinct but may not be the best labelling")
+    warn_about(rec["label"])
     return 0
