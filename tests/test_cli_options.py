@@ -215,6 +215,20 @@ def test_train_options_are_recorded_and_take_effect(tmp_path):
     assert code == 2 and "--augment-speed" in err
 
 
+def test_train_occlusion_radius_hides_the_far_side_in_a_side_view(tmp_path):
+    side, occluded = (_train(tmp_path, name, "--azimuth", "0,20", *flags)
+                      for name, flags in (("side", ()), ("occ", ("--occlusion-radius", "0.03"))))
+    q = {name: {p: min(t["presence"][t["parts"].index(p)] for t in m["triangles"] if p in t["parts"])
+                for p in ("left_hip", "right_hip")} for name, m in (("side", side), ("occ", occluded))}
+    assert q["side"]["left_hip"] == q["side"]["right_hip"] == 0.99  # every marker visible, clipped at 1 - floor
+    # both views see the right side; the left hip hides behind the right one at 0 (all frames), not at 20
+    assert q["occ"]["left_hip"] <= 0.55 and q["occ"]["right_hip"] == 0.99
+    assert occluded["provenance"]["occlusion_radius_m"] == 0.03
+    for bad in ("0", "-1", "nan"):
+        code, _, err = run_cli("train", "--motion", "walk", "--occlusion-radius", bad, "--out", tmp_path / "x.json")
+        assert code == 2 and "--occlusion-radius" in err
+
+
 def test_corrupt_drop(tmp_path):
     code, _, err = run_cli("project", "--motion", "walk", "--frames", "50", "--azimuth", "60", "--out", tmp_path / "t.csv")
     assert code == 0, err

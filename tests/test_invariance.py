@@ -126,6 +126,32 @@ def test_scale_search_recovers_the_image_scale(relative_model, ppm):
     assert abs(np.log(s / (ppm / 200))) < 0.03, s
 
 
+@pytest.mark.parametrize("previous", [0.85, 1.15, 1.6, 4.0])
+def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relative_model, monkeypatch, previous):
+    """Near the previous window's scale (within one coarse step of 1.26x) the search runs the
+    DP on a fraction of the frames the full search does and lands on the same scale; when the
+    person's size moved further, it falls back to the full search."""
+    import biomotion.label.scale as scale_mod
+
+    cm = compile_model(relative_model)
+    test = synthesize("walk", seed=1, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=45, px_per_m=320, follow=True, width=1400, height=1000)
+    cands, _, _ = corrupt(project_motion(test, cam), spurious=8, jitter=0.05, seed=1)
+    runs = []
+    real = scale_mod.relaxed_costs
+    monkeypatch.setattr(scale_mod, "relaxed_costs", lambda cm, frames, **kw: (runs.append(len(frames)),
+                                                                               real(cm, frames, **kw))[1])
+    _, full = scale_mod.choose_view_and_scale([cm], cands.frames)
+    n_full, runs[:] = sum(runs), []
+    _, tracked = scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous))
+    n_tracked = sum(runs)
+    assert abs(np.log(full / 1.6)) < 0.03 and abs(np.log(tracked / full)) < 0.01
+    if abs(np.log(previous)) < 0.2:
+        assert n_tracked < 0.5 * n_full  # one component: the fine grid only (9 of 22 grid points)
+    else:  # the fine grid's best point lay at its edge: searched in full as well
+        assert n_tracked > n_full
+
+
 def _labelled_error(cm, motion, *, ppm, follow, seed=0, **kw):
     cam, _ = subject_camera(motion, azimuth=45, px_per_m=ppm, follow=follow, width=4000, height=1000)
     cands, _, kept = corrupt(project_motion(motion, cam), spurious=8, drop_per_frame=1, jitter=0.05, seed=seed)

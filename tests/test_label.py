@@ -402,3 +402,26 @@ def test_frames_without_candidates_are_all_missing():
     assert all(r.feasible and r.exact and set(r.assignment.values()) == {-1} and np.isfinite(r.cost) for r in res)
     labels, st = label_candidates(cm, Candidates([np.zeros((0, 4))] * 5), allow_missing=True, scale="auto")
     assert (labels.candidate == -1).all() and st.frames == 5
+
+
+@pytest.mark.parametrize("azimuth", [0, 60, 180])
+def test_training_occlusion_matches_the_rendered_truth(azimuth):
+    """Training tracks with an occlusion radius hide exactly the markers the renderer's truth
+    hides (no distractors, no drop-outs, every marker inside the image)."""
+    from biomotion.camera import subject_camera
+    from biomotion.render.synth import SynthSettings, SyntheticVideo
+
+    motion = synthesize("walk", seed=3, n_frames=120)
+    cam, _ = subject_camera(motion, azimuth=azimuth, px_per_m=150, follow=True)
+    rendered = SyntheticVideo(motion, cam, SynthSettings(distractors=0, dropout=0.0, radius_m=0.03)).truth
+    plain, occluded = (training_truths([motion], [azimuth], px_per_m=150, occlusion_radius_m=r)[0]
+                       for r in (None, 0.03))
+    assert plain.visible.all()
+    assert np.array_equal(occluded.visible, rendered.visible)
+    hidden = (~occluded.visible).mean()
+    assert (hidden > 0.05) if azimuth in (0, 180) else (hidden < 0.05)  # side views hide the far side
+
+
+def test_training_occlusion_radius_must_be_positive():
+    with pytest.raises(BiomotionError, match="occlusion radius"):
+        training_truths([synthesize("walk", n_frames=10)], [0], occlusion_radius_m=0.0)

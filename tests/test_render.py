@@ -7,7 +7,8 @@ import pytest
 from biomotion.body import PART_INDEX
 from biomotion.camera import OrthoCamera
 from biomotion.motion import Motion, synthesize, write_motion_csv
-from biomotion.render.synth import SynthSettings, SyntheticVideo, disc_coverage
+from biomotion.camera import disc_coverage
+from biomotion.render.synth import SynthSettings, SyntheticVideo
 from biomotion.video import read_video_frames
 from biomotion.tracks import read_truth
 
@@ -208,3 +209,14 @@ def test_failure_mid_render_leaves_no_files(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="renderer died"):
         write_synthetic_video(v, tmp_path / "x.mp4", progress=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_hidden_markers_hides_only_the_farther_of_two_overlapping_markers():
+    from biomotion.camera import hidden_markers
+
+    xy = np.array([[[100.0, 100.0], [100.5, 100.0], [140.0, 100.0]]])  # markers 0, 1 overlap; 2 is apart
+    depth = np.array([[1.0, 2.0, 0.0]])
+    assert hidden_markers(xy, depth, 6.0).tolist() == [[False, True, False]]
+    assert hidden_markers(xy, depth[:, [1, 0, 2]], 6.0).tolist() == [[True, False, False]]
+    xy[0, 1] = [110.0, 100.0]  # now 10 px apart: under half covered
+    assert not hidden_markers(xy, depth, 6.0).any()

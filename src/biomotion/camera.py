@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from .tracks import Truth
 
 __all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion", "subject_camera",
-           "frames_leaving"]
+           "frames_leaving", "disc_coverage", "hidden_markers"]
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -214,3 +214,58 @@ def project_motion(motion: Motion, camera: OrthoCamera) -> "Truth":
     v[np.isnan(xy)] = np.nan
     visible = ~np.isnan(xy[..., 0]) & camera.inside(xy)
     return Truth(xy, v, visible, tuple(motion.parts))
+
+
+def disc_coverage(c_a: np.ndarray, r_a: np.ndarray, c_b: np.ndarray, r_b: np.ndarray) -> np.ndarray:
+    """Fraction of disc A covered by disc B (broadcasting): lens area / (π r_A²).
+
+    ``c_a``, ``c_b`` are centres (..., 2), ``r_a``, ``r_b`` radii (...), in one unit.
+    """
+    d = np.linalg.norm(c_a - c_b, axis=-1)
+    r1, r2 = np.broadcast_arrays(r_a, r_b)
+    out = np.zeros(np.broadcast(d, r1).shape)
+    inside = d <= np.abs(r2 - r1)
+    out = np.where(inside, np.minimum(r1, r2) ** 2 / r1 ** 2, out)
+    part = (d < r1 + r2) & ~inside
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a1 = r1 ** 2 * np.arccos(np.clip((d ** 2 + r1 ** 2 - r2 ** 2) / (2 * d * r1), -1, 1))
+        a2 = r2 ** 2 * np.arccos(np.clip((d ** 2 + r2 ** 2 - r1 ** 2) / (2 * d * r2), -1, 1))
+        k = np.sqrt(np.clip((-d + r1 + r2) * (d + r1 - r2) * (d - r1 + r2) * (d + r1 + r2), 0, None))
+        lens = (a1 + a2 - 0.5 * k) / (np.pi * r1 ** 2)
+    return np.where(part, lens, out)
+
+
+def hidden_markers(xy: np.ndarray, depth: np.ndarray, radius: np.ndarray, others_xy: np.ndarray | None = None,
+                   others_depth: np.ndarray | None = None, others_radius: np.ndarray | None = None,
+                   others_shown: np.ndarray | None = None) -> np.ndarray:
+    """Which markers are hidden: more than half of a marker's disc covered by a nearer sphere.
+
+    Parameters
+    ----------
+    xy : ndarray (T, N, 2)        the markers' image positions, pixels (NaN: absent)
+    depth : ndarray (T, N)        their depths along the view direction (larger is farther)
+    radius : ndarray (N,)         their radii in pixels
+    others_xy, others_depth, others_radius : (T, K, 2), (T, K), (K,), optional
+        The spheres that can hide them (default: the markers themselves).
+    others_shown : ndarray (T, K) bool, optional
+        Which of those are drawn (default: those with a position).
+
+    Returns
+    -------
+    ndarray (T, N) bool
+    """
+    if others_xy is None:
+        others_xy, others_depth, others_radius = xy, depth, radius
+    if others_shown is None:
+        others_shown = ~np.isnan(others_xy[..., 0])
+    T, N = depth.shape
+    radius = np.broadcast_to(np.asarray(radius, float), (N,))
+    others_radius = np.broadcast_to(np.asarray(others_radius, float), (others_xy.shape[1],))
+    hidden = np.zeros((T, N), bool)
+    for a in range(0, T, 4096):  # in chunks of frames: (frames, N, K) at a time
+        b = min(a + 4096, T)
+        cover = disc_coverage(xy[a:b, :, None, :], radius[None, :, None], others_xy[a:b, None, :, :],
+                              others_radius[None, None, :])
+        nearer = others_depth[a:b, None, :] < depth[a:b, :, None]
+        hidden[a:b] = ((cover > 0.5) & nearer & others_shown[a:b, None, :]).any(axis=2)
+    return hidden

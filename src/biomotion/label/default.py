@@ -80,7 +80,8 @@ def build_default_model(out: str | Path, *, mocap: str | None = None, settings: 
     motions = augment_motions(motions, copies=st["augment"], seed=0)
 
     def project(azs):
-        return training_truths(motions, azs, px_per_m=st["px_per_m"], dropout=st["dropout"], seed=1)
+        return training_truths(motions, azs, px_per_m=st["px_per_m"], dropout=st["dropout"], seed=1,
+                               occlusion_radius_m=st.get("occlusion_radius_m"))
 
     prov = {"built_by": "python -m biomotion.label.default", "settings": st,
             "cmu_files": [f.name for f in files],

@@ -2,7 +2,8 @@
 
 `SequenceLabeller` is the streaming form: it takes frames a window at a time (``chunk``
 frames, 240 by default), picks the view component and scale that explain each window best
-(`biomotion.label.scale.choose_view_and_scale`), solves every frame exactly
+(`biomotion.label.scale.choose_view_and_scale`; in full for the first window, then near the
+previous window's answer), solves every frame exactly
 (`biomotion.label.dp.solve_frames`) and keeps running `LabelStats`. `label_candidates` is the
 one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
 come out of detection, so memory stays bounded by one window.
@@ -204,6 +205,7 @@ class SequenceLabeller:
         self.stats = LabelStats(temporal=temporal)
         self._k = 0
         self._s = 1.0 if scale in (None, "auto") else float(scale)
+        self._searched = None  # the last window's searched (component, scale): the next one tracks it
 
     def label_window(self, frames: list, tracks: list | None = None) -> LabelledWindow:
         """Label consecutive frames (a list of (m_t, 4) candidate arrays) sharing one view and scale.
@@ -223,9 +225,10 @@ class SequenceLabeller:
             self.stats.crowded_frames += sum(crowded)
         if frames and (self.scale == "auto" or len(self.cms) > 1):
             got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
-                                        search=self.search)
+                                        search=self.search, previous=self._searched)
             if got is not None:  # else keep the previous window's view and scale
                 self._k, self._s = got
+                self._searched = got
         k, s = self._k, self._s
         n = len(frames)
         win = LabelledWindow(np.full((n, len(PARTS)), -1, dtype=int), np.full((n, len(PARTS), 4), np.nan),
@@ -381,19 +384,26 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
 
 def training_truths(motions: list, azimuths: list[float], *, elevation: float = 0.0,
                     px_per_m: float = 100.0, dropout: float = 0.0, seed: int = 0, follow: bool = True,
-                    world: bool = False) -> list[Truth]:
+                    world: bool = False, occlusion_radius_m: float | None = None) -> list[Truth]:
     """Project each motion at each azimuth into training tracks.
 
     Azimuths are relative to each subject's facing at its first frame (`subject_camera`),
     unless ``world``. The camera follows the pelvis unless ``follow`` is False (static).
     Every present part counts as visible (training uses the geometry, not the image bounds),
-    except a random fraction ``dropout`` per part per frame, so presence priors can be learned.
+    except a random fraction ``dropout`` per part per frame, so presence priors can be learned,
+    and, with ``occlusion_radius_m``, the markers that marker spheres of that radius (metres)
+    nearer the camera hide by more than half, as the renderer's truth has them
+    (`biomotion.camera.hidden_markers`): the presence priors of each view then learn which
+    side's markers the other side hides, which tells a view from its mirror image.
     """
-    from ..camera import project_motion, subject_camera
+    from ..camera import hidden_markers, project_motion, subject_camera
     from ..motion.normalise import facing_azimuth, world_azimuth
 
     if not (np.isfinite(dropout) and 0 <= dropout < 1):
         raise BiomotionError(f"dropout must be a probability in [0, 1), got {dropout}", params=("dropout",))
+    if occlusion_radius_m is not None and not (np.isfinite(occlusion_radius_m) and occlusion_radius_m > 0):
+        raise BiomotionError(f"occlusion radius must be a positive number of metres, got {occlusion_radius_m}",
+                             params=("occlusion_radius_m",))
     if seed < 0:
         raise BiomotionError(f"seed must be >= 0, got {seed}", params=("seed",))
     rng = np.random.default_rng(seed)
@@ -405,6 +415,9 @@ def training_truths(motions: list, azimuths: list[float], *, elevation: float = 
                                     px_per_m=px_per_m, follow=follow, world=True)
             truth = project_motion(motion, cam)
             truth.visible = ~np.isnan(truth.xy[..., 0])
+            if occlusion_radius_m is not None:
+                _, depth = cam.project(motion)
+                truth.visible &= ~hidden_markers(truth.xy, depth, occlusion_radius_m * cam.px_per_m)
             if dropout > 0:
                 truth.visible &= rng.random(truth.visible.shape) >= dropout
             out.append(truth)

@@ -23,6 +23,14 @@ Frames with fewer candidates than parts are not used, nor frames with more than
 grid scale and for every view component (12 × 22 × 12 runs at most per window), which at m = 500
 would take hours; such a frame is still labelled, with the view and scale of its window. A
 window with no usable frame keeps the previous window's view and scale.
+
+Tracking. A person's view and size change slowly from one window to the next, so once a window
+has been searched in full, the next one is searched near its answer: every component at the
+previous scale (with missing parts allowed), then the fine grid round the previous scale for the
+best component (K·S + F·S DP runs for K components and S sampled frames instead of K·C·S + F·S
+for a coarse grid of C: 252 instead of 1,980 with the defaults). The view may jump to any
+component; the scale may move one coarse step a window. When the fine grid's best point is at
+its edge (the person's size moved further than that) the window is searched in full.
 """
 
 from __future__ import annotations
@@ -93,7 +101,10 @@ def _sample(frames: list, n_parts: int, k: int, most: int) -> list:
     return [np.asarray(frames[usable[i]], float) for i in pick]
 
 
-def _refine(cm: CompiledModel, sample: list, centre: float, step: float, search: "ScaleSearch") -> float:
+def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
+            search: "ScaleSearch") -> tuple[float, bool]:
+    """The best scale within ``step`` (log units) of ``centre``, and whether it lies inside
+    the fine grid (False: at its edge, so the best may lie beyond)."""
     log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
     total = _totals(_grid_costs(cm, sample, np.exp(log_fine), allow_missing=True), search.clip)
     k = int(np.argmin(total))
@@ -102,12 +113,18 @@ def _refine(cm: CompiledModel, sample: list, centre: float, step: float, search:
         h = log_fine[1] - log_fine[0]
         curv = y0 - 2 * y1 + y2
         if curv > 0:
-            return float(np.exp(log_fine[k] + 0.5 * h * (y0 - y2) / curv))
-    return float(np.exp(log_fine[k]))
+            return float(np.exp(log_fine[k] + 0.5 * h * (y0 - y2) / curv)), True
+    return float(np.exp(log_fine[k])), 0 < k < len(log_fine) - 1 or len(log_fine) == 1
+
+
+def _best_component(cms: list, sample: list, scale: float, clip: float) -> int:
+    rows = np.concatenate([_grid_costs(cm, sample, np.array([scale]), allow_missing=True) for cm in cms])
+    return int(np.argmin(_totals(rows, clip)))
 
 
 def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None,
-                          search: "ScaleSearch | None" = None) -> tuple[int, float] | None:
+                          search: "ScaleSearch | None" = None,
+                          previous: tuple[int, float] | None = None) -> tuple[int, float] | None:
     """The component (view) and scale factor that best explain ``frames``.
 
     Parameters
@@ -117,6 +134,10 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     frames : list of ndarray (m_f, 4)
     scale : float, optional
         A known scale factor; None searches for it.
+    search : ScaleSearch, optional
+    previous : (component index, scale), optional
+        The previous window's answer: with it, the scale is searched near the previous one
+        (tracking, see the module docstring) and in full only when it has moved too far.
 
     Returns
     -------
@@ -128,15 +149,19 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     if not sample:
         return None
     if scale is not None:
-        if len(cms) == 1:
-            return 0, float(scale)
-        rows = np.concatenate([_grid_costs(cm, sample, np.array([scale]), allow_missing=True) for cm in cms])
-        return int(np.argmin(_totals(rows, search.clip))), float(scale)
+        return (0 if len(cms) == 1 else _best_component(cms, sample, scale, search.clip)), float(scale)
     grid = np.geomspace(search.lo, search.hi, search.coarse)
+    step = float(np.log(grid[1] / grid[0]))
+    if previous is not None:
+        s0 = float(np.clip(previous[1], search.lo, search.hi))
+        k = 0 if len(cms) == 1 else _best_component(cms, sample, s0, search.clip)
+        s, inside = _refine(cms[k], sample, s0, step, search)
+        if inside:
+            return k, s
     rows = np.concatenate([_grid_costs(cm, sample, grid) for cm in cms])
     best = int(np.argmin(_totals(rows, search.clip)))
     k, g = divmod(best, len(grid))
-    return k, _refine(cms[k], sample, float(grid[g]), float(np.log(grid[1] / grid[0])), search)
+    return k, _refine(cms[k], sample, float(grid[g]), step, search)[0]
 
 
 def estimate_scale(cm: CompiledModel, frames: list, *, search: ScaleSearch | None = None) -> float | None:

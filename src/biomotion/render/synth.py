@@ -39,7 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import __version__
-from ..camera import OrthoCamera, project_motion
+from ..camera import OrthoCamera, hidden_markers, project_motion
 from ..errors import BiomotionError
 from ..fileio import atomic_paths, atomic_write, check_output_path
 from ..limits import check_limit
@@ -47,7 +47,7 @@ from ..motion import Motion
 from ..tracks import write_truth
 from ..video import ThreadedWriter, VideoWriter, codec_for
 
-__all__ = ["SynthSettings", "SyntheticVideo", "disc_coverage", "write_synthetic_video", "output_paths"]
+__all__ = ["SynthSettings", "SyntheticVideo", "write_synthetic_video", "output_paths"]
 
 
 @dataclass
@@ -86,22 +86,6 @@ class SynthSettings:
         lo, hi = self.distractor_speed_px
         if not 0 <= lo <= hi:
             raise BiomotionError("distractor speed range must satisfy 0 <= min <= max")
-
-
-def disc_coverage(c_a: np.ndarray, r_a: np.ndarray, c_b: np.ndarray, r_b: np.ndarray) -> np.ndarray:
-    """Fraction of disc A covered by disc B (broadcasting): lens area / (π r_A²)."""
-    d = np.linalg.norm(c_a - c_b, axis=-1)
-    r1, r2 = np.broadcast_arrays(r_a, r_b)
-    out = np.zeros(np.broadcast(d, r1).shape)
-    inside = d <= np.abs(r2 - r1)
-    out = np.where(inside, np.minimum(r1, r2) ** 2 / r1 ** 2, out)
-    part = (d < r1 + r2) & ~inside
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a1 = r1 ** 2 * np.arccos(np.clip((d ** 2 + r1 ** 2 - r2 ** 2) / (2 * d * r1), -1, 1))
-        a2 = r2 ** 2 * np.arccos(np.clip((d ** 2 + r2 ** 2 - r1 ** 2) / (2 * d * r2), -1, 1))
-        k = np.sqrt(np.clip((-d + r1 + r2) * (d + r1 - r2) * (d - r1 + r2) * (d + r1 + r2), 0, None))
-        lens = (a1 + a2 - 0.5 * k) / (np.pi * r1 ** 2)
-    return np.where(part, lens, out)
 
 
 def output_paths(video: str | Path) -> tuple[Path, Path, Path]:
@@ -154,14 +138,8 @@ class SyntheticVideo:
         xy_all = np.concatenate([truth.xy, dist_xy], 1)
         depth_all = np.concatenate([depth, np.broadcast_to(dist_depth, (T, K))], 1)
         shown = np.concatenate([~np.isnan(truth.xy[..., 0]) & ~self.dropped, ~np.isnan(dist_xy[..., 0])], 1)
-        r_px = self.sphere_radii_m * cam.px_per_m
-        hidden = np.zeros((T, N), bool)
-        for a in range(0, T, 4096):  # in chunks of frames: (frames, N, N + K) at a time
-            b = min(a + 4096, T)
-            cover = disc_coverage(truth.xy[a:b, :, None, :], r_px[None, :N, None], xy_all[a:b, None, :, :],
-                                  r_px[None, None, :])
-            nearer = depth_all[a:b, None, :] < depth[a:b, :, None]
-            hidden[a:b] = ((cover > 0.5) & nearer & shown[a:b, None, :]).any(axis=2)
+        hidden = hidden_markers(truth.xy, depth, self.sphere_radii_m[:N] * cam.px_per_m, xy_all, depth_all,
+                                self.sphere_radii_m * cam.px_per_m, shown)
         truth.visible = truth.visible & ~self.dropped & ~hidden
         self.truth = truth
         self.shown = shown

@@ -53,6 +53,10 @@ def add_parser(sub):
     p.add_argument("--dropout", type=float, default=0.0, metavar="P",
                    help="hide each part with probability P in the training tracks (learns presence priors)")
     p.add_argument("--dropout-seed", type=int, default=0, help="seed of the dropout (default 0)")
+    p.add_argument("--occlusion-radius", type=float, default=None, metavar="M",
+                   help="hide, in the training tracks, each marker that a nearer marker sphere of radius M "
+                        "metres covers by more than half, as synth's truth does (learns which markers each "
+                        "view hides; default: none hidden)")
     p.add_argument("--graph", default="a", choices=["a", "b"], help="triangulated graph (default a)")
     p.add_argument("--var-floor", type=float, default=0.25,
                    help="eigenvalue floor of the covariances, px^2 (default 0.25)")
@@ -82,6 +86,10 @@ def main(args) -> int:
         raise BiomotionError(f"--augment must be 0 or more copies, got {args.augment}")
     if not (np.isfinite(args.dropout) and 0 <= args.dropout < 1):
         raise BiomotionError(f"--dropout must be a probability in [0, 1), got {args.dropout}")
+    if args.occlusion_radius is not None and not (np.isfinite(args.occlusion_radius) and args.occlusion_radius > 0):
+        raise BiomotionError(f"--occlusion-radius must be a positive number of metres, got {args.occlusion_radius}")
+    if args.occlusion_radius is not None and args.truth:
+        raise BiomotionError("--occlusion-radius needs --motion (truth files already say what is visible)")
     for flag, v in (("--augment-seed", args.augment_seed), ("--dropout-seed", args.dropout_seed)):
         if v < 0:
             raise BiomotionError(f"{flag} must be 0 or more, got {v}")
@@ -109,14 +117,14 @@ def main(args) -> int:
             return [t for follow in cameras
                     for t in training_truths(motions, azs, elevation=args.elevation, px_per_m=args.px_per_m,
                                              dropout=args.dropout, seed=args.dropout_seed, follow=follow,
-                                             world=args.world_azimuth)]
+                                             world=args.world_azimuth, occlusion_radius_m=args.occlusion_radius)]
         truths = None if args.views else project(azimuths)
     prov = {"command": command_line() if sys.argv[0].endswith("biomotion") else None,
             "sources": sources}
     if args.motion:
         prov.update(azimuths=parse_azimuths(args.azimuth), relative_azimuths=not args.world_azimuth,
                     elevation=args.elevation, px_per_m=args.px_per_m, fps=args.fps, dropout=args.dropout,
-                    camera=args.camera, augment={"copies": args.augment, "bones": args.augment_bones,
+                    occlusion_radius_m=args.occlusion_radius, camera=args.camera, augment={"copies": args.augment, "bones": args.augment_bones,
                                                  "markers": args.augment_markers, "speed": args.augment_speed,
                                                  "seed": args.augment_seed})
     fit = dict(var_floor=args.var_floor, presence_floor=args.presence_floor, features=args.features)
