@@ -40,6 +40,7 @@ bench: setup
 	$(BIN)/python benchmarks/bench_render.py
 	$(BIN)/python benchmarks/bench_detect.py
 	$(BIN)/python benchmarks/bench_pipeline.py
+	$(BIN)/python benchmarks/bench_view_tracking.py
 
 # Leave-one-subject-out accuracy from rendered pixels (needs the motion capture: BIOMOTION_MOCAP=DIR).
 generalize: setup

@@ -146,6 +146,10 @@ def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relati
     _, tracked = scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous))
     n_tracked = sum(runs)
     assert abs(np.log(full / 1.6)) < 0.03 and abs(np.log(tracked / full)) < 0.01
+    runs[:] = []
+    scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous),
+                                    search=scale_mod.ScaleSearch(track=False))
+    assert sum(runs) == n_full  # tracking off: every window searched in full
     if abs(np.log(previous)) < 0.2:
         assert n_tracked < 0.5 * n_full  # one component: the fine grid only (9 of 22 grid points)
     else:  # the fine grid's best point lay at its edge: searched in full as well

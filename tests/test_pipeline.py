@@ -87,6 +87,24 @@ def test_run_model_option_and_bad_model(videos, tmp_path):
     assert code == 2 and "JSON" in err and not (tmp_path / "p").exists()
 
 
+def test_run_reads_a_model_once_per_version_of_its_file(videos, tmp_path, monkeypatch):
+    import biomotion.label.mixture as mixture
+    from biomotion.label.default import default_model_path
+    from biomotion.pipeline.run import run_video
+
+    model = tmp_path / "model.json"
+    shutil.copy(default_model_path(), model)
+    reads = []
+    real = mixture.load_labeller
+    monkeypatch.setattr(mixture, "load_labeller", lambda path: (reads.append(path), real(path))[1])
+    for i in range(2):
+        run_video(videos / "walk1.mp4", tmp_path / f"r{i}", model=model, overlay=False, truth=False)
+    assert len(reads) == 1
+    model.write_text(model.read_text() + "\n")  # a new version of the file: read again
+    rec = run_video(videos / "walk1.mp4", tmp_path / "r2", model=model, overlay=False, truth=False)
+    assert len(reads) == 2 and rec["frames"] == 60
+
+
 def _summary(out):
     with open(out / "summary.csv", newline="") as fh:
         return {r["name"]: r for r in csv.DictReader(fh)}

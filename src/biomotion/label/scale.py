@@ -48,8 +48,9 @@ __all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_sc
 @dataclass(frozen=True)
 class ScaleSearch:
     """Settings of the scale search: the factor range [lo, hi], grid sizes, frames sampled per
-    window, the per-frame clip of the cost excess (nats), and the most candidates a sampled
-    frame may have."""
+    window, the per-frame clip of the cost excess (nats), the most candidates a sampled
+    frame may have, and whether a window is searched near the previous window's answer
+    (``track``, module docstring) or always in full."""
 
     lo: float = 0.25
     hi: float = 4.0
@@ -58,6 +59,7 @@ class ScaleSearch:
     sample: int = 12
     clip: float = 40.0
     max_candidates: int = 64
+    track: bool = True
 
     def __post_init__(self) -> None:
         if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
@@ -152,7 +154,7 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
         return (0 if len(cms) == 1 else _best_component(cms, sample, scale, search.clip)), float(scale)
     grid = np.geomspace(search.lo, search.hi, search.coarse)
     step = float(np.log(grid[1] / grid[0]))
-    if previous is not None:
+    if previous is not None and search.track:
         s0 = float(np.clip(previous[1], search.lo, search.hi))
         k = 0 if len(cms) == 1 else _best_component(cms, sample, s0, search.clip)
         s, inside = _refine(cms[k], sample, s0, step, search)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import json
 import platform
 import time
@@ -76,6 +77,30 @@ def _windows(frames: Iterator[np.ndarray], size: int) -> Iterator[list]:
         yield win
 
 
+def _load_compiled(path: Path):
+    """The model or mixture at ``path`` and its compiled components, read once per process for
+    each version of the file (a batch worker runs many videos with one model: 0.3 s saved each)."""
+    try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:  # let the loader give its clear error
+        key = (str(path), None, None)
+    return _load_compiled_cached(*key) if key[1] is not None else _compile(path)
+
+
+def _compile(path: Path):
+    from ..label import compile_model
+    from ..label.mixture import load_labeller
+
+    labeller = load_labeller(path)
+    return labeller, [compile_model(m) for m in labeller.models]
+
+
+@functools.lru_cache(maxsize=4)
+def _load_compiled_cached(resolved: str, mtime_ns: int, size: int):
+    return _compile(Path(resolved))
+
+
 def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | None = None,
               allow_missing: bool = False, scale: float | str | None = "auto", max_nodes: int | None = None,
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
@@ -106,9 +131,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     headline errors) where truth exists.
     """
     from ..detect import BlobParams, TrackParams
-    from ..label import compile_model
     from ..label.default import default_model_path
-    from ..label.mixture import load_labeller
     from ..label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES, SequenceLabeller
     from ..video import video_info
 
@@ -122,8 +145,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
         raise BiomotionError(f"chunk must be at least 1 frame, got {chunk}")
     truth_path = truth_beside(video) if truth is None else (None if truth is False else Path(truth))
     model_path = Path(model) if model else default_model_path()
-    labeller = load_labeller(model_path)
-    seq = SequenceLabeller([compile_model(m) for m in labeller.models], allow_missing=allow_missing, scale=scale,
+    labeller, compiled = _load_compiled(model_path)
+    seq = SequenceLabeller(compiled, allow_missing=allow_missing, scale=scale,
                            view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal,
                            time_budget=time_budget, person_threshold=person_threshold)
     blob = blob or BlobParams()
