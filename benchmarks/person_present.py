@@ -7,13 +7,13 @@ following camera, 5% of parts dropped, 16 spurious points a frame (m ≈ 31). Fr
 16–32 clutter points spread over the same image region, moving like body parts. Every frame is
 labelled by the default 360° mixture with missing parts allowed, windows of 60 frames (each
 window's view chosen by likelihood), the default search budget, and no threshold, so the score
-of every frame is known; then the rates are read off at each threshold. (The default threshold,
-3.9 nats per part, was set on other seeds: walk 201 and 202, happy walk 201.)
+of every frame is known; then the rates are read off at each threshold. The default threshold
+is set on other seeds (``--tune``: walk 201 and 202, happy walk 201), never on these.
 
 Prints the rates at the default threshold, a table against the threshold, the labelling rate and
 the slowest frame, and writes the two error rates against the threshold as a PNG.
 
-Usage: python benchmarks/person_present.py [--frames 60] [--png benchmarks/results/person_present.png]
+Usage: python benchmarks/person_present.py [--frames 60] [--png benchmarks/results/person_present.png] [--tune]
 """
 
 from __future__ import annotations
@@ -54,6 +54,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=60, help="frames per view and walker (and as many of clutter)")
     ap.add_argument("--png", default="benchmarks/results/person_present.png")
+    ap.add_argument("--tune", action="store_true",
+                    help="the tuning walkers (walk 201, 202, happy walk 201) instead of the reported ones (41, 42)")
     args = ap.parse_args()
     mix = load_labeller(default_model_path())
     cms = [compile_model(m) for m in mix.models]
@@ -61,7 +63,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     scores = {"person": [], "clutter": []}
     seconds, frames, slowest = 0.0, 0, 0.0
-    for style, seed in (("walk", 41), ("happy-walk", 42)):
+    walkers = (("walk", 201), ("walk", 202), ("happy-walk", 201)) if args.tune else (("walk", 41), ("happy-walk", 42))
+    for style, seed in walkers:
         motion = synthesize(style, seed=seed, n_frames=args.frames)
         phi = facing_azimuth(motion)
         for az in range(0, 360, 30):
@@ -82,7 +85,7 @@ def main() -> None:
     print(f"  with a person judged 'person':  {100 * np.mean(person >= th):.2f}%")
     print(f"  without judged 'no person':     {100 * np.mean(clutter < th):.2f}%")
     print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}")
-    grid = np.round(np.arange(3.0, 5.01, 0.1), 2)
+    grid = np.round(np.arange(3.0, 5.01, 0.05 if args.tune else 0.1), 2)
     miss = [np.mean(person < t) for t in grid]
     fa = [np.mean(clutter >= t) for t in grid]
     for t, a, b in zip(grid, miss, fa):

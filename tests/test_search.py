@@ -11,6 +11,7 @@ from biomotion.body import GRAPH_A, GRAPH_B
 from biomotion.camera import OrthoCamera, project_motion
 from biomotion.corrupt import corrupt
 from biomotion.label import compile_model, fit_model, solve_frames
+from biomotion.label.bruteforce import assignment_costs
 from biomotion.label.default import default_model_path
 from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables
 from biomotion.label.mixture import load_labeller
@@ -107,12 +108,20 @@ def test_never_a_candidate_twice_whatever_the_budget(compiled, walk_truth):
         for am in (False, True):
             res = solve_frames(compiled, frames, allow_missing=am, **kw)
             assert any(not r.exact for r in res)
-            for r in res:
+            for r, f in zip(res, frames):
                 used = [c for c in r.assignment.values() if c >= 0]
                 assert len(used) == len(set(used))
                 assert r.feasible
+                # the reported cost is the returned labelling's own, not the relaxed optimum's
+                own = assignment_costs(compiled.model, f, np.array([[r.assignment[p] for p in compiled.parts]]))[0]
+                assert own == pytest.approx(r.cost, rel=1e-9)
+                if not r.exact:  # scored from a proven lower bound on the best labelling's cost
+                    assert r.bound <= r.cost + 1e-9 and r.score == pytest.approx((none_cost(compiled) - r.bound) / len(compiled.parts))
     exact = solve_frames(compiled, frames[:3], allow_missing=True, max_nodes=100000)
     assert all(r.exact for r in exact)
+    # the bound an inexact frame is scored from is a true lower bound on the best labelling
+    for r, best in zip(solve_frames(compiled, frames[:3], allow_missing=True, max_nodes=3), exact):
+        assert (r.cost if r.exact else r.bound) <= best.cost + 1e-9 <= r.cost + 2e-9
     for r in exact:
         used = [c for c in r.assignment.values() if c >= 0]
         assert len(used) == len(set(used))

@@ -36,8 +36,10 @@ DEFAULT_MAX_NODES = 200
 #: Search budget per frame, in seconds of wall time.
 DEFAULT_TIME_BUDGET = 0.015
 #: Person-present threshold, nats per part (`biomotion.label.search`): frames scoring below it
-#: are judged to hold no person and labelled all missing.
-DEFAULT_PERSON_THRESHOLD = 3.9
+#: are judged to hold no person and labelled all missing. Set on the tuning walkers
+#: (`benchmarks/person_present.py --tune`) as the threshold minimising the larger of the two
+#: error rates, each over its target (1% of persons missed, 5% of clutter taken for a person).
+DEFAULT_PERSON_THRESHOLD = 4.1
 
 
 @dataclass

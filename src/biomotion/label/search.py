@@ -24,7 +24,10 @@ labelling against it,
 so one threshold serves graphs of any size. The relaxed DP's cost is a lower bound on C_best,
 so when (C_none − C_relaxed) / N is already below the threshold the frame holds no person
 whatever the search would find: it is labelled all missing at once (exact, and no search is
-needed on clutter-only frames, where the search is slowest).
+needed on clutter-only frames, where the search is slowest). A frame the search did not solve
+exactly is scored from the tightest lower bound on C_best it proved (the cheapest open node's
+relaxed cost), so its score is an upper bound on the best labelling's, while its ``cost`` is
+that of the labelling returned.
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ class FrameResult:
     score: float = float("nan")
     person: bool = True
     seconds: float = 0.0
+    bound: float = float("nan")  # a proven lower bound on the best distinct labelling's cost (inexact frames)
 
 
 def none_cost(cm: CompiledModel) -> float:
@@ -152,15 +156,17 @@ def _conflict(assign: dict) -> tuple[list[str], int] | None:
     return ps, c
 
 
-def _distinct_repair(res: FrameResult, nodes: int) -> FrameResult:
-    """Each contested candidate kept by its first part, the others labelled missing."""
+def _distinct_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameResult:
+    """Each contested candidate kept by its first part, the others labelled missing; the cost is
+    that of the repaired labelling (the DP with it forced), not the relaxed optimum's."""
     seen: set = set()
     assign = {}
     for p, c in res.assignment.items():
         assign[p] = -1 if (c >= 0 and c in seen) else c
         if c >= 0:
             seen.add(c)
-    return FrameResult(assign, res.cost, nodes, False, True)
+    forced = frame.solve({}, {p: (c if c >= 0 else frame.m) for p, c in assign.items()})
+    return FrameResult(assign, forced.cost if forced is not None else _INF, nodes + 1, False, True)
 
 
 def _assignment_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameResult:
@@ -229,6 +235,7 @@ def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_
             res.nodes = nodes
             return res
         if spent(0.75, max_nodes):
+            lower = cost  # the cheapest open node: no distinct labelling costs less
             # Out of budget: dive greedily from the best open node to a distinct labelling (feasible,
             # not proven optimal), within the rest of the budget; then repair what is left.
             while _conflict(res.assignment) is not None and not spent(1.0, 2 * max_nodes):
@@ -238,16 +245,17 @@ def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_
                     break
                 node, res = min(kids, key=lambda fr: fr[1].cost)
             if _conflict(res.assignment) is not None:
-                if frame.allow_missing:
-                    return _distinct_repair(res, nodes)
-                return _assignment_repair(frame, res, nodes)
-            res.exact, res.nodes = False, nodes
+                res = _distinct_repair(frame, res, nodes) if frame.allow_missing else \
+                    _assignment_repair(frame, res, nodes)
+            else:
+                res.nodes = nodes
+            res.exact, res.bound = False, lower
             return res
         for f, child in children(node, res):
             nodes += 1
             heapq.heappush(heap, (child.cost, counter, f, child))
             counter += 1
-    root.exact, root.nodes = False, nodes
+    root.exact, root.nodes, root.bound = False, nodes, root.cost
     return root
 
 
@@ -303,7 +311,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         else:
             if _conflict(res.assignment) is not None:
                 res = _branch_and_bound(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start)
-            res.score = (c_none - res.cost) / n_parts
+            res.score = (c_none - (res.cost if res.exact else res.bound)) / n_parts
             if person_threshold is not None and res.score < person_threshold:
                 res = _nobody(cm, c_none, res.score)
         res.seconds = time.perf_counter() - start
