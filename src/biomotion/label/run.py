@@ -207,7 +207,7 @@ class SequenceLabeller:
         self.stats = LabelStats(temporal=temporal)
         self._k = 0
         self._s = 1.0 if scale in (None, "auto") else float(scale)
-        self._searched = None  # the last window's searched (component, scale): the next one tracks it
+        self._tracking = False  # (_k, _s) come from a search: the next window's search starts there
 
     def label_window(self, frames: list, tracks: list | None = None) -> LabelledWindow:
         """Label consecutive frames (a list of (m_t, 4) candidate arrays) sharing one view and scale.
@@ -227,10 +227,11 @@ class SequenceLabeller:
             self.stats.crowded_frames += sum(crowded)
         if frames and (self.scale == "auto" or len(self.cms) > 1):
             got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
-                                        search=self.search, previous=self._searched)
+                                        search=self.search,
+                                        previous=(self._k, self._s) if self._tracking else None)
             if got is not None:  # else keep the previous window's view and scale
                 self._k, self._s = got
-                self._searched = got
+                self._tracking = True
         k, s = self._k, self._s
         n = len(frames)
         win = LabelledWindow(np.full((n, len(PARTS)), -1, dtype=int), np.full((n, len(PARTS), 4), np.nan),

@@ -120,6 +120,9 @@ def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
 
 
 def _best_component(cms: list, sample: list, scale: float, clip: float) -> int:
+    """The component whose costs at ``scale`` (missing parts allowed) explain ``sample`` best."""
+    if len(cms) == 1:
+        return 0
     rows = np.concatenate([_grid_costs(cm, sample, np.array([scale]), allow_missing=True) for cm in cms])
     return int(np.argmin(_totals(rows, clip)))
 
@@ -151,12 +154,12 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     if not sample:
         return None
     if scale is not None:
-        return (0 if len(cms) == 1 else _best_component(cms, sample, scale, search.clip)), float(scale)
+        return _best_component(cms, sample, scale, search.clip), float(scale)
     grid = np.geomspace(search.lo, search.hi, search.coarse)
     step = float(np.log(grid[1] / grid[0]))
     if previous is not None and search.track:
         s0 = float(np.clip(previous[1], search.lo, search.hi))
-        k = 0 if len(cms) == 1 else _best_component(cms, sample, s0, search.clip)
+        k = _best_component(cms, sample, s0, search.clip)
         s, inside = _refine(cms[k], sample, s0, step, search)
         if inside:
             return k, s

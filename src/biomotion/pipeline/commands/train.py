@@ -124,9 +124,9 @@ def main(args) -> int:
     if args.motion:
         prov.update(azimuths=parse_azimuths(args.azimuth), relative_azimuths=not args.world_azimuth,
                     elevation=args.elevation, px_per_m=args.px_per_m, fps=args.fps, dropout=args.dropout,
-                    occlusion_radius_m=args.occlusion_radius, camera=args.camera, augment={"copies": args.augment, "bones": args.augment_bones,
-                                                 "markers": args.augment_markers, "speed": args.augment_speed,
-                                                 "seed": args.augment_seed})
+                    occlusion_radius_m=args.occlusion_radius, camera=args.camera,
+                    augment={"copies": args.augment, "bones": args.augment_bones, "markers": args.augment_markers,
+                             "speed": args.augment_speed, "seed": args.augment_seed})
     fit = dict(var_floor=args.var_floor, presence_floor=args.presence_floor, features=args.features)
     if args.views:
         mix = fit_view_mixture(project, graph, views=args.views, spread=parse_azimuths(args.azimuth),
