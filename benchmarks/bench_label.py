@@ -8,7 +8,9 @@ Reports the growth exponent of time in m (log-log slope between the smallest and
 
 Then the temporal labeller's cost (`label_candidates(..., temporal=...)`, the track and motion
 priors) against per-frame labelling on the same candidates (a walk, 4 spurious points a
-frame: m = 20, 600 frames; every part present, as in the DP table above), as a ratio of wall times measured in the same run.
+frame: m = 20, 600 frames; every part present and every frame taken to hold a person, as in
+the DP table above: this small model's person-present scores are not calibrated for the
+default threshold), as a ratio of wall times measured in the same run.
 
 Then the labeller as `label` runs it with a view mixture (`SequenceLabeller`: the view chosen per
 window by likelihood, missing parts allowed, the default search budget and person-present
@@ -205,7 +207,7 @@ def temporal_cost(cm, repeats: int) -> None:
         ts = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            _, st = label_candidates(cm, cands, temporal=mode)
+            _, st = label_candidates(cm, cands, temporal=mode, person_threshold=None)
             ts.append(time.perf_counter() - t0)
         times[mode] = (float(np.median(ts)), st)
     off = times["off"][0]

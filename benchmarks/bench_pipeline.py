@@ -6,6 +6,9 @@ frame) once, then times, median of --repeats, in this one run:
   * run, no overlay  — `run_video(..., overlay=False)`: decode, detect, track, label (default
                        model: the 12-view mixture, scale search), write the CSVs and run.json;
   * run, overlay     — the same, also drawing and encoding overlay.mp4;
+  * two variants of the run without overlay, for what they cost: the temporal labeller off
+    (``temporal="off"``; `run`'s default is online), and Lucas-Kanade for every candidate
+    (``TrackParams(predict_gate_px=0)``: no constant-velocity links);
 and then `batch` over --files copies of a shorter video with 1 and with 2 local worker
 processes (wall time of `run_batch`, process start-up included), reporting the speed-up.
 
@@ -25,6 +28,7 @@ import time
 from pathlib import Path
 
 from biomotion.camera import OrthoCamera
+from biomotion.detect import TrackParams
 from biomotion.motion import synthesize
 from biomotion.pipeline.batch import plan_jobs, run_batch
 from biomotion.pipeline.run import run_video
@@ -63,11 +67,16 @@ def main() -> None:
         dec = _timed(lambda: sum(1 for _ in read_video_frames(video)), args.repeats)
         plain = _timed(lambda: run_video(video, tmp / "plain", overlay=False, allow_missing=True), args.repeats)
         over = _timed(lambda: run_video(video, tmp / "overlay", overlay=True, allow_missing=True), args.repeats)
+        no_temporal = _timed(lambda: run_video(video, tmp / "off", overlay=False, allow_missing=True, temporal="off"),
+                             args.repeats)
+        lk_only = _timed(lambda: run_video(video, tmp / "lk", overlay=False, allow_missing=True,
+                                           track=TrackParams(predict_gate_px=0)), args.repeats)
         rec = run_video(video, tmp / "plain", overlay=False, allow_missing=True)
         print(f"{n} frames 640x480 mp4v, {rec['label']['mean_candidates']:.1f} candidates a frame, "
               f"label error {rec['eval']['label_error']:.2%}; median of {args.repeats}")
         print(f"{'stage':22s} {'seconds':>8s} {'frames/s':>9s} {'x decode time':>14s}")
-        for name, s in (("bare decode", dec), ("run, no overlay", plain), ("run, overlay", over)):
+        for name, s in (("bare decode", dec), ("run, no overlay", plain), ("run, overlay", over),
+                        ("  temporal off", no_temporal), ("  Lucas-Kanade only", lk_only)):
             print(f"{name:22s} {s:8.2f} {n / s:9.0f} {s / dec:14.2f}")
         busy = rec["timings"]
         print(f"busy time in the run without overlay: detect {busy['detect_busy_s']:.2f} s, track "

@@ -151,6 +151,77 @@ def test_velocities_lk_and_nn():
         assert (st.lk_tracked > 0) == use_lk
 
 
+def _velocity_misses(cands, lanes):
+    """Candidates whose velocity is more than 0.5 px/frame off that of their lane (y, v)."""
+    bad = 0
+    for c in cands.frames:
+        for x, y, vx, vy in c:
+            _, v = min(lanes, key=lambda lane: abs(y - lane[0]))
+            bad += np.hypot(vx - v, vy) > 0.5
+    return bad
+
+
+def test_predicted_links_keep_crossing_markers_apart():
+    # A fast marker passes a slower one going the other way, 8 px above it (their discs overlap
+    # as they cross). Lucas-Kanade alone takes the wrong one in some frames (it tracks by
+    # appearance, and the nearer disc in the frame before is the other marker); the
+    # constant-velocity prediction does not.
+    frames = [_disc_image([(10 + 10 * t, 60.0), (120 - 4 * t, 68.0)], size=(120, 200)) for t in range(16)]
+    lanes = [(60.0, 10.0), (68.0, -4.0)]
+    cands, st = detect_video(frames, blob=BlobParams(noise_sigma=1.0))
+    assert st.predicted > 0.8 * st.detections
+    assert _velocity_misses(cands, lanes) == 0
+    # tracks follow the markers: two tracks, each of one lane
+    for lane_y in (60.0, 68.0):
+        ids = {int(tr) for c, trs in zip(cands.frames, cands.tracks) for (x, y, *_), tr in zip(c, trs)
+               if abs(y - lane_y) < 2}
+        assert len(ids) == 1
+    off, st0 = detect_video(frames, blob=BlobParams(noise_sigma=1.0), track=TrackParams(predict_gate_px=0))
+    assert st0.predicted == 0 and _velocity_misses(off, lanes) > 0
+
+
+def test_predicted_links_are_the_least_total_distance_matching():
+    from itertools import permutations
+
+    from biomotion.detect.tracking import _predicted_links
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n, k = rng.integers(0, 5), rng.integers(0, 5)
+        pts, pred = rng.uniform(0, 8, (n, 2)), rng.uniform(0, 8, (k, 2))
+        gate = rng.uniform(1, 6)
+        link = _predicted_links(pts, pred, gate)
+        d = np.linalg.norm(pts[:, None] - pred[None], axis=-1) if n and k else np.zeros((n, k))
+        used = link[link >= 0]
+        assert len(set(used.tolist())) == len(used)                      # one to one
+        assert all(d[i, j] <= gate for i, j in enumerate(link) if j >= 0)  # within the gate
+
+        def score(assign):  # as many links as possible, then the least total distance
+            pairs = [(i, j) for i, j in enumerate(assign) if j >= 0]
+            return (-len(pairs), sum(d[i, j] for i, j in pairs))
+
+        best = min(score(a) for a in _all_assignments(d, gate))
+        assert score(link) == pytest.approx(best)
+
+
+def _all_assignments(d, gate):
+    """Every one-to-one partial matching of rows to columns within the gate (brute force)."""
+    n, k = d.shape
+
+    def rec(i, used):
+        if i == n:
+            yield []
+            return
+        for rest in rec(i + 1, used):
+            yield [-1] + rest
+        for j in range(k):
+            if j not in used and d[i, j] <= gate:
+                for rest in rec(i + 1, used | {j}):
+                    yield [j] + rest
+
+    yield from rec(0, frozenset())
+
+
 @pytest.fixture(scope="module")
 def noisy_video(tmp_path_factory):
     d = tmp_path_factory.mktemp("v")

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from biomotion.pipeline.evaluate import evaluate_labels
+from biomotion.pipeline.evaluate import evaluate_labels, format_report
 from biomotion.tracks import Candidates, read_candidates, read_labels, read_truth, write_candidates
 
 from conftest import run_cli
@@ -267,3 +267,23 @@ def test_run_on_the_shipped_motion_capture_sample(tmp_path, name, bound):
     assert code == 0, err
     rec = json.loads((tmp_path / "o" / "run.json").read_text())
     assert rec["eval"]["label_error"] < bound, rec["eval"]
+
+
+def test_hidden_found_counts_a_hidden_part_labelled_where_it_is():
+    from biomotion.tracks import Labels, Truth
+
+    T, N = 4, 16
+    xy = np.stack([np.stack([np.full(N, 10.0 * t), 20.0 * np.arange(N)], -1) for t in range(T)])
+    truth = Truth(xy=xy, v=np.zeros_like(xy), visible=np.ones((T, N), bool))
+    truth.visible[1, 3] = truth.visible[2, 3] = truth.visible[3, 3] = False  # part 3 hidden in frames 1-3
+    cand = np.tile(np.arange(N), (T, 1))
+    values = np.concatenate([xy, np.zeros_like(xy)], -1)
+    values[2, 3, :2] += 10.0   # frame 2: part 3 labelled 10 px from where it is (a real false reject)
+    cand[3, 3] = -1            # frame 3: part 3 labelled missing (correct)
+    values[3, 3] = np.nan
+    r = evaluate_labels(Labels(cand, values), truth)
+    assert r["false_reject"] == 2 and r["hidden_found"] == 1                 # frame 1 only
+    assert r["label_error"] == pytest.approx(2 / (T * N)) and r["frame_error"] == pytest.approx(2 / T)
+    assert r["label_error_hidden_found"] == pytest.approx(1 / (T * N))
+    assert r["frame_error_hidden_found"] == pytest.approx(1 / T)
+    assert "hidden found" in format_report(r)

@@ -11,7 +11,7 @@ from biomotion.label import compile_model, fit_model
 from biomotion.label.bruteforce import assignment_costs, enumerate_assignments
 from biomotion.label.dp import solve_frames
 from biomotion.label.run import label_candidates, training_truths
-from biomotion.label.temporal import TemporalSettings, frames_to_resolve, motion_priors, track_shares
+from biomotion.label.temporal import TemporalSettings, TrackVotes, frames_to_resolve, motion_priors, track_shares
 from biomotion.motion import synthesize
 from biomotion.pipeline.evaluate import evaluate_labels
 from biomotion.tracks import Candidates, read_candidates, write_candidates
@@ -159,7 +159,7 @@ def test_priors_and_resolve_rule():
     values[1, 0] = frames[1][1]  # frame 1 gave the head the far candidate
     labels = np.full((2, 16), -1)
     labels[0, 0], labels[1, 0] = 0, 1
-    pr = motion_priors(values, frames, ["head"], mode="online", settings=TemporalSettings())
+    pr = motion_priors(values, frames, ["head"], mode="online", settings=TemporalSettings(motion_weight=16.0))
     assert pr[0] is None  # nothing before frame 0
     assert pr[1]["head"][0] < pr[1]["head"][1] and pr[1]["head"][0] < -7  # the candidate where the head went
     assert list(frames_to_resolve(labels, pr, ["head"])) == [1]
@@ -195,9 +195,15 @@ def test_cli_temporal_modes(tmp_path, model):
     code, _, err = run_cli("label", "--candidates", tmp_path / "old.csv", "--model", tmp_path / "m.json",
                            "--temporal", "online", "--out", tmp_path / "x.csv")
     assert code == 2 and "track column" in err and not (tmp_path / "x.csv").exists()
-    code, _, err = run_cli("label", "--candidates", tmp_path / "old.csv", "--model", tmp_path / "m.json",
-                           "--allow-missing", "--out", tmp_path / "y.csv")
-    assert code == 0, err  # an old file still labels without the temporal prior
+    code, out, err = run_cli("label", "--candidates", tmp_path / "old.csv", "--model", tmp_path / "m.json",
+                             "--allow-missing", "--out", tmp_path / "y.csv")
+    assert code == 0, err  # an old file still labels without the temporal prior, and says so
+    assert "no track column" in out and "labelled again" not in out
+    code, out, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
+                             "--allow-missing", "--out", tmp_path / "z.csv")
+    assert code == 0, err
+    assert "temporal offline:" in out  # the default with tracks
+    assert (tmp_path / "z.csv").read_text() == (tmp_path / "offline.csv").read_text()
 
 
 def test_run_temporal_online(tmp_path):
@@ -215,3 +221,40 @@ def test_run_temporal_online(tmp_path):
     assert read_candidates(tmp_path / "o" / "candidates.csv").tracks is not None
     code, _, err = run_cli("run", tmp_path / "v.mp4", "--out", tmp_path / "p", "--temporal", "offline")
     assert code == 2 and "invalid choice" in err
+    for flags, mode in (((), "online"), (("--temporal", "off"), "off")):  # online is run's default
+        code, _, err = run_cli("run", tmp_path / "v.mp4", "--out", tmp_path / f"d{mode}", "--no-overlay",
+                               "--allow-missing", *flags)
+        assert code == 0, err
+        rec = json.loads((tmp_path / f"d{mode}" / "run.json").read_text())
+        assert rec["settings"]["temporal"] == mode == rec["label"]["temporal"]
+
+
+def test_track_votes_carried_across_windows_equal_one_pass():
+    # the online state handed from one window to the next gives the shares of a single pass
+    rng = np.random.default_rng(5)
+    T, labels, tracks, prev, nid = 90, np.full((90, 16), -1), [], [], 0
+    for t in range(T):
+        m = int(rng.integers(0, 22))
+        ids = []
+        for _ in range(m):
+            if prev and rng.random() < 0.85:
+                ids.append(prev.pop(int(rng.integers(len(prev)))))
+            else:
+                ids.append(nid)
+                nid += 1
+        if m and rng.random() < 0.1:
+            ids[0] = -1  # a candidate with no track
+        tracks.append(np.array(ids, dtype=np.int64))
+        prev = [i for i in ids if i >= 0]
+        for p, c in enumerate(rng.permutation(m)[:16]):
+            labels[t, p] = c if rng.random() < 0.9 else -1
+    ts = TemporalSettings(half_life=7.0)
+    whole = track_shares(labels, tracks, mode="online", settings=ts)
+    state = TrackVotes(ts.decay)
+    parts = []
+    for a, b in ((0, 25), (25, 26), (26, 90)):
+        parts += track_shares(labels[a:b], tracks[a:b], mode="online", settings=ts, state=state, start=a)
+    assert all(np.allclose(x, y) for x, y in zip(whole, parts))
+    assert whole[0].shape == (len(tracks[0]), 16) and (whole[0] == 0).all()  # nothing before frame 0
+    assert all((w >= 0).all() and (w.sum(1) < 1).all() for w in whole)     # shares, κ > 0 in the sum
+    assert max(float(w.max()) for w in whole if w.size) > 0.5               # and tracks do carry votes

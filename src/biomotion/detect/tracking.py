@@ -2,20 +2,33 @@
 
 Velocity (docs/FORMATS.md, "Conventions"): v(t) = p(t) − p(t−1) in pixels per frame; frame 0 uses p(1) − p(0).
 
-For each detection p in frame t, LK (cv2.calcOpticalFlowPyrLK, float32 points shaped (N, 1, 2))
-tracks p back into frame t−1 giving q, then q forward into t giving p′. The track is accepted
-when both passes succeed, q lies inside the image, and |p′ − p| ≤ ``fb_max`` px (forward-backward
-consistency). LK runs from the Gaussian pyramid's level 1 up (cv2.pyrDown of each frame, made
-once per frame and shared with the background estimate): markers are several pixels across, a
-``window``-pixel window there spans twice as many full-size pixels, and each LK call costs about
-a quarter — a full-resolution pass would only refine q, which the snap below replaces anyway.
-A pyrDown sample j sits at full-size pixel centre 2j, so u = 2·u_half.
+Each detection p_i of frame t is linked to a detection of frame t−1 in three steps; the first
+that succeeds gives v = p_i − (its position in t−1):
 
-If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel centroid replaces q
-(more accurate than LK's own estimate). A detection whose track fails takes the
-nearest detection of frame t−1 within ``nn_max`` px instead; failing that its velocity is 0 and
-it is counted as untracked. Empty frames and empty neighbours are handled before calling LK
-(which fails on empty input).
+1. **Constant-velocity prediction.** Each detection j of frame t−1, at P_j with velocity V_j,
+   is expected at P̂_j = P_j + V_j. Detections of t and of t−1 are matched one to one so that
+   the total distance Σ |p_i − P̂_j| is least (the assignment problem, scipy's
+   ``linear_sum_assignment``), over pairs within ``predict_gate_px``. Markers that cross one
+   another look alike to an appearance tracker, but their velocities differ: on synthetic walks
+   this cuts the share of velocities off by more than 2 px/frame about fivefold (0.8% → 0.16%
+   of visible markers) and the label error about twofold (docs/MODEL.md, "Detection").
+   ``predict_gate_px = 0`` turns this step off.
+2. **Lucas-Kanade** (cv2.calcOpticalFlowPyrLK, float32 points shaped (N, 1, 2)) for the rest:
+   p is tracked back into frame t−1 giving q, then q forward into t giving p′. The track is
+   accepted when both passes succeed, q lies inside the image, and |p′ − p| ≤ ``fb_max`` px
+   (forward-backward consistency). LK runs from the Gaussian pyramid's level 1 up (cv2.pyrDown
+   of each frame, made once per frame and shared with the background estimate): markers are
+   several pixels across, a ``window``-pixel window there spans twice as many full-size pixels,
+   and each LK call costs about a quarter — a full-resolution pass would only refine q, which
+   the snap below replaces anyway. A pyrDown sample j sits at full-size pixel centre 2j, so
+   u = 2·u_half. If a detection of frame t−1 lies within ``snap_px`` of q, its sub-pixel
+   centroid replaces q (more accurate than LK's own estimate).
+3. **Nearest neighbour**: the nearest detection of frame t−1 within ``nn_max`` px; failing
+   that the velocity is 0 and the detection is counted as untracked.
+
+Frame 0 has no predecessor: its velocities come from steps 2–3 tracking forward into frame 1,
+and frame 1 is predicted from them. Empty frames and empty neighbours are handled
+before calling LK (which fails on empty input).
 """
 
 from __future__ import annotations
@@ -25,6 +38,7 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
@@ -37,8 +51,11 @@ __all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "Dete
 
 @dataclass
 class TrackParams:
-    """Lucas-Kanade and fallback settings (pixels)."""
+    """Linking settings (pixels): the constant-velocity prediction's gate ``predict_gate_px``
+    (0: off), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and ``snap_px``, then the
+    nearest-neighbour fallback's ``nn_max``."""
 
+    predict_gate_px: float = 5.0
     window: int = 9
     levels: int = 1
     fb_max: float = 0.5
@@ -51,6 +68,7 @@ class TrackParams:
 class DetectStats:
     frames: int = 0
     detections: int = 0
+    predicted: int = 0
     lk_tracked: int = 0
     nn_fallback: int = 0
     untracked: int = 0
@@ -102,33 +120,61 @@ def _nearest_fn(ref: np.ndarray):
     return query
 
 
+def _predicted_links(pts_t: np.ndarray, predicted: np.ndarray, gate: float) -> np.ndarray:
+    """Index of the point of the other frame each point of ``pts_t`` (n, 2) continues, −1 for
+    none: the one-to-one matching with ``predicted`` (k, 2) of least total distance over pairs
+    within ``gate`` px."""
+    link = np.full(len(pts_t), -1, dtype=np.int64)
+    if gate <= 0 or len(pts_t) == 0 or len(predicted) == 0:
+        return link
+    d = np.sqrt(((pts_t[:, None, :] - predicted[None, :, :]) ** 2).sum(-1))
+    far = d > gate
+    if far.all():
+        return link
+    rows, cols = linear_sum_assignment(np.where(far, 1e9, d))
+    ok = ~far[rows, cols]
+    link[rows[ok]] = cols[ok]
+    return link
+
+
 def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: np.ndarray,
-               tp: TrackParams, *, sign: float = 1.0) -> tuple[np.ndarray, dict]:
+               tp: TrackParams, *, sign: float = 1.0, predicted: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Velocity of each point of frame t relative to the other frame o (t−1, or t+1 for frame 0).
 
     ``img_t``, ``img_o`` are the frames' pyramid level-1 images (cv2.pyrDown of the frames).
-    Returns v (n, 2) = sign · (p_t − p_o), and counts of LK / nearest-neighbour / untracked;
-    ``counts["link"]`` (n,) int is the index of the point of frame o each point continues
-    (the detection LK snapped to, or the nearest-neighbour match), −1 where none.
+    ``predicted`` (n_o, 2), optional, is where each point of frame o is expected in frame t
+    (its position plus its velocity); points matched to it (step 1 of the module docstring)
+    skip Lucas-Kanade.
+    Returns v (n, 2) = sign · (p_t − p_o), and counts of predicted / LK / nearest-neighbour /
+    untracked; ``counts["link"]`` (n,) int is the index of the point of frame o each point
+    continues (the predicted match, the detection LK snapped to, or the nearest-neighbour
+    match), −1 where none.
     (Pixel coordinates here are centre-of-pixel based for OpenCV: the caller converts.)
     """
     n = len(pts_t)
     v = np.zeros((n, 2))
     link = np.full(n, -1, dtype=np.int64)
-    counts = {"lk": 0, "nn": 0, "none": 0, "link": link}
+    counts = {"predicted": 0, "lk": 0, "nn": 0, "none": 0, "link": link}
     if n == 0:
         return v, counts
     matched = np.zeros(n, bool)
+    if predicted is not None and len(pts_o):
+        pl = _predicted_links(pts_t, predicted, tp.predict_gate_px)
+        matched = pl >= 0
+        link[matched] = pl[matched]
+        v[matched] = sign * (pts_t[matched] - pts_o[pl[matched]])
+        counts["predicted"] = int(matched.sum())
     nearest = _nearest_fn(pts_o)
-    if tp.use_lk:
-        q, ok = _lk(img_t, img_o, pts_t, tp)
+    todo = np.flatnonzero(~matched)
+    if tp.use_lk and len(todo):
+        q, ok = _lk(img_t, img_o, pts_t[todo], tp)
         if nearest is not None:
             d, j = nearest(q)
             snap = ok & (d <= tp.snap_px)
             q[snap] = pts_o[j[snap]]
-            link[snap] = j[snap]
-        v[ok] = sign * (pts_t[ok] - q[ok])
-        matched = ok
+            link[todo[snap]] = j[snap]
+        v[todo[ok]] = sign * (pts_t[todo[ok]] - q[ok])
+        matched[todo[ok]] = True
         counts["lk"] = int(ok.sum())
     rest = np.flatnonzero(~matched)
     if len(rest) and nearest is not None:
@@ -149,8 +195,8 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
     iterable of (H, W) uint8 grey images) in order, an (m_t, 4) array of (x, y, vx, vy) and an
     (m_t,) array of track ids.
 
-    A candidate that continues one of the previous frame (`velocities`' link) takes its track
-    id; when two claim the same one, the nearer keeps it; every other candidate starts a new
+    A candidate that continues one of the previous frame (`velocities`' link: the predicted
+    match, else Lucas-Kanade's, else the nearest neighbour) takes its track id; when two claim the same one, the nearer keeps it; every other candidate starts a new
     track (ids count up from 0).
 
     Frame t is yielded once frame t+1 has been seen (frame 0 needs frame 1 for its velocity),
@@ -176,7 +222,7 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
         stats.seconds_detect += time.perf_counter() - t0
         return half, xy
 
-    prev_img = prev_pts = None
+    prev_img = prev_pts = prev_v = None
     pending = None  # frame 0 waits for frame 1
     ids = _TrackIds()
     detected = prefetch(frames, detect, depth=8) if threaded else map(detect, frames)
@@ -193,11 +239,14 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
                 ready.append((np.concatenate([xy0, v0], 1).reshape(-1, 4), ids.first(len(pts0))))
                 _count(stats, c0, len(pts0))
                 pending = None
-            v, c = velocities(img, pts, prev_img, prev_pts, track)
+                prev_v = v0
+            v, c = velocities(img, pts, prev_img, prev_pts, track, predicted=prev_pts + prev_v)
             ready.append((np.concatenate([xy, v], 1).reshape(-1, 4), ids.next(c["link"], v)))
             _count(stats, c, len(pts))
         stats.seconds_track += time.perf_counter() - t1
         prev_img, prev_pts = img, pts
+        if t:
+            prev_v = v
         stats.frames += 1
         yield from ready
     if pending is not None:  # a single-frame video: no velocity available
@@ -257,6 +306,7 @@ class _TrackIds:
 
 def _count(stats: DetectStats, c: dict, n: int) -> None:
     stats.detections += n
+    stats.predicted += c["predicted"]
     stats.lk_tracked += c["lk"]
     stats.nn_fallback += c["nn"]
     stats.untracked += c["none"]

@@ -26,7 +26,8 @@ from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
 
-__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
+__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD",
+           "DEFAULT_TEMPORAL_FILE", "DEFAULT_TEMPORAL_STREAM", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
 
 
 #: Frames labelled together (sharing one view component and one scale estimate).
@@ -40,6 +41,14 @@ DEFAULT_TIME_BUDGET = 0.015
 #: (`benchmarks/person_present.py --tune`) as the threshold minimising the larger of the two
 #: error rates, each over its target (1% of persons missed, 5% of clutter taken for a person).
 DEFAULT_PERSON_THRESHOLD = 4.1
+#: The temporal mode of the command line when nothing is asked for: ``label`` (a whole file)
+#: uses the votes of every other frame, ``run`` and ``batch`` (streaming) those of earlier
+#: frames. Chosen on tuning videos (walks, happy walks, walks with turns and dances of seeds
+#: 31, 32 and 61–63, from pixels): both lowered the mean label error modulo left/right of the
+#: default model from 18.6% (off) to 14.6% (offline) and 15.6% (online) over 12 videos. The
+#: library's own default stays "off", the paper's per-frame labelling.
+DEFAULT_TEMPORAL_FILE = "offline"
+DEFAULT_TEMPORAL_STREAM = "online"
 
 
 @dataclass
@@ -263,17 +272,18 @@ class SequenceLabeller:
                component: int) -> list:
         """The temporal priors of consecutive frames (`biomotion.label.temporal`) from their
         per-frame labels: online, the track votes of earlier frames (carried over from earlier
-        windows); offline, the votes of all other frames plus the motion prior. (Online, the
-        motion prior from the previous frame alone made labels worse on the tuning videos:
-        walk and happy walk of seed 31, label error 1.24% → 1.33–4.3%.)"""
+        windows); offline, the votes of all other frames, plus the motion prior when its
+        weight is above 0 (it is 0 by default). (Online, the motion prior from the previous
+        frame alone made labels worse on the tuning videos: walk and happy walk of seed 31,
+        label error 1.24% → 1.33–4.3%.)"""
         parts = self.cms[component].parts
         ts = self.temporal_settings
         online = mode == "online"
         shares = track_shares(candidate, tracks, mode=mode, settings=ts, state=self._votes if online else None,
                               start=self._t0 if online else 0)
         votes = [priors_from_shares(w, parts, ts.weight) for w in shares]
-        if online:  # one-sided predictions from possibly wrong labels mislead more than they help
-            return votes
+        if online or ts.motion_weight <= 0:  # online: one-sided predictions from possibly wrong labels
+            return votes                     # mislead more than they help
         return combine_priors(votes, motion_priors(values, frames, parts, mode=mode, settings=ts))
 
     @staticmethod

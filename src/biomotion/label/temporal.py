@@ -17,10 +17,14 @@ offline those of every s ≠ t (a forward and a backward pass). The share of par
 
 (κ = 1: a track seen once is not trusted as much as one seen for a second).
 
-**Motion prior** (offline only): a part labelled at t−1 at x with velocity v is expected at
-x + v, and one labelled at t+1 at x' with velocity v' at x' − v'; a candidate near the
-expectation gets a bonus up to γ, and "missing" gets it when no candidate is near
-(`motion_priors`).
+**Motion prior** (offline only, and off by default: γ = 0): a part labelled at t−1 at x with
+velocity v is expected at x + v, and one labelled at t+1 at x' with velocity v' at x' − v'; a
+candidate near the expectation gets a bonus up to γ, and "missing" gets it when no candidate
+is near (`motion_priors`). It follows the per-frame labels, wrong ones included: on the tuning
+dances (seeds 31 and 32, from pixels) γ = 16 nats gave frame errors of 72.8% and 62.7% against
+55.8% and 45.7% without it, and on the tuning walks it changed frame errors by 0.3% or less.
+Since the detector links candidates by a constant-velocity prediction
+(`biomotion.detect.tracking`), the tracks already carry that information.
 
 **Prior.** Frame t is labelled again by the exact DP with the cost of giving candidate c to
 part p lowered by β·w_t(τ(c), p) nats, plus the motion bonus offline
@@ -58,13 +62,14 @@ class TemporalSettings:
     (votes), motion-prior weight γ (``motion_weight``, nats) and its ``sigma_px`` σ (pixels).
 
     The defaults were chosen on synthetic walks and happy walks of seed 31 (noise 10, texture,
-    10 distractors), none of which are among the figures reported for the temporal labeller.
+    10 distractors), and γ = 0 (no motion prior) on walks, happy walks and dances of seeds 31
+    and 32; none of these are among the figures reported for the temporal labeller.
     """
 
     weight: float = 16.0
     half_life: float = 30.0
     kappa: float = 1.0
-    motion_weight: float = 16.0
+    motion_weight: float = 0.0
     sigma_px: float = 1.5
 
     def __post_init__(self) -> None:
@@ -83,35 +88,52 @@ def _votes_of_frame(cand_row: np.ndarray, n_cands: int) -> np.ndarray:
     """(m, 17) one-hot votes of a frame's candidates from its labels (16,) (−1 = missing)."""
     v = np.zeros((n_cands, _N))
     v[:, _CLUTTER] = 1.0
-    for p, c in enumerate(cand_row):
-        if 0 <= c < n_cands:
-            v[c, _CLUTTER] = 0.0
-            v[c, p] = 1.0
+    parts = np.flatnonzero((cand_row >= 0) & (cand_row < n_cands))
+    v[cand_row[parts], _CLUTTER] = 0.0
+    v[cand_row[parts], parts] = 1.0
     return v
 
 
 class TrackVotes:
-    """Faded votes per track, updated frame by frame (the state of the online prior)."""
+    """Faded votes per track, updated frame by frame (the state of the online prior).
+
+    Track ids index arrays that grow as new ids come: ``votes[τ]`` (17,) as of frame
+    ``last[τ]`` (a track with no vote yet holds zeros). Ids are unique within a frame (as
+    `detect` writes them).
+    """
 
     def __init__(self, decay: float):
         self.decay = decay
-        self.votes: dict[int, np.ndarray] = {}
-        self.last: dict[int, int] = {}
+        self.votes = np.zeros((0, _N))
+        self.last = np.zeros(0)
 
-    def get(self, track: int, t: int) -> np.ndarray | None:
-        v = self.votes.get(track)
-        if v is None:
-            return None
-        return v * self.decay ** (t - self.last[track])
+    def _grow(self, top: int) -> None:
+        if top >= len(self.last):
+            n = max(top + 1, 2 * len(self.last))
+            self.votes = np.concatenate([self.votes, np.zeros((n - len(self.votes), _N))])
+            self.last = np.concatenate([self.last, np.zeros(n - len(self.last))])
+
+    def get_many(self, tracks: np.ndarray, t: int) -> np.ndarray:
+        """(n, 17) faded votes of ``tracks`` (n,) at frame t; zeros for unknown (−1) or new ids."""
+        tracks = np.asarray(tracks, dtype=np.int64)
+        if len(tracks) and (tracks >= 0).all() and tracks.max() < len(self.last):
+            return self.votes[tracks] * (self.decay ** (t - self.last[tracks]))[:, None]
+        out = np.zeros((len(tracks), _N))
+        known = (tracks >= 0) & (tracks < len(self.last))
+        if known.any():
+            tr = tracks[known]
+            out[known] = self.votes[tr] * (self.decay ** (t - self.last[tr]))[:, None]
+        return out
 
     def add(self, tracks: np.ndarray, votes: np.ndarray, t: int) -> None:
-        for tr, v in zip(tracks, votes):
-            if tr < 0:
-                continue
-            tr = int(tr)
-            old = self.get(tr, t)
-            self.votes[tr] = v.copy() if old is None else old + v
-            self.last[tr] = t
+        tracks = np.asarray(tracks, dtype=np.int64)
+        ok = tracks >= 0
+        if not ok.any():
+            return
+        tr = tracks[ok]
+        self._grow(int(tr.max()))
+        self.votes[tr] = self.get_many(tr, t) + votes[ok]
+        self.last[tr] = t
 
 
 def _pass(labels: np.ndarray, frames_tracks: list, order, decay: float, state: TrackVotes | None = None,
@@ -124,13 +146,7 @@ def _pass(labels: np.ndarray, frames_tracks: list, order, decay: float, state: T
     for t in order:
         now = sign * (start + t)
         tracks = frames_tracks[t]
-        got = np.zeros((len(tracks), _N))
-        for i, tr in enumerate(tracks):
-            if tr >= 0:
-                v = state.get(int(tr), now)
-                if v is not None:
-                    got[i] = v
-        out[t] = got
+        out[t] = state.get_many(tracks, now)
         state.add(tracks, _votes_of_frame(labels[t], len(tracks)), now)
     return out
 
@@ -162,7 +178,10 @@ def priors_from_shares(shares: np.ndarray, parts, weight: float) -> dict:
     """The track prior of one frame: part -> (m + 1,) costs, −β·w per candidate, 0 for missing."""
     from ..body import PART_INDEX
 
-    return {p: np.append(-weight * shares[:, PART_INDEX[p]], 0.0) for p in parts}
+    cols = [PART_INDEX[p] for p in parts]
+    costs = np.zeros((len(cols), len(shares) + 1))
+    costs[:, :-1] = -weight * shares[:, cols].T
+    return dict(zip(parts, costs))
 
 
 def _closeness(cands: np.ndarray, pred: np.ndarray, sigma: float, *, own_velocity: int) -> np.ndarray:
@@ -249,10 +268,10 @@ def frames_to_resolve(labels: np.ndarray, priors: list, parts) -> np.ndarray:
     for t, pr in enumerate(priors):
         if not pr:
             continue
-        for p, v in pr.items():
-            c = labels[t, PART_INDEX[p]]
-            chosen = v[c] if c >= 0 else v[-1]
-            if chosen > v.min() + 1e-12:
-                out.append(t)
-                break
+        names = list(pr)
+        costs = np.stack([pr[p] for p in names])                  # (k, m + 1), the last: missing
+        chosen = labels[t, [PART_INDEX[p] for p in names]]
+        taken = costs[np.arange(len(names)), np.where(chosen >= 0, chosen, costs.shape[1] - 1)]
+        if (taken > costs.min(1) + 1e-12).any():
+            out.append(t)
     return np.array(out, dtype=int)

@@ -13,6 +13,14 @@ wrong part / all frames. "Modulo left/right swap" scores each frame against the 
 against the truth with every left part exchanged for its right twin, and keeps the better
 (a side view cannot tell left from right, paper §4.3).
 
+"Hidden found" (an extra figure; the paper's errors above are unchanged) also counts as correct
+a part that is not visible but that the labeller put within ``radius`` of its true position: a
+marker more than half behind a nearer sphere is not visible by the truth's rule, yet the
+detector often still finds it (two overlapping discs are split into two centroids), and
+labelling it where it is is not a mistake a user would see. A candidate near a hidden part is
+the same blob as its occluder's only when the two are within the radius of each other; the
+occluder then has no candidate and is still counted wrong.
+
 Frames are matched by their numbers (``frame_numbers`` of the labels or candidates and of the
 truth); frames only one side holds are not scored, and are counted in the result
 (``frames_only_in_labels``, ``frames_only_in_truth``) and in its note. No frame in common is an
@@ -60,6 +68,9 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     # Swapped truth: part n is compared with the truth of its twin.
     out_sw = _outcomes(chosen[:, cols], miss[:, cols], txy[:, swap][:, cols], vis[:, swap][:, cols], radius)
     wrong, wrong_sw = out["wrong"], out_sw["wrong"]
+    with np.errstate(invalid="ignore"):
+        found_hidden = out["false_reject"] & (np.linalg.norm(chosen[:, cols] - txy[:, cols], axis=-1) <= radius)
+    wrong_found = wrong & ~found_hidden
     per_frame = wrong.sum(1)
     per_frame_sw = np.minimum(per_frame, wrong_sw.sum(1))
     use_sw = wrong_sw.sum(1) < per_frame
@@ -72,6 +83,9 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
         "label_error": float(per_frame.sum() / total), "frame_error": float((per_frame > 0).mean()),
         "label_error_mod_swap": float(per_frame_sw.sum() / total),
         "frame_error_mod_swap": float((per_frame_sw > 0).mean()),
+        "hidden_found": int(found_hidden.sum()),
+        "label_error_hidden_found": float(wrong_found.sum() / total),
+        "frame_error_hidden_found": float(wrong_found.any(1).mean()),
         "false_accept": int(out["false_accept"].sum()), "false_reject": int(out["false_reject"].sum()),
         "wrong_label": int(out["wrong_label"].sum()),
         "false_accept_rate": float(out["false_accept"].sum() / total),
@@ -122,6 +136,8 @@ def format_report(r: dict) -> str:
         f"{'':24s}{'label-by-label':>16s}{'frame-by-frame':>16s}",
         f"{'error':24s}{r['label_error']:>16.2%}{r['frame_error']:>16.2%}",
         f"{'error mod L/R swap':24s}{r['label_error_mod_swap']:>16.2%}{r['frame_error_mod_swap']:>16.2%}",
+        f"{'error, hidden found ok':24s}{r['label_error_hidden_found']:>16.2%}{r['frame_error_hidden_found']:>16.2%}"
+        f"   ({r['hidden_found']} hidden parts labelled where they are)",
         f"false accept {r['false_accept']} ({r['false_accept_rate']:.2%})   "
         f"false reject {r['false_reject']} ({r['false_reject_rate']:.2%})   "
         f"wrong label {r['wrong_label']} ({r['wrong_label_rate']:.2%})",

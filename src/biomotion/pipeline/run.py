@@ -32,7 +32,7 @@ from tqdm import tqdm
 from .. import __version__
 from ..errors import BiomotionError
 from ..fileio import atomic_paths, atomic_write
-from ..label.run import DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET
+from ..label.run import DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET
 from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_rows, frame_record_rows, label_rows
 
 __all__ = ["RUN_FILES", "truth_beside", "run_video", "run_complete"]
@@ -104,7 +104,7 @@ def _load_compiled_cached(resolved: str, mtime_ns: int, size: int):
 def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | None = None,
               allow_missing: bool = False, scale: float | str | None = "auto", max_nodes: int | None = None,
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
-              progress: bool = False, chunk: int | None = None, temporal: str = "off",
+              progress: bool = False, chunk: int | None = None, temporal: str = DEFAULT_TEMPORAL_STREAM,
               time_budget: float | None = DEFAULT_TIME_BUDGET,
               person_threshold: float | None = DEFAULT_PERSON_THRESHOLD) -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
@@ -115,8 +115,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     out_dir : folder for the outputs (created)
     model : model or view-mixture JSON; None uses the default model shipped with biomotion
     allow_missing, scale, max_nodes, chunk : labelling settings (`biomotion.label.run.SequenceLabeller`)
-    temporal : "off" (default) or "online" (the track and motion prior from earlier frames,
-        `biomotion.label.temporal`)
+    temporal : "online" (default: the track votes of earlier frames, `biomotion.label.temporal`)
+        or "off" (each frame alone)
     time_budget, person_threshold : the search budget per frame (seconds) and the person-present
         threshold (nats per part), as `SequenceLabeller` (None: no time limit, no decision)
     blob, track : `BlobParams`, `TrackParams` (None: defaults)

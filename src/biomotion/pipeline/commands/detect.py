@@ -1,4 +1,4 @@
-"""``biomotion detect``: video to candidates CSV (blob centroids, Lucas-Kanade velocities)."""
+"""``biomotion detect``: video to candidates CSV (blob centroids, velocities and tracks from frame-to-frame links)."""
 
 from __future__ import annotations
 
@@ -33,6 +33,10 @@ def add_detect_args(p) -> None:
     g.add_argument("--fit-clusters", action="store_true",
                    help="fit one more disc, by least squares, to blobs that one or two discs do not explain "
                         "(clusters of three markers); better recall on tight clusters, slower on cluttered video")
+    g.add_argument("--predict-gate", type=float, default=t.predict_gate_px,
+                   help="link each candidate first to the previous frame's candidate whose constant-velocity "
+                        "prediction lies nearest (one to one, least total distance), within this many px "
+                        f"(default {t.predict_gate_px:g}; 0: off, Lucas-Kanade for every candidate)")
     g.add_argument("--no-lk", action="store_true", help="velocities by nearest neighbour only (no Lucas-Kanade)")
     g.add_argument("--fb-max", type=float, default=t.fb_max,
                    help=f"forward-backward LK error allowed, px (default {t.fb_max:g})")
@@ -46,11 +50,11 @@ def params_from(args):
 
     from ...detect import BlobParams, TrackParams
 
-    for name in ("k_sigma", "min_contrast", "noise_sigma", "elongation", "fb_max", "nn_max"):
+    for name in ("k_sigma", "min_contrast", "noise_sigma", "elongation", "fb_max", "nn_max", "predict_gate"):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
             raise BiomotionError(f"--{name.replace('_', '-')} must be a finite number, got {v}")
-    for name in ("k_sigma", "noise_sigma", "fb_max", "nn_max"):
+    for name in ("k_sigma", "noise_sigma", "fb_max", "nn_max", "predict_gate"):
         v = getattr(args, name)
         if v is not None and v < 0:
             raise BiomotionError(f"--{name.replace('_', '-')} must be >= 0, got {v}")
@@ -61,7 +65,8 @@ def params_from(args):
                       cluster_fit=args.fit_clusters)
     if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
         raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
-    track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max)
+    track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max,
+                        predict_gate_px=args.predict_gate)
     return blob, track
 
 
@@ -69,9 +74,10 @@ def add_parser(sub):
     p = sub.add_parser(NAME, help="find bright markers in a video and give them velocities",
                        description="Detect bright blobs (background-subtracted threshold, connected components, "
                                    "intensity-weighted sub-pixel centroids; two markers merged in one blob are "
-                                   "separated by a two-disc moment model) and measure each one's velocity by "
-                                   "pyramidal Lucas-Kanade back to the previous frame, with a forward-backward "
-                                   "check and a nearest-neighbour fallback; writes a candidates CSV.")
+                                   "separated by a two-disc moment model) and link each one to a blob of the previous "
+                                   "frame, for its velocity and track: first by a constant-velocity prediction "
+                                   "(one to one, least total distance), then by pyramidal Lucas-Kanade with a "
+                                   "forward-backward check, then by nearest neighbour; writes a candidates CSV.")
     p.add_argument("video", metavar="VIDEO")
     p.add_argument("--out", required=True, metavar="candidates.csv", help="output candidates CSV")
     add_detect_args(p)
@@ -107,7 +113,7 @@ def main(args) -> int:
     wall = time.perf_counter() - t0
     n = max(st.frames, 1)
     say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
-        f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
+        f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.predicted} predicted, {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
         f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
         f"decoding, detection and tracking on three threads (busy {st.seconds_detect / n * 1e3:.2f} ms "
         f"detecting, {st.seconds_track / n * 1e3:.2f} ms tracking a frame) -> {args.out}")

@@ -14,7 +14,8 @@ NAME = "label"
 def add_label_args(p, *, offline: bool = False) -> None:
     """Model and labelling options (shared with ``run`` and ``batch``, which stream and so
     offer no offline temporal mode)."""
-    from ...label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TIME_BUDGET
+    from ...label.run import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_FILE,
+                              DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
 
     g = p.add_argument_group("labelling")
     g.add_argument("--model", default=None, metavar="model.json",
@@ -39,11 +40,17 @@ def add_label_args(p, *, offline: bool = False) -> None:
     g.add_argument("--always-person", action="store_true",
                    help="judge every frame to hold a person (the paper's setting): never label a frame all "
                         "missing for want of one")
-    g.add_argument("--temporal", default="off", choices=["off", "online", "offline"] if offline else ["off", "online"],
-                   help="label each frame alone (off, the default) or again with a prior from the labels other "
-                        "frames gave the same candidate tracks and predicted positions: online uses earlier "
-                        "frames only" + (", offline all of them" if offline else "") +
-                        "; needs the track column that detect writes")
+    if offline:
+        temporal_help = (f"off: label each frame alone (the paper); online: label again with a prior from the "
+                         f"labels earlier frames gave the same candidate tracks; offline: from all other frames "
+                         f"(default {DEFAULT_TEMPORAL_FILE} when the candidates have the track column that detect "
+                         f"writes, else off)")
+    else:
+        temporal_help = (f"off: label each frame alone (the paper); online: label again with a prior from the "
+                         f"labels earlier frames gave the same candidate tracks (default {DEFAULT_TEMPORAL_STREAM}; "
+                         f"a stream has no later frames, so no offline mode)")
+    g.add_argument("--temporal", default=None if offline else DEFAULT_TEMPORAL_STREAM,
+                   choices=["off", "online", "offline"] if offline else ["off", "online"], help=temporal_help)
 
 
 def search_settings(args) -> dict:
@@ -132,10 +139,17 @@ def main(args) -> int:
     cands = read_candidates(args.candidates)
     if cands.n_frames == 0:
         raise BiomotionError(f"{args.candidates}: no frames")
+    temporal = args.temporal
+    if temporal is None:
+        from ...label.run import DEFAULT_TEMPORAL_FILE
+
+        temporal = DEFAULT_TEMPORAL_FILE if cands.tracks is not None else "off"
+        if cands.tracks is None:
+            say(f"{args.candidates} has no track column: each frame is labelled alone (temporal off)")
     windows: list = []
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
-                                  temporal=args.temporal, windows=windows, **search_settings(args))
+                                  temporal=temporal, windows=windows, **search_settings(args))
     if args.frames_out:
         write_frame_records(windows, [len(f) for f in cands.frames], args.frames_out,
                             frame_numbers=cands.frame_numbers)
