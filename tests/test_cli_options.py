@@ -68,7 +68,7 @@ def clip(tmp_path_factory):
 def _detect(clip, tmp_path, *flags):
     code, out, err = run_cli("detect", clip, "--out", tmp_path / "c.csv", *flags)
     assert code == 0, err
-    counts = dict(re.findall(r"(\d+) (predicted|Lucas-Kanade|nearest|untracked)", out)[i][::-1] for i in range(4))
+    counts = dict(re.findall(r"(\d+) (predicted|resumed|Lucas-Kanade|nearest|untracked)", out)[i][::-1] for i in range(5))
     return read_candidates(tmp_path / "c.csv").counts().sum(), {k: int(v) for k, v in counts.items()}
 
 
@@ -82,7 +82,11 @@ def test_detect_options_change_what_they_say(clip, tmp_path):
     assert _detect(clip, tmp_path, "--background-px", "15")[0] > 0
     assert _detect(clip, tmp_path, "--fit-clusters")[0] >= n0
     _, c = _detect(clip, tmp_path, "--predict-gate", "0")
-    assert c["predicted"] == 0 and c["Lucas-Kanade"] > c0["Lucas-Kanade"]
+    assert c["predicted"] == 0 and c["resumed"] == 0 and c["Lucas-Kanade"] > c0["Lucas-Kanade"]
+    _, c = _detect(clip, tmp_path, "--coast-frames", "0")
+    assert c["resumed"] == 0 and c["predicted"] > 0
+    _, c = _detect(clip, tmp_path, "--coast-frames", "20")
+    assert c["resumed"] >= c0["resumed"]
     _, c = _detect(clip, tmp_path, "--predict-gate", "0", "--no-lk")
     assert c["Lucas-Kanade"] == 0 and c["nearest"] > 0
     _, c = _detect(clip, tmp_path, "--predict-gate", "0", "--no-lk", "--nn-max", "0")
@@ -91,6 +95,8 @@ def test_detect_options_change_what_they_say(clip, tmp_path):
     assert c["Lucas-Kanade"] < c0["Lucas-Kanade"] + c0["predicted"]
     code, _, err = run_cli("detect", clip, "--out", tmp_path / "x.csv", "--background-px", "2")
     assert code == 2 and "--background-px" in err and not (tmp_path / "x.csv").exists()
+    code, _, err = run_cli("detect", clip, "--out", tmp_path / "x.csv", "--coast-frames", "-1")
+    assert code == 2 and "--coast-frames" in err and not (tmp_path / "x.csv").exists()
 
 
 def test_run_and_batch_pass_detection_options_through(clip, tmp_path):
@@ -100,13 +106,13 @@ def test_run_and_batch_pass_detection_options_through(clip, tmp_path):
     rec = json.loads((tmp_path / "r" / "run.json").read_text())
     assert rec["settings"]["blob"]["min_area"] == 100000 and rec["detect"]["detections"] == 0
     code, _, err = run_cli("batch", clip, "--out", tmp_path / "b", "--no-overlay", "--no-lk", "--nn-max", "5",
-                           "--predict-gate", "2.5",
+                           "--predict-gate", "2.5", "--coast-frames", "5",
                            "--fb-max", "0.25", "--noise-sigma", "4", "--background-px", "21", "--fit-clusters",
                            "--workers", "1", "--allow-missing")
     assert code == 0, err
     rec = json.loads((tmp_path / "b" / "w" / "run.json").read_text())
     assert rec["settings"]["track"] == {**rec["settings"]["track"], "use_lk": False, "nn_max": 5.0, "fb_max": 0.25,
-                                           "predict_gate_px": 2.5}
+                                           "predict_gate_px": 2.5, "coast_frames": 5}
     assert rec["settings"]["blob"]["noise_sigma"] == 4.0 and rec["settings"]["blob"]["background_px"] == 21
     assert rec["settings"]["blob"]["cluster_fit"] is True and rec["detect"]["lk_tracked"] == 0
 

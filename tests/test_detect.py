@@ -180,6 +180,42 @@ def test_predicted_links_keep_crossing_markers_apart():
     assert st0.predicted == 0 and _velocity_misses(off, lanes) > 0
 
 
+def _lane_tracks(cands, lane_of) -> dict:
+    """Track ids seen in each lane: lane_of(t, x, y) names the lane of a candidate (None: skip)."""
+    out: dict = {}
+    for t, (c, trs) in enumerate(zip(cands.frames, cands.tracks)):
+        for (x, y, _, _), tr in zip(c, trs):
+            lane = lane_of(t, x, y)
+            if lane is not None:
+                out.setdefault(lane, set()).add(int(tr))
+    return out
+
+
+def test_lost_tracks_are_resumed_after_a_merge_or_a_gap():
+    def head_on(t, x, y):  # A goes down, B up the same column; they merge into one blob at t = 13
+        a, b = abs(y - (20 + 3 * t)) < 2, abs(y - (100 - 3 * t)) < 2
+        return "A" if a and not b else ("B" if b and not a else None)
+
+    frames = [_disc_image([(60.0, 20 + 3 * t), (61.0, 100 - 3 * t)], size=(120, 120)) for t in range(26)]
+    # B is not drawn in frames 8 and 9, then comes back where it was going
+    gap = [_disc_image([(40.0, 30 + 2 * t)] + ([] if t in (8, 9) else [(90.0, 30 + 3 * t)]), size=(120, 140))
+           for t in range(20)]
+    for coast in (3, 0):
+        cands, st = detect_video(frames, blob=BlobParams(noise_sigma=1.0), track=TrackParams(coast_frames=coast))
+        assert min(len(c) for c in cands.frames) == 1  # the merge happened
+        lanes = _lane_tracks(cands, head_on)
+        after, st_gap = detect_video(gap, blob=BlobParams(noise_sigma=1.0), track=TrackParams(coast_frames=coast))
+        b_lane = _lane_tracks(after, lambda t, x, y: "A" if x < 65 else "B")["B"]
+        vb = [float(c[c[:, 0] > 65, 3][0]) for c in after.frames if (c[:, 0] > 65).any()]
+        if coast:
+            assert lanes == {"A": lanes["A"], "B": lanes["B"]} and len(lanes["A"]) == len(lanes["B"]) == 1
+            assert len(b_lane) == 1 and st_gap.resumed == 1
+            assert np.allclose(vb, 3.0, atol=0.05)  # its velocity after the gap too: (p − p_last) / 3 frames
+        else:  # without coasting one of the two comes out of the merge on a new track, and B after its gap
+            assert len(lanes["A"]) + len(lanes["B"]) == 3
+            assert len(b_lane) == 2 and st_gap.resumed == 0 and min(vb) == 0.0
+
+
 def test_predicted_links_are_the_least_total_distance_matching():
     from itertools import permutations
 

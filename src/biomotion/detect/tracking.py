@@ -13,6 +13,11 @@ that succeeds gives v = p_i − (its position in t−1):
    this cuts the share of velocities off by more than 2 px/frame about fivefold (0.8% → 0.16%
    of visible markers) and the label error about twofold (docs/MODEL.md, "Detection").
    ``predict_gate_px = 0`` turns this step off.
+   Tracks that found no detection in the last ``coast_frames`` frames (a marker hidden
+   behind another, or dropped) take part too, at P_j + k·V_j after k frames unseen and with
+   the gate grown by √k: a marker that comes back resumes its own track, with the velocity
+   (p_i − P_j)/k. Without this, two markers that merge into one blob and part again come out
+   of it on one track between them and a new one, and which is which is a coin toss.
 2. **Lucas-Kanade** (cv2.calcOpticalFlowPyrLK, float32 points shaped (N, 1, 2)) for the rest:
    p is tracked back into frame t−1 giving q, then q forward into t giving p′. The track is
    accepted when both passes succeed, q lies inside the image, and |p′ − p| ≤ ``fb_max`` px
@@ -52,10 +57,12 @@ __all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "Dete
 @dataclass
 class TrackParams:
     """Linking settings (pixels): the constant-velocity prediction's gate ``predict_gate_px``
-    (0: off), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and ``snap_px``, then the
+    (0: off) and how many frames a track that found no detection is still predicted
+    (``coast_frames``; 0: none), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and ``snap_px``, then the
     nearest-neighbour fallback's ``nn_max``."""
 
     predict_gate_px: float = 5.0
+    coast_frames: int = 3
     window: int = 9
     levels: int = 1
     fb_max: float = 0.5
@@ -69,6 +76,7 @@ class DetectStats:
     frames: int = 0
     detections: int = 0
     predicted: int = 0
+    resumed: int = 0
     lk_tracked: int = 0
     nn_fallback: int = 0
     untracked: int = 0
@@ -120,15 +128,16 @@ def _nearest_fn(ref: np.ndarray):
     return query
 
 
-def _predicted_links(pts_t: np.ndarray, predicted: np.ndarray, gate: float) -> np.ndarray:
+def _predicted_links(pts_t: np.ndarray, predicted: np.ndarray, gate) -> np.ndarray:
     """Index of the point of the other frame each point of ``pts_t`` (n, 2) continues, −1 for
     none: the one-to-one matching with ``predicted`` (k, 2) of least total distance over pairs
-    within ``gate`` px."""
+    within ``gate`` px (a number, or one per prediction, (k,))."""
     link = np.full(len(pts_t), -1, dtype=np.int64)
-    if gate <= 0 or len(pts_t) == 0 or len(predicted) == 0:
+    gate = np.broadcast_to(np.asarray(gate, float), (len(predicted),))
+    if len(pts_t) == 0 or len(predicted) == 0 or not (gate > 0).any():
         return link
     d = np.sqrt(((pts_t[:, None, :] - predicted[None, :, :]) ** 2).sum(-1))
-    far = d > gate
+    far = d > gate[None, :]
     if far.all():
         return link
     rows, cols = linear_sum_assignment(np.where(far, 1e9, d))
@@ -138,32 +147,51 @@ def _predicted_links(pts_t: np.ndarray, predicted: np.ndarray, gate: float) -> n
 
 
 def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: np.ndarray,
-               tp: TrackParams, *, sign: float = 1.0, predicted: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+               tp: TrackParams, *, sign: float = 1.0, predicted: np.ndarray | None = None,
+               coasted: tuple | None = None) -> tuple[np.ndarray, dict]:
     """Velocity of each point of frame t relative to the other frame o (t−1, or t+1 for frame 0).
 
     ``img_t``, ``img_o`` are the frames' pyramid level-1 images (cv2.pyrDown of the frames).
     ``predicted`` (n_o, 2), optional, is where each point of frame o is expected in frame t
     (its position plus its velocity); points matched to it (step 1 of the module docstring)
-    skip Lucas-Kanade.
-    Returns v (n, 2) = sign · (p_t − p_o), and counts of predicted / LK / nearest-neighbour /
-    untracked; ``counts["link"]`` (n,) int is the index of the point of frame o each point
-    continues (the predicted match, the detection LK snapped to, or the nearest-neighbour
-    match), −1 where none.
+    skip Lucas-Kanade. ``coasted`` = (predicted (k, 2), last positions (k, 2), frames since
+    (k,)), optional: lost tracks matched together with ``predicted``, their gate grown by
+    √(frames since).
+    Returns v (n, 2) = sign · (p_t − p_o), and counts of predicted / resumed / LK /
+    nearest-neighbour / untracked; ``counts["link"]`` (n,) int is the index of the point of
+    frame o each point continues (the predicted match, the detection LK snapped to, or the
+    nearest-neighbour match), −1 where none; ``counts["resumed_from"]`` (n,) int the index
+    of the lost track it resumes, −1 where none.
     (Pixel coordinates here are centre-of-pixel based for OpenCV: the caller converts.)
     """
     n = len(pts_t)
     v = np.zeros((n, 2))
     link = np.full(n, -1, dtype=np.int64)
-    counts = {"predicted": 0, "lk": 0, "nn": 0, "none": 0, "link": link}
+    resumed = np.full(n, -1, dtype=np.int64)
+    counts = {"predicted": 0, "resumed": 0, "lk": 0, "nn": 0, "none": 0, "link": link, "resumed_from": resumed}
     if n == 0:
         return v, counts
     matched = np.zeros(n, bool)
-    if predicted is not None and len(pts_o):
-        pl = _predicted_links(pts_t, predicted, tp.predict_gate_px)
-        matched = pl >= 0
-        link[matched] = pl[matched]
-        v[matched] = sign * (pts_t[matched] - pts_o[pl[matched]])
-        counts["predicted"] = int(matched.sum())
+    n_o = len(pts_o) if predicted is not None else 0
+    pred, gates = np.zeros((0, 2)), np.zeros(0)
+    if n_o:
+        pred, gates = np.asarray(predicted, float).reshape(-1, 2), np.full(n_o, tp.predict_gate_px)
+    if coasted is not None and len(coasted[0]) and tp.predict_gate_px > 0:
+        pred = np.concatenate([pred, coasted[0]])
+        gates = np.concatenate([gates, tp.predict_gate_px * np.sqrt(coasted[2])])
+    if len(pred):
+        pl = _predicted_links(pts_t, pred, gates)
+        cont = (pl >= 0) & (pl < n_o)
+        link[cont] = pl[cont]
+        v[cont] = sign * (pts_t[cont] - pts_o[pl[cont]])
+        back = pl >= n_o
+        resumed[back] = pl[back] - n_o
+        if back.any():
+            j = resumed[back]
+            v[back] = sign * (pts_t[back] - coasted[1][j]) / np.asarray(coasted[2], float)[j, None]
+        matched = cont | back
+        counts["predicted"] = int(cont.sum())
+        counts["resumed"] = int(back.sum())
     nearest = _nearest_fn(pts_o)
     todo = np.flatnonzero(~matched)
     if tp.use_lk and len(todo):
@@ -225,6 +253,7 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
     prev_img = prev_pts = prev_v = None
     pending = None  # frame 0 waits for frame 1
     ids = _TrackIds()
+    lost = _LostTracks(track.coast_frames)
     detected = prefetch(frames, detect, depth=8) if threaded else map(detect, frames)
     for t, (img, xy) in enumerate(detected):
         pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
@@ -240,8 +269,12 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
                 _count(stats, c0, len(pts0))
                 pending = None
                 prev_v = v0
-            v, c = velocities(img, pts, prev_img, prev_pts, track, predicted=prev_pts + prev_v)
-            ready.append((np.concatenate([xy, v], 1).reshape(-1, 4), ids.next(c["link"], v)))
+            prev_ids = ids.prev
+            v, c = velocities(img, pts, prev_img, prev_pts, track, predicted=prev_pts + prev_v,
+                              coasted=lost.predict(t))
+            now_ids = ids.next(c["link"], v, resumed=lost.take(c["resumed_from"]))
+            lost.update(t, prev_ids, prev_pts, prev_v, now_ids)
+            ready.append((np.concatenate([xy, v], 1).reshape(-1, 4), now_ids))
             _count(stats, c, len(pts))
         stats.seconds_track += time.perf_counter() - t1
         prev_img, prev_pts = img, pts
@@ -289,8 +322,11 @@ class _TrackIds:
         self.prev = self._new(n)
         return self.prev
 
-    def next(self, link: np.ndarray, v: np.ndarray) -> np.ndarray:
-        ids = np.full(len(link), -1, dtype=np.int64)
+    def next(self, link: np.ndarray, v: np.ndarray, resumed: np.ndarray | None = None) -> np.ndarray:
+        """Ids of frame t's points: ``resumed`` (n,) ids of lost tracks they resume (−1: none),
+        else the id of the point of frame t−1 they link to, else new."""
+        ids = np.full(len(link), -1, dtype=np.int64) if resumed is None else resumed.astype(np.int64).copy()
+        link = np.where(ids >= 0, -1, link)
         speed = np.hypot(v[:, 0], v[:, 1])
         taken: set = set()
         for i in np.argsort(np.where(link >= 0, speed, np.inf), kind="stable"):  # the nearer match first
@@ -304,9 +340,50 @@ class _TrackIds:
         return ids
 
 
+class _LostTracks:
+    """Tracks that found no detection lately, predicted on for ``frames`` frames (the state of
+    `iter_candidates`): id, last position and velocity (pixel-centre coordinates), last frame."""
+
+    def __init__(self, frames: int) -> None:
+        self.frames = int(frames)
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.pos = np.zeros((0, 2))
+        self.vel = np.zeros((0, 2))
+        self.seen = np.zeros(0, dtype=np.int64)
+
+    def predict(self, t: int):
+        """(predicted positions at t, last positions, frames since) of the lost tracks, or None."""
+        if not len(self.ids):
+            return None
+        gap = (t - self.seen).astype(float)
+        return self.pos + self.vel * gap[:, None], self.pos, gap
+
+    def take(self, which: np.ndarray) -> np.ndarray:
+        """The ids of the lost tracks ``which`` (n,) indexes (−1: none), which are resumed."""
+        out = np.where(which >= 0, self.ids[np.maximum(which, 0)] if len(self.ids) else -1, -1)
+        keep = np.ones(len(self.ids), bool)
+        keep[which[which >= 0]] = False
+        self.ids, self.pos, self.vel, self.seen = self.ids[keep], self.pos[keep], self.vel[keep], self.seen[keep]
+        return out
+
+    def update(self, t: int, prev_ids: np.ndarray, prev_pts: np.ndarray, prev_v: np.ndarray,
+               now_ids: np.ndarray) -> None:
+        """Tracks of frame t−1 that frame t did not continue become lost; old ones are dropped."""
+        if self.frames <= 0:
+            return
+        ended = ~np.isin(prev_ids, now_ids)
+        self.ids = np.concatenate([self.ids, prev_ids[ended]])
+        self.pos = np.concatenate([self.pos, prev_pts[ended].reshape(-1, 2)])
+        self.vel = np.concatenate([self.vel, prev_v[ended].reshape(-1, 2)])
+        self.seen = np.concatenate([self.seen, np.full(int(ended.sum()), t - 1, dtype=np.int64)])
+        keep = t + 1 - self.seen <= self.frames
+        self.ids, self.pos, self.vel, self.seen = self.ids[keep], self.pos[keep], self.vel[keep], self.seen[keep]
+
+
 def _count(stats: DetectStats, c: dict, n: int) -> None:
     stats.detections += n
     stats.predicted += c["predicted"]
+    stats.resumed += c["resumed"]
     stats.lk_tracked += c["lk"]
     stats.nn_fallback += c["nn"]
     stats.untracked += c["none"]

@@ -37,6 +37,10 @@ def add_detect_args(p) -> None:
                    help="link each candidate first to the previous frame's candidate whose constant-velocity "
                         "prediction lies nearest (one to one, least total distance), within this many px "
                         f"(default {t.predict_gate_px:g}; 0: off, Lucas-Kanade for every candidate)")
+    g.add_argument("--coast-frames", type=int, default=t.coast_frames,
+                   help="keep predicting a track that found no candidate for this many frames, so that a marker "
+                        "hidden for a while (behind another, or dropped) resumes its own track "
+                        f"(default {t.coast_frames}; 0: never)")
     g.add_argument("--no-lk", action="store_true", help="velocities by nearest neighbour only (no Lucas-Kanade)")
     g.add_argument("--fb-max", type=float, default=t.fb_max,
                    help=f"forward-backward LK error allowed, px (default {t.fb_max:g})")
@@ -65,8 +69,10 @@ def params_from(args):
                       cluster_fit=args.fit_clusters)
     if blob.min_area < 1 or blob.max_area < blob.min_area or blob.background_px < 3:
         raise BiomotionError("need 1 <= --min-area <= --max-area and --background-px >= 3")
+    if args.coast_frames < 0:
+        raise BiomotionError(f"--coast-frames must be >= 0, got {args.coast_frames}")
     track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max,
-                        predict_gate_px=args.predict_gate)
+                        predict_gate_px=args.predict_gate, coast_frames=args.coast_frames)
     return blob, track
 
 
@@ -113,7 +119,7 @@ def main(args) -> int:
     wall = time.perf_counter() - t0
     n = max(st.frames, 1)
     say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
-        f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.predicted} predicted, {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
+        f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.predicted} predicted, {st.resumed} resumed, {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
         f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
         f"decoding, detection and tracking on three threads (busy {st.seconds_detect / n * 1e3:.2f} ms "
         f"detecting, {st.seconds_track / n * 1e3:.2f} ms tracking a frame) -> {args.out}")
