@@ -306,10 +306,15 @@ def test_a_far_frame_number_is_stored_sparsely(work, tmp_path):
         ["eval-detect", "--candidates", tmp_path / "c.csv", "--truth", tmp_path / "t.csv"],
         ["corrupt", tmp_path / "t.csv", "--spurious", "2", "--out", tmp_path / "k.csv"],
     ]
-    for argv in steps:  # each in a fresh child, whose peak memory is measured
-        p = subprocess.run([sys.executable, "-c", "import resource, sys; from biomotion.pipeline.cli import main; "
-                            "c = main(sys.argv[1:]); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); "
-                            "sys.exit(c)", *map(str, argv)], capture_output=True, text=True, timeout=120,
+    # Each in a fresh child, whose own peak memory is measured: VmHWM of /proc/self/status (the
+    # high-water mark of the program the child runs). ru_maxrss would not do: Linux carries the
+    # forking parent's resident size over into it, and this test process may itself hold 1 GB.
+    peak = ("import re, resource, sys\nfrom biomotion.pipeline.cli import main\nc = main(sys.argv[1:])\n"
+            "try:\n    kb = int(re.search(r'VmHWM:\\s*(\\d+)', open('/proc/self/status').read()).group(1))\n"
+            "except (OSError, AttributeError):\n    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "print(kb)\nsys.exit(c)")
+    for argv in steps:
+        p = subprocess.run([sys.executable, "-c", peak, *map(str, argv)], capture_output=True, text=True, timeout=120,
                            env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
         assert p.returncode == 0, p.stderr
         assert int(p.stdout.split()[-1]) < 1_000_000, (argv[0], p.stdout.split()[-1])  # kB: under 1 GB
