@@ -172,10 +172,8 @@ def test_predicted_links_keep_crossing_markers_apart():
     assert st.predicted > 0.8 * st.detections
     assert _velocity_misses(cands, lanes) == 0
     # tracks follow the markers: two tracks, each of one lane
-    for lane_y in (60.0, 68.0):
-        ids = {int(tr) for c, trs in zip(cands.frames, cands.tracks) for (x, y, *_), tr in zip(c, trs)
-               if abs(y - lane_y) < 2}
-        assert len(ids) == 1
+    lane_ids = _lane_tracks(cands, lambda t, x, y: next((ln for ln in (60.0, 68.0) if abs(y - ln) < 2), None))
+    assert len(lane_ids) == 2 and all(len(ids) == 1 for ids in lane_ids.values())
     off, st0 = detect_video(frames, blob=BlobParams(noise_sigma=1.0), track=TrackParams(predict_gate_px=0))
     assert st0.predicted == 0 and _velocity_misses(off, lanes) > 0
 
@@ -217,8 +215,6 @@ def test_lost_tracks_are_resumed_after_a_merge_or_a_gap():
 
 
 def test_predicted_links_are_the_least_total_distance_matching():
-    from itertools import permutations
-
     from biomotion.detect.tracking import _predicted_links
 
     rng = np.random.default_rng(3)

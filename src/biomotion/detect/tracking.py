@@ -58,8 +58,8 @@ __all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "Dete
 class TrackParams:
     """Linking settings (pixels): the constant-velocity prediction's gate ``predict_gate_px``
     (0: off) and how many frames a track that found no detection is still predicted
-    (``coast_frames``; 0: none), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and ``snap_px``, then the
-    nearest-neighbour fallback's ``nn_max``."""
+    (``coast_frames``; 0: none), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and
+    ``snap_px``, then the nearest-neighbour fallback's ``nn_max``."""
 
     predict_gate_px: float = 5.0
     coast_frames: int = 3
@@ -224,8 +224,9 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
     (m_t,) array of track ids.
 
     A candidate that continues one of the previous frame (`velocities`' link: the predicted
-    match, else Lucas-Kanade's, else the nearest neighbour) takes its track id; when two claim the same one, the nearer keeps it; every other candidate starts a new
-    track (ids count up from 0).
+    match, else Lucas-Kanade's, else the nearest neighbour) takes its track id, and one that
+    resumes a lost track takes that track's id; when two claim the same one, the nearer keeps
+    it; every other candidate starts a new track (ids count up from 0).
 
     Frame t is yielded once frame t+1 has been seen (frame 0 needs frame 1 for its velocity),
     so memory does not grow with the video. The noise level is estimated on the first frame

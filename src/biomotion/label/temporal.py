@@ -116,8 +116,6 @@ class TrackVotes:
     def get_many(self, tracks: np.ndarray, t: int) -> np.ndarray:
         """(n, 17) faded votes of ``tracks`` (n,) at frame t; zeros for unknown (−1) or new ids."""
         tracks = np.asarray(tracks, dtype=np.int64)
-        if len(tracks) and (tracks >= 0).all() and tracks.max() < len(self.last):
-            return self.votes[tracks] * (self.decay ** (t - self.last[tracks]))[:, None]
         out = np.zeros((len(tracks), _N))
         known = (tracks >= 0) & (tracks < len(self.last))
         if known.any():

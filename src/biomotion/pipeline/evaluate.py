@@ -47,7 +47,7 @@ def _outcomes(chosen_xy: np.ndarray, labelled_missing: np.ndarray, truth_xy: np.
     false_reject = ~labelled_missing & ~visible
     wrong_label = ~labelled_missing & visible & ~near
     return {"false_accept": false_accept, "false_reject": false_reject, "wrong_label": wrong_label,
-            "wrong": false_accept | false_reject | wrong_label}
+            "wrong": false_accept | false_reject | wrong_label, "hidden_found": false_reject & near}
 
 
 def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dict:
@@ -68,8 +68,7 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     # Swapped truth: part n is compared with the truth of its twin.
     out_sw = _outcomes(chosen[:, cols], miss[:, cols], txy[:, swap][:, cols], vis[:, swap][:, cols], radius)
     wrong, wrong_sw = out["wrong"], out_sw["wrong"]
-    with np.errstate(invalid="ignore"):
-        found_hidden = out["false_reject"] & (np.linalg.norm(chosen[:, cols] - txy[:, cols], axis=-1) <= radius)
+    found_hidden = out["hidden_found"]
     wrong_found = wrong & ~found_hidden
     per_frame = wrong.sum(1)
     per_frame_sw = np.minimum(per_frame, wrong_sw.sum(1))

@@ -140,12 +140,13 @@ def main(args) -> int:
     if cands.n_frames == 0:
         raise BiomotionError(f"{args.candidates}: no frames")
     temporal = args.temporal
-    if temporal is None:
+    if temporal is None and cands.tracks is None:
+        say(f"{args.candidates} has no track column: each frame is labelled alone (temporal off)")
+        temporal = "off"
+    elif temporal is None:
         from ...label.run import DEFAULT_TEMPORAL_FILE
 
-        temporal = DEFAULT_TEMPORAL_FILE if cands.tracks is not None else "off"
-        if cands.tracks is None:
-            say(f"{args.candidates} has no track column: each frame is labelled alone (temporal off)")
+        temporal = DEFAULT_TEMPORAL_FILE
     windows: list = []
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
