@@ -166,3 +166,63 @@ def _write(d: Path, kind: str, data: bytes) -> Path:
     path = d / f"valid-copy.{kind}"
     path.write_bytes(data)
     return path
+
+
+def _careful_or_error(read, path: Path, monkeypatch, fast_name: str):
+    """``read(path)`` with the column-wise fast path switched off: the result or the message."""
+    import biomotion.tracks as tracks
+
+    with monkeypatch.context() as mp:
+        mp.setattr(tracks, fast_name, lambda rows: None)
+        try:
+            return read(path)
+        except BiomotionError as exc:
+            return str(exc)
+
+
+@pytest.mark.parametrize("kind", ["truth", "labels"])
+def test_the_fast_reader_equals_the_careful_one(samples, tmp_path, kind, monkeypatch):
+    """Truth and labels files are read column-wise when well formed (`tracks._truth_fast`,
+    `_labels_fast`) and row by row otherwise. On valid files mutated at random (and on the valid
+    ones), both give the same arrays, or the same one-line error."""
+    import numpy as np
+
+    read, fast_name = (read_truth, "_truth_fast") if kind == "truth" else (read_labels, "_labels_fast")
+    seen = {"fast": 0}
+
+    def same(data: bytes) -> None:
+        path = tmp_path / f"eq.{kind}"
+        path.write_bytes(data)
+        try:
+            got = read(path)
+        except BiomotionError as exc:
+            got = str(exc)
+        want = _careful_or_error(read, path, monkeypatch, fast_name)
+        if isinstance(want, str):
+            assert got == want
+            return
+        seen["fast"] += 1
+        for name in ("frame_numbers", "xy", "v", "visible", "candidate", "values", "labelled"):
+            if hasattr(want, name):
+                np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+    import biomotion.tracks as tracks
+    from biomotion.fileio import read_csv_rows
+
+    lines = samples[kind].decode().splitlines()
+    if kind == "labels":  # a missing part (empty fields) and a frame with no rows (sparse frame numbers)
+        lines = lines[:3] + [lines[3].split(",")[0] + "," + lines[3].split(",")[1] + ",,,,,"] + lines[4:]
+        lines += [ln.replace(ln.split(",")[0], "9", 1) for ln in lines[1:17]]
+    variants = ["\n".join(lines + [""]), "\n".join([lines[0]] + [ln.replace(",", " ,", 1) for ln in lines[1:]] + [""])]
+    for text in variants:
+        (tmp_path / "v.csv").write_text(text)
+        assert getattr(tracks, fast_name)(read_csv_rows(tmp_path / "v.csv", kind)[1:]) is not None
+        same(text.encode())
+
+    @FUZZ
+    @given(mutated(samples[kind]))
+    def check(data):
+        same(data)
+
+    check()
+    assert seen["fast"] >= 2

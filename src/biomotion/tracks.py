@@ -239,6 +239,9 @@ def read_truth(path: str | Path) -> Truth:
     path, rows = _open_rows(path, TRUTH_COLUMNS, "truth")
     if not rows:
         raise BiomotionError(f"{path}: no data rows")
+    fast = _truth_fast(rows)
+    if fast is not None:
+        return fast
     recs = []
     for i, r in enumerate(rows, start=2):
         if len(r) != 7:
@@ -259,6 +262,103 @@ def read_truth(path: str | Path) -> Truth:
         _once(seen, t, p, path, line, f)
         xy[t, p], v[t, p], visible[t, p] = (x, y), (vx, vy), vis
     return Truth(xy, v, visible, frame_numbers=numbers)
+
+
+# Fast paths. A well-formed file (the usual case: one this package wrote) is parsed column-wise
+# in a few numpy calls, with Python's own int() and float() rules; anything the careful
+# row-by-row readers below would refuse makes the fast path give up (None), and the careful
+# reader then finds the first bad line and names it. Both give the same result on every file
+# the fast path accepts (tested).
+
+
+def _columns(rows: list, width: int) -> list | None:
+    """The rows' columns (tuples of strings), or None when a row has another width."""
+    if any(len(r) != width for r in rows):
+        return None
+    return list(zip(*rows))
+
+
+def _placed(frames: np.ndarray, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Frame numbers (as `_index_frames`), and each row's frame index; None when a frame number
+    is out of range, a part unknown (index < 0) or a (frame, part) repeated."""
+    if len(frames) == 0 or (frames < 0).any() or (frames >= 2**53).any() or (parts < 0).any():
+        return None
+    numbers, _ = _index_frames(np.unique(frames).tolist())
+    t = np.searchsorted(numbers, frames)
+    key = t * len(PARTS) + parts
+    if len(np.unique(key)) < len(key):
+        return None
+    return numbers, t, parts
+
+
+def _floats(cols: list, *, allow_empty: bool) -> np.ndarray | None:
+    """(rows, len(cols)) floats of string columns ("" -> NaN where allowed); None when a value
+    is not a number or not finite."""
+    text = np.array(cols, dtype=str).T
+    empty = text == ""
+    if empty.any() and not allow_empty:
+        return None
+    try:
+        out = np.where(empty, "nan", text).astype(np.float64)
+    except (ValueError, OverflowError):
+        return None
+    if not np.isfinite(out[~empty]).all():
+        return None
+    return out
+
+
+def _ints(col) -> np.ndarray | None:
+    try:
+        return np.array(col, dtype=str).astype(np.int64) if len(col) else np.zeros(0, np.int64)
+    except (ValueError, OverflowError):
+        return None
+
+
+def _truth_fast(rows: list) -> "Truth | None":
+    cols = _columns(rows, 7)
+    if cols is None:
+        return None
+    frames = _ints(cols[0])
+    parts = np.array([PART_INDEX.get(p, -1) for p in cols[1]], dtype=np.int64)
+    vals = _floats(cols[2:6], allow_empty=False)
+    vis = np.char.strip(np.array(cols[6], dtype=str))
+    if frames is None or vals is None or not np.isin(vis, ("0", "1")).all():
+        return None
+    placed = _placed(frames, parts)
+    if placed is None:
+        return None
+    numbers, t, p = placed
+    xy = np.full((len(numbers), len(PARTS), 2), np.nan)
+    v = np.full((len(numbers), len(PARTS), 2), np.nan)
+    visible = np.zeros((len(numbers), len(PARTS)), bool)
+    xy[t, p], v[t, p], visible[t, p] = vals[:, :2], vals[:, 2:], vis == "1"
+    return Truth(xy, v, visible, frame_numbers=numbers)
+
+
+def _labels_fast(rows: list) -> "Labels | None":
+    cols = _columns(rows, 7)
+    if cols is None:
+        return None
+    frames = _ints(cols[0])
+    parts = np.array([PART_INDEX.get(p, -1) for p in cols[1]], dtype=np.int64)
+    text = np.array(cols[2], dtype=str)
+    given = text != ""
+    nums = _ints(text[given])
+    vals = _floats(cols[3:7], allow_empty=True)
+    if frames is None or nums is None or vals is None or (nums < 0).any() or (nums >= 2**31).any():
+        return None
+    placed = _placed(frames, parts)
+    if placed is None:
+        return None
+    numbers, t, p = placed
+    cand = np.full((len(numbers), len(PARTS)), -1, dtype=int)
+    values = np.full((len(numbers), len(PARTS), 4), np.nan)
+    labelled = np.zeros(len(PARTS), bool)
+    c = np.full(len(rows), -1, dtype=int)
+    c[given] = nums
+    cand[t, p], values[t, p] = c, vals
+    labelled[p] = True
+    return Labels(cand, values, labelled=labelled, frame_numbers=numbers)
 
 
 def _once(seen: np.ndarray, t: int, p: int, path: Path, line: int, frame: int) -> None:
@@ -397,6 +497,9 @@ def read_labels(path: str | Path) -> Labels:
     path, rows = _open_rows(path, LABEL_COLUMNS, "labels")
     if not rows:
         raise BiomotionError(f"{path}: no data rows")
+    fast = _labels_fast(rows)
+    if fast is not None:
+        return fast
     recs = []
     for i, r in enumerate(rows, start=2):
         if len(r) != 7:
