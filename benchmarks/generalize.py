@@ -10,10 +10,19 @@ texture, 10 distractors) and detected from the pixels, with a static and a follo
 100 and 250 px/m, missing parts allowed, scale estimated. The same clips are labelled by the
 default model (which has seen the CMU subjects, not the Bandai actor nor the synthetic one).
 
+Labelling is as `biomotion run` does it: the online temporal labeller (``--temporal``), the
+default search budget (200 DP runs and 15 ms a frame). The held-out subjects are shared out
+over ``--workers`` processes, as the rendering is.
+
 Error reported per setting: strict label error from 30° to 150°, modulo a left/right swap at 0,
-15, 165 and 180° (an orthographic side view cannot tell left from right); both are written to
-the JSON. Also: the paper's setting (same person, same view, clean projections) and a scale
-sweep (a model at 200 px/m labelling 80 and 500 px/m videos).
+15, 165 and 180° (the issue's measure; an orthographic side view cannot tell left from right);
+then the same tables modulo left/right at every azimuth. That second table is the one a 360°
+model (the default) can be held to: an orthographic image of a person seen from azimuth a is
+also the image of a person seen from −a with left and right swapped (the depth reflection), so
+only a model that knows the view in advance (the leave-one-out models here, each trained at
+A ± 10) can label left and right from pixels. Both errors are written to the JSON. Also: the
+paper's setting (same person, same view, clean projections) and a scale sweep (a model at 200
+px/m labelling 80 and 500 px/m videos).
 
 Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR]
 """
@@ -58,7 +67,7 @@ def clip(motion, n):
 
 
 def render_and_detect(job):
-    """Worker: render one test video in memory, detect it; returns (key, candidates frames, truth arrays)."""
+    """Worker: render one test video in memory, detect it; returns (key, (candidate frames, tracks), truth)."""
     from biomotion.camera import subject_camera
     from biomotion.detect import detect_video
     from biomotion.render.synth import SynthSettings, SyntheticVideo
@@ -70,7 +79,7 @@ def render_and_detect(job):
     video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, seed=seed))
     cands, _ = detect_video(video.frames(), threaded=False)
     t = video.truth
-    return key, cands.frames, (t.xy, t.v, t.visible)
+    return key, (cands.frames, cands.tracks), (t.xy, t.v, t.visible)
 
 
 def evaluate(labels, truth):
@@ -83,12 +92,22 @@ def score(r, az):
     return r["label_error_mod_swap"] if az in SWAP_AZIMUTHS else r["label_error"]
 
 
-def table(results, model_name, azimuths, settings, max_nodes):
-    """Print the error table of one model over the rows of ``results``."""
+_score_issue = score
+
+
+def _score_mod_all(r, az):
+    return r["label_error_mod_swap"]
+
+
+def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False):
+    """Print the error table of one model over the rows of ``results`` (``mod_all``: modulo
+    left/right at every azimuth, the measure a 360° model can be held to; see the module docstring)."""
+    score = _score_mod_all if mod_all else _score_issue
     rows = [r for r in results if r["model"] == model_name]
     if not rows:
         return
-    print(f"\n## {model_name} model: label error (strict 30-150 deg, mod L/R at 0/15/165/180), mean over "
+    what = "modulo L/R at every azimuth" if mod_all else "strict 30-150 deg, mod L/R at 0/15/165/180"
+    print(f"\n## {model_name} model: label error ({what}), mean over "
           f"{len({r['subject'] for r in rows})} subjects; FA / FR = false accept / reject rates")
     cols = [(c, p) for c, _, p, _ in settings]
     print("| azimuth | " + " | ".join(f"{c} {p} px/m" for c, p in cols) + " | worst subject |")
@@ -110,7 +129,9 @@ def table(results, model_name, azimuths, settings, max_nodes):
     for r in rows:
         by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(score(r, r["azimuth"]))
     print(f"frames where the search stopped at its budget (--max-nodes {max_nodes}): "
-          f"{np.mean([r['inexact'] for r in rows]):.2%}")
+          f"{np.mean([r['inexact'] for r in rows]):.2%}" + (
+              f"; frames judged to hold no person (all parts missing): {np.mean([r['no_person'] for r in rows]):.2%}"
+              if all("no_person" in r for r in rows) else ""))
     print(f"mean {np.mean(allv):.2%}; worst setting (mean over subjects) "
           f"{max(np.mean(v) for v in by_setting.values()):.2%}; frame error mean "
           f"{np.mean([r['frame_error'] for r in rows]):.2%}")
@@ -131,6 +152,57 @@ def table(results, model_name, azimuths, settings, max_nodes):
 
 
 
+_LOSO: dict = {}
+
+
+def _loso_init(aug, synth_aug, azimuths, max_nodes, temporal):
+    """Worker set-up: the training motions and settings, sent once per process."""
+    _LOSO.update(aug=aug, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
+
+
+_ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "false_accept_rate",
+             "false_reject_rate", "wrong_label_rate")
+
+
+def _loso_subject(task):
+    """Worker: hold ``name`` out, train at each azimuth on everyone else, label its clips (and
+    label them with the default model); returns (name, result rows)."""
+    from biomotion.body import get_graph
+    from biomotion.label import compile_model, fit_model
+    from biomotion.label.default import default_model_path
+    from biomotion.label.mixture import load_labeller
+    from biomotion.label.run import label_candidates, training_truths
+
+    name, videos = task
+    aug, synth_aug, azimuths = _LOSO["aug"], _LOSO["synth_aug"], _LOSO["azimuths"]
+    kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"])
+    graph = get_graph("a")
+    default = load_labeller(default_model_path()) if default_model_path().exists() else None
+    default_cms = [compile_model(m) for m in default.models] if default else None
+    train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
+    rows = []
+    for az in azimuths:
+        model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02),
+                          graph, features="relative")
+        cm = compile_model(model)
+        for cam_name, _, ppm, _ in SETTINGS:
+            cands, truth = videos[(name, az, cam_name, ppm)]
+            lab, st = label_candidates(cm, cands, **kw)
+            r = evaluate(lab, truth)
+            row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
+                   "temporal": _LOSO["temporal"], "scale": st.scale_median, "inexact": st.inexact_frames / st.frames,
+                   "no_person": st.empty_frames / st.frames,
+                   **{k: r[k] for k in _ROW_KEYS}}
+            rows.append(row)
+            if default_cms:
+                lab, st = label_candidates(default_cms, cands, view_azimuths=default.azimuths, **kw)
+                r = evaluate(lab, truth)
+                rows.append(dict(row, model="default", scale=st.scale_median, view=st.views[0],
+                                 inexact=st.inexact_frames / st.frames, no_person=st.empty_frames / st.frames,
+                                 **{k: r[k] for k in _ROW_KEYS}))
+    return name, rows
+
+
 SETTINGS = [("static", False, 100, (640, 480)), ("static", False, 250, (1280, 720)),
             ("follow", True, 100, (640, 480)), ("follow", True, 250, (640, 560))]
 
@@ -142,7 +214,10 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--subjects", default=None, help="comma-separated subset of subject names")
     ap.add_argument("--out", default="benchmarks/results", help="folder for generalize.json")
-    ap.add_argument("--max-nodes", type=int, default=50, help="branch-and-bound budget per frame (default 50)")
+    ap.add_argument("--max-nodes", type=int, default=200, help="branch-and-bound budget per frame, DP runs "
+                    "(default 200, as `run`; the 15 ms time budget applies too)")
+    ap.add_argument("--temporal", default="online", choices=["off", "online", "offline"],
+                    help="temporal labelling (default online, as `run`)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
     ap.add_argument("--no-extras", action="store_true", help="skip the same-person and scale sections")
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
@@ -152,8 +227,9 @@ def main():
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
         azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default")})
-        table(rows, "loso", azs, SETTINGS, args.max_nodes)
-        table(rows, "default", azs, SETTINGS, args.max_nodes)
+        for mod_all in (False, True):
+            table(rows, "loso", azs, SETTINGS, args.max_nodes, mod_all=mod_all)
+            table(rows, "default", azs, SETTINGS, args.max_nodes, mod_all=mod_all)
         for r in rows:
             if r.get("model") in ("same-person", "scale"):
                 print(r)
@@ -162,8 +238,7 @@ def main():
     from biomotion.body import get_graph
     from biomotion.camera import project_motion, subject_camera
     from biomotion.label import compile_model, fit_model
-    from biomotion.label.default import default_model_path, find_mocap
-    from biomotion.label.mixture import load_labeller
+    from biomotion.label.default import find_mocap
     from biomotion.label.run import label_candidates, training_truths
     from biomotion.motion import synthesize
     from biomotion.motion.augment import augment_motions
@@ -198,17 +273,17 @@ def main():
             for cam_name, follow, ppm, size in settings:
                 jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
     videos = {}
-    cache = Path(args.out) / f"videos-{frames}-v2.pkl"  # v2: seeds from crc32 of the clip key
+    cache = Path(args.out) / f"videos-{frames}-v3.pkl"  # v2: seeds from crc32 of the clip key; v3: with tracks
     if cache.exists():  # rendered and detected videos of an earlier run with the same clips
         import pickle
 
         with open(cache, "rb") as fh:
-            videos = {k: (Candidates(fr), Truth(*tr)) for k, (fr, tr) in pickle.load(fh).items()}
+            videos = {k: (Candidates(*fr), Truth(*tr)) for k, (fr, tr) in pickle.load(fh).items()}
     todo = [j for j in jobs if j[0] not in videos]
     t0 = time.perf_counter()
     with mp.get_context("spawn").Pool(args.workers) as pool:
         for i, (key, fr, tr) in enumerate(pool.imap_unordered(render_and_detect, todo, chunksize=2)):
-            videos[key] = (Candidates(fr), Truth(*tr))
+            videos[key] = (Candidates(*fr), Truth(*tr))
             if (i + 1) % 50 == 0:
                 print(f"  rendered and detected {i + 1}/{len(jobs)} videos ({time.perf_counter() - t0:.0f} s)",
                       flush=True)
@@ -219,46 +294,35 @@ def main():
 
         Path(args.out).mkdir(parents=True, exist_ok=True)
         with open(cache, "wb") as fh:
-            pickle.dump({k: (c.frames, (t.xy, t.v, t.visible)) for k, (c, t) in videos.items()}, fh)
+            pickle.dump({k: ((c.frames, c.tracks), (t.xy, t.v, t.visible)) for k, (c, t) in videos.items()}, fh)
 
-    # ---- leave one subject out
-    graph = get_graph("a")
+    def save(rows):
+        out_dir = Path(args.out)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / (args.name or ("generalize-quick.json" if args.quick else "generalize.json"))).write_text(
+            json.dumps(rows, indent=1, default=float))
+
+    # ---- leave one subject out: one held-out subject per task, in worker processes
     results = []
-    default = load_labeller(default_model_path()) if default_model_path().exists() else None
-    default_cms = [compile_model(m) for m in default.models] if default else None
     t0 = time.perf_counter()
-    for name in held_out:
-        train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
-        for az in azimuths:
-            model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02),
-                              graph, features="relative")
-            cm = compile_model(model)
-            for cam_name, _, ppm, _ in settings:
-                cands, truth = videos[(name, az, cam_name, ppm)]
-                lab, st = label_candidates(cm, cands, allow_missing=True, scale="auto", max_nodes=args.max_nodes)
-                r = evaluate(lab, truth)
-                row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
-                       "scale": st.scale_median, "inexact": st.inexact_frames / st.frames, **{k: r[k] for k in (
-                           "label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap",
-                           "false_accept_rate", "false_reject_rate", "wrong_label_rate")}}
-                results.append(row)
-                if default_cms:
-                    lab, st = label_candidates(default_cms, cands, allow_missing=True, scale="auto",
-                                               view_azimuths=default.azimuths, max_nodes=args.max_nodes)
-                    r = evaluate(lab, truth)
-                    results.append(dict(row, model="default", scale=st.scale_median, view=st.views[0],
-                                        inexact=st.inexact_frames / st.frames,
-                                        **{k: r[k] for k in ("label_error", "frame_error", "label_error_mod_swap",
-                                                             "frame_error_mod_swap", "false_accept_rate",
-                                                             "false_reject_rate", "wrong_label_rate")}))
-        mine = [r for r in results if r.get("subject") == name and r["model"] == "loso"]
-        print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
-              f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
+    tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
+    init = (aug, synth_aug, azimuths, args.max_nodes, args.temporal)
+    with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
+        for name, rows in pool.imap_unordered(_loso_subject, tasks):
+            results += rows
+            mine = [r for r in rows if r["model"] == "loso"]
+            print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
+                  f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
+    order = {n: i for i, n in enumerate(held_out)}
+    results.sort(key=lambda r: (order[r["subject"]], r["azimuth"], r["camera"], r["px_per_m"], r["model"]))
 
-    table(results, "loso", azimuths, settings, args.max_nodes)
-    table(results, "default", azimuths, settings, args.max_nodes)
+    for mod_all in (False, True):
+        table(results, "loso", azimuths, settings, args.max_nodes, mod_all=mod_all)
+        table(results, "default", azimuths, settings, args.max_nodes, mod_all=mod_all)
+    save(results)
 
     # ---- the paper's setting: same person (Bandai actor), same view, clean projections
+    graph = get_graph("a")
     if "bandai" in subs and not args.no_extras:
         files = subs["bandai"]
         tr_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_001.bvh")]
@@ -275,7 +339,7 @@ def main():
                 t = project_motion(m, cam)
                 t.visible = ~np.isnan(t.xy[..., 0])
                 cands, _, kept = corrupt(t, seed=i)
-                lab, _ = label_candidates(cm, cands)
+                lab, _ = label_candidates(cm, cands, person_threshold=None)  # the paper's setting: always a person
                 r = evaluate(lab, kept)
                 errs.append(r["label_error"])
                 n.append(r["frames"])
@@ -299,18 +363,16 @@ def main():
             out = list(pool.imap_unordered(render_and_detect, jobs))
     print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
     for key, fr, tr in sorted(out, key=lambda x: (x[0][0], x[0][1])):
-        lab, st = label_candidates(cm, Candidates(fr), allow_missing=True, scale="auto")
+        lab, st = label_candidates(cm, Candidates(*fr), allow_missing=True, scale="auto", max_nodes=args.max_nodes,
+                                   temporal=args.temporal)
         r = evaluate(lab, Truth(*tr))
         print(f"  {key[0]} px/m, {'following' if key[1] else 'static'} camera: label error {r['label_error']:.2%}, "
-              f"frame error {r['frame_error']:.2%}, scale estimated x{st['scale_median']:.3f} "
+              f"frame error {r['frame_error']:.2%}, scale estimated x{st.scale_median:.3f} "
               f"(true x{key[0] / 200:.3f})")
         results.append({"model": "scale", "px_per_m": key[0], "camera": "follow" if key[1] else "static",
                         "label_error": r["label_error"], "scale": st.scale_median})
 
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / (args.name or ("generalize-quick.json" if args.quick else "generalize.json"))).write_text(
-        json.dumps(results, indent=1, default=float))
+    save(results)
 
 
 if __name__ == "__main__":

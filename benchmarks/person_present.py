@@ -7,8 +7,12 @@ following camera, 5% of parts dropped, 16 spurious points a frame (m ≈ 31). Fr
 16–32 clutter points spread over the same image region, moving like body parts. Every frame is
 labelled by the default 360° mixture with missing parts allowed, windows of 60 frames (each
 window's view chosen by likelihood), the default search budget, and no threshold, so the score
-of every frame is known; then the rates are read off at each threshold. The default threshold
-is set on other seeds (``--tune``: walk 201 and 202, happy walk 201), never on these.
+of every frame is known; then the rates are read off at each threshold, for the labeller's
+decision (the median score of the frames within ``DEFAULT_PERSON_SMOOTH`` frames, inside each
+window: `biomotion.label.run.person_decisions`) and for each frame's score alone. (The labeller
+itself scores a frame whose relaxed bound is already below the threshold by that bound, an
+upper bound of the score used here.) The default threshold and smoothing are set on other
+seeds (``--tune``: walk 201 and 202, happy walk 201), never on these.
 
 Prints the rates at the default threshold, a table against the threshold, the labelling rate and
 the slowest frame, and writes the two error rates against the threshold as a PNG.
@@ -32,7 +36,8 @@ from biomotion.corrupt import corrupt  # noqa: E402
 from biomotion.label import compile_model  # noqa: E402
 from biomotion.label.default import default_model_path  # noqa: E402
 from biomotion.label.mixture import load_labeller  # noqa: E402
-from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller  # noqa: E402
+from biomotion.label.run import (DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD, SequenceLabeller,  # noqa: E402
+                                 person_decisions)
 from biomotion.motion import synthesize  # noqa: E402
 from biomotion.motion.normalise import facing_azimuth, world_azimuth  # noqa: E402
 
@@ -62,6 +67,7 @@ def main() -> None:
     seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None, person_threshold=None)
     rng = np.random.default_rng(0)
     scores = {"person": [], "clutter": []}
+    windows = {"person": [], "clutter": []}
     seconds, frames, slowest = 0.0, 0, 0.0
     walkers = (("walk", 201), ("walk", 202), ("happy-walk", 201)) if args.tune else (("walk", 41), ("happy-walk", 42))
     for style, seed in walkers:
@@ -78,18 +84,26 @@ def main() -> None:
                 seconds += time.perf_counter() - t0
                 frames += len(fr)
                 scores[kind] += list(win.score)
+                windows[kind].append(np.asarray(win.score, float))
     slowest = seq.stats.max_frame_seconds
     person, clutter = np.array(scores["person"]), np.array(scores["clutter"])
-    th = DEFAULT_PERSON_THRESHOLD
-    print(f"{len(person)} frames with a person, {len(clutter)} without; default threshold {th:g} nats/part")
-    print(f"  with a person judged 'person':  {100 * np.mean(person >= th):.2f}%")
-    print(f"  without judged 'no person':     {100 * np.mean(clutter < th):.2f}%")
-    print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}")
+    th, half = DEFAULT_PERSON_THRESHOLD, DEFAULT_PERSON_SMOOTH
+
+    def judged(kind, t):  # the labeller's decisions at threshold t, every frame of that kind
+        return np.concatenate([person_decisions(w, t, half) for w in windows[kind]])
+
+    print(f"{len(person)} frames with a person, {len(clutter)} without; default threshold {th:g} nats/part, "
+          f"median over {2 * half + 1} frames (each frame alone in brackets)")
+    print(f"  with a person judged 'person':  {100 * judged('person', th).mean():.2f}% ({100 * np.mean(person >= th):.2f}%)")
+    print(f"  without judged 'no person':     {100 * (~judged('clutter', th)).mean():.2f}% "
+          f"({100 * np.mean(clutter < th):.2f}%)")
+    print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}   each frame alone: miss, false alarm")
     grid = np.round(np.arange(3.0, 5.01, 0.05 if args.tune else 0.1), 2)
-    miss = [np.mean(person < t) for t in grid]
-    fa = [np.mean(clutter >= t) for t in grid]
+    miss = [1 - judged("person", t).mean() for t in grid]
+    fa = [judged("clutter", t).mean() for t in grid]
     for t, a, b in zip(grid, miss, fa):
-        print(f"{t:>10.1f} {100 * a:>19.2f}% {100 * b:>26.2f}%")
+        print(f"{t:>10.2f} {100 * a:>19.2f}% {100 * b:>26.2f}%   {100 * np.mean(person < t):6.2f}% "
+              f"{100 * np.mean(clutter >= t):6.2f}%")
     st = seq.stats
     print(f"labelling (no threshold, so every frame searched): {frames / seconds:.0f} frames/s, "
           f"{st.mean_candidates:.1f} candidates a frame, slowest frame {1000 * slowest:.1f} ms, "
@@ -105,7 +119,7 @@ def main() -> None:
     ax.axvline(th, color="grey", ls="--", label=f"default {th:g}")
     ax.set_xlabel("threshold (nats per part)")
     ax.set_ylabel("error rate (%)")
-    ax.set_title("Person-present decision, default 360° model")
+    ax.set_title(f"Person-present decision, default 360° model (median of {2 * half + 1} frames)")
     ax.legend()
     fig.tight_layout()
     os.makedirs(os.path.dirname(args.png) or ".", exist_ok=True)

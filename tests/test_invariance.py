@@ -12,6 +12,7 @@ from biomotion.label import compile_model, fit_model
 from biomotion.label.default import default_model_path
 from biomotion.label.mixture import load_labeller
 from biomotion.label.run import label_candidates, training_truths
+import biomotion.label.scale as scale_mod
 from biomotion.label.scale import estimate_scale
 from biomotion.motion import Motion, load_motion, synthesize, write_motion_csv
 from biomotion.motion.augment import BONES, augment_motion
@@ -126,13 +127,9 @@ def test_scale_search_recovers_the_image_scale(relative_model, ppm):
     assert abs(np.log(s / (ppm / 200))) < 0.03, s
 
 
-@pytest.mark.parametrize("previous", [0.85, 1.15, 1.6, 4.0])
-def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relative_model, monkeypatch, previous):
-    """Near the previous window's scale (within one coarse step of 1.26x) the search runs the
-    DP on a fraction of the frames the full search does and lands on the same scale; when the
-    person's size moved further, it falls back to the full search."""
-    import biomotion.label.scale as scale_mod
-
+def _counted_search(relative_model, monkeypatch):
+    """A walker at 1.6x the model's scale (320 px/m), its candidates, and a list that collects
+    how many frames each DP pass of the scale search runs on."""
     cm = compile_model(relative_model)
     test = synthesize("walk", seed=1, n_frames=120)
     cam, _ = subject_camera(test, azimuth=45, px_per_m=320, follow=True, width=1400, height=1000)
@@ -141,6 +138,15 @@ def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relati
     real = scale_mod.relaxed_costs
     monkeypatch.setattr(scale_mod, "relaxed_costs", lambda cm, frames, **kw: (runs.append(len(frames)),
                                                                                real(cm, frames, **kw))[1])
+    return cm, cands, runs
+
+
+@pytest.mark.parametrize("previous", [0.85, 1.15, 1.6, 4.0])
+def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relative_model, monkeypatch, previous):
+    """Near the previous window's scale (within one coarse step of 1.26x) the search runs the
+    DP on a fraction of the frames the full search does and lands on the same scale; when the
+    person's size moved further, it falls back to the full search."""
+    cm, cands, runs = _counted_search(relative_model, monkeypatch)
     _, full = scale_mod.choose_view_and_scale([cm], cands.frames, search=scale_mod.ScaleSearch(track=False))
     n_full, runs[:] = sum(runs), []
     _, tracked = scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous))
@@ -154,33 +160,6 @@ def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relati
         assert n_tracked < 0.5 * n_full  # one component: the fine grid only (9 of 22 grid points)
     else:  # the fine grid's best point lay at its edge: searched in full as well
         assert n_tracked > n_full
-
-
-def test_the_first_window_starts_from_a_coarse_guess_on_a_few_frames(relative_model, monkeypatch):
-    """With no previous window, the coarse grid runs on ``first_sample`` frames only; every
-    component is then scored at its best scale and the fine grid refined there, as when
-    tracking. Same scale as the full search, in under 60% of its DP runs (two components);
-    ``first_sample=0`` is the full search."""
-    import biomotion.label.scale as scale_mod
-
-    cm = compile_model(relative_model)
-    test = synthesize("walk", seed=1, n_frames=120)
-    cam, _ = subject_camera(test, azimuth=45, px_per_m=320, follow=True, width=1400, height=1000)
-    cands, _, _ = corrupt(project_motion(test, cam), spurious=8, jitter=0.05, seed=1)
-    runs = []
-    real = scale_mod.relaxed_costs
-    monkeypatch.setattr(scale_mod, "relaxed_costs", lambda cm, frames, **kw: (runs.append(len(frames)),
-                                                                               real(cm, frames, **kw))[1])
-    got = {}
-    for fs in (0, 4):
-        runs[:] = []
-        got[fs] = (scale_mod.choose_view_and_scale([cm, cm], cands.frames, search=scale_mod.ScaleSearch(first_sample=fs)),
-                   sum(runs))
-    (_, full), n_full = got[0]
-    (_, guessed), n_guessed = got[4]
-    assert n_full == 2 * 13 * 12 + 9 * 12  # every component over the coarse grid, then the fine grid
-    assert abs(np.log(full / 1.6)) < 0.03 and abs(np.log(guessed / full)) < 0.01
-    assert n_guessed < 0.6 * n_full
 
 
 def _labelled_error(cm, motion, *, ppm, follow, seed=0, **kw):

@@ -15,7 +15,8 @@ from biomotion.label.bruteforce import assignment_costs
 from biomotion.label.default import default_model_path
 from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables
 from biomotion.label.mixture import load_labeller
-from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller
+from biomotion.errors import BiomotionError
+from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
 from biomotion.label.search import none_cost
 from biomotion.motion import synthesize
 from biomotion.tracks import write_candidates
@@ -147,6 +148,38 @@ def test_person_present_decision(default_components, walk_truth):
     assert seq.stats.empty_frames == int((~person.person).sum() + (~empty.person).sum())
     off = SequenceLabeller(cms, allow_missing=True, view_azimuths=azimuths, scale=None, person_threshold=None)
     assert off.label_window(clutter).person.all()
+
+
+def test_person_decisions_follow_the_median_of_neighbouring_scores():
+    scores = np.array([5, 5, 1, 5, 5, 1, 1, 5, 1, 1, 1.0])
+    np.testing.assert_array_equal(person_decisions(scores, 4.1, 0), scores >= 4.1)  # each frame alone
+    got = person_decisions(scores, 4.1, 1)  # a median of 3: a lone dip or spike is outvoted
+    np.testing.assert_array_equal(got, [1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0])
+    assert person_decisions(np.zeros(0), 4.1, 2).shape == (0,)
+    assert not person_decisions(np.array([-np.inf, 5.0, -np.inf]), 4.1, 1)[1]
+
+
+def test_a_lone_frame_takes_its_neighbours_person_decision(default_components, walk_truth):
+    """A clutter frame among a walker's frames is judged a person, and searched and labelled,
+    with the smoothed decision (`person_smooth`), and judged empty alone; a walker's frame among
+    clutter frames is labelled all missing with it. The stats count the decisions made."""
+    cms, azimuths = default_components
+    rng = np.random.default_rng(12)
+    cands, _, _ = corrupt(walk_truth, spurious=8, jitter=0.5, seed=3)
+    walker = list(cands.frames[:20])
+    clutter = [_clutter(walk_truth, t, 24, rng) for t in range(20)]
+    dip = walker[:10] + [clutter[10]] + walker[11:]
+    spike = clutter[:10] + [walker[10]] + clutter[11:]
+    for smooth, want_dip, want_spike in ((0, False, True), (2, True, False)):
+        # the walker's own view (one component): each window's view does not hang on its clutter
+        seq = SequenceLabeller(cms[azimuths.index(60.0)], allow_missing=True, scale=None, person_smooth=smooth)
+        a, b = seq.label_window(dip), seq.label_window(spike)
+        assert a.person[10] == want_dip and b.person[10] == want_spike, smooth
+        assert (a.candidate[10] >= 0).any() == want_dip and (b.candidate[10] >= 0).any() == want_spike
+        assert seq.stats.empty_frames == int((~a.person).sum() + (~b.person).sum())
+        assert (b.candidate[~b.person] == -1).all()
+    with pytest.raises(BiomotionError, match="person_smooth"):
+        SequenceLabeller(cms, person_smooth=-1)
 
 
 def _write_mixed(tmp_path, walk_truth):

@@ -19,6 +19,9 @@ from biomotion.tracks import Candidates, read_candidates, write_candidates
 from conftest import run_cli
 
 
+# This small model's person scores are not calibrated for the default person-present threshold
+# (set for the default model): labelled with it, most frames were judged empty. The temporal
+# labeller is tested with a person in every frame (person_threshold=None).
 @pytest.fixture(scope="module")
 def model():
     train = [synthesize("walk", seed=s, n_frames=200) for s in range(11, 17)]
@@ -106,7 +109,7 @@ def test_temporal_labelling_is_not_worse_and_fixes_frames(model):
     cands, kept = _candidates(truth, seed=5, spurious=12, jitter=0.8)
     res = {}
     for mode in ("off", "online", "offline"):
-        lab, st = label_candidates(cm, cands, allow_missing=True, temporal=mode)
+        lab, st = label_candidates(cm, cands, allow_missing=True, temporal=mode, person_threshold=None)
         res[mode] = evaluate_labels(lab, kept)
         assert st.temporal == mode
     assert res["off"]["frame_error"] > 0.02  # there is something to fix
@@ -122,7 +125,7 @@ def test_a_hidden_arm_comes_back_within_five_frames(model):
     truth.visible[100:130, arm] = False  # a 30-frame full occlusion of one arm
     cands, kept = _candidates(truth, seed=6, spurious=6)
     for mode in ("online", "offline"):
-        lab, _ = label_candidates(cm, cands, allow_missing=True, temporal=mode)
+        lab, _ = label_candidates(cm, cands, allow_missing=True, temporal=mode, person_threshold=None)
         for n in arm:
             d = np.hypot(*(lab.values[130:, n, :2] - kept.xy[130:, n]).T)
             ok = (d <= 3) | ~kept.visible[130:, n]
@@ -141,8 +144,8 @@ def test_a_bad_start_does_not_poison_the_rest(model):
     bad = Candidates(frames, tracks)
     rest = slice(30, None)
     for mode in ("online", "offline"):
-        a, _ = label_candidates(cm, clean, allow_missing=True, temporal=mode)
-        b, _ = label_candidates(cm, bad, allow_missing=True, temporal=mode)
+        a, _ = label_candidates(cm, clean, allow_missing=True, temporal=mode, person_threshold=None)
+        b, _ = label_candidates(cm, bad, allow_missing=True, temporal=mode, person_threshold=None)
         from biomotion.tracks import Labels
 
         ea = evaluate_labels(Labels(a.candidate[rest], a.values[rest], labelled=a.labelled),

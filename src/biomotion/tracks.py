@@ -314,15 +314,24 @@ def _ints(col) -> np.ndarray | None:
         return None
 
 
-def _truth_fast(rows: list) -> "Truth | None":
+def _keyed_columns(rows: list) -> tuple | None:
+    """The seven columns of a truth or labels file's rows, their frame numbers and part indices
+    (−1: unknown part); None when a row has another width or a frame number is no integer."""
     cols = _columns(rows, 7)
-    if cols is None:
+    frames = None if cols is None else _ints(cols[0])
+    if frames is None:
         return None
-    frames = _ints(cols[0])
-    parts = np.array([PART_INDEX.get(p, -1) for p in cols[1]], dtype=np.int64)
+    return cols, frames, np.array([PART_INDEX.get(p, -1) for p in cols[1]], dtype=np.int64)
+
+
+def _truth_fast(rows: list) -> "Truth | None":
+    got = _keyed_columns(rows)
+    if got is None:
+        return None
+    cols, frames, parts = got
     vals = _floats(cols[2:6], allow_empty=False)
     vis = np.char.strip(np.array(cols[6], dtype=str))
-    if frames is None or vals is None or not np.isin(vis, ("0", "1")).all():
+    if vals is None or not np.isin(vis, ("0", "1")).all():
         return None
     placed = _placed(frames, parts)
     if placed is None:
@@ -336,16 +345,15 @@ def _truth_fast(rows: list) -> "Truth | None":
 
 
 def _labels_fast(rows: list) -> "Labels | None":
-    cols = _columns(rows, 7)
-    if cols is None:
+    got = _keyed_columns(rows)
+    if got is None:
         return None
-    frames = _ints(cols[0])
-    parts = np.array([PART_INDEX.get(p, -1) for p in cols[1]], dtype=np.int64)
+    cols, frames, parts = got
     text = np.array(cols[2], dtype=str)
     given = text != ""
     nums = _ints(text[given])
     vals = _floats(cols[3:7], allow_empty=True)
-    if frames is None or nums is None or vals is None or (nums < 0).any() or (nums >= 2**31).any():
+    if nums is None or vals is None or (nums < 0).any() or (nums >= 2**31).any():
         return None
     placed = _placed(frames, parts)
     if placed is None:

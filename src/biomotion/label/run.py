@@ -21,12 +21,13 @@ from ..body import PART_INDEX, PARTS
 from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
 from ..limits import limit
-from .dp import CompiledModel, solve_frames
+from .dp import CompiledModel, none_cost, solve_frames
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
 
-__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD",
+__all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD", "DEFAULT_PERSON_SMOOTH",
+           "person_decisions",
            "DEFAULT_TEMPORAL_FILE", "DEFAULT_TEMPORAL_STREAM", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
 
 
@@ -41,6 +42,12 @@ DEFAULT_TIME_BUDGET = 0.015
 #: (`benchmarks/person_present.py --tune`) as the threshold minimising the larger of the two
 #: error rates, each over its target (1% of persons missed, 5% of clutter taken for a person).
 DEFAULT_PERSON_THRESHOLD = 4.1
+#: Half-width (frames) of the running median of the person score that the decision reads: a
+#: person does not come and go from one frame to the next, one frame's score does. Chosen on
+#: the tuning walkers (`benchmarks/person_present.py --tune`): a median of 5 frames took the
+#: persons judged present from 99.40% to 100.00% and the clutter judged empty from 97.73% to
+#: 99.86% at the default threshold; 3 to 25 frames did about as well.
+DEFAULT_PERSON_SMOOTH = 2
 #: The temporal mode of the command line when nothing is asked for: ``label`` (a whole file)
 #: uses the votes of every other frame, ``run`` and ``batch`` (streaming) those of earlier
 #: frames. Chosen on tuning videos (walks, happy walks, walks with turns and dances of seeds
@@ -147,6 +154,28 @@ class LabelledWindow:
             self.person = np.ones(n, bool)
 
 
+def person_decisions(scores: np.ndarray, threshold: float, half: int) -> np.ndarray:
+    """Whether each frame holds a person: the median of the person scores (nats per part,
+    `biomotion.label.search`) of the frames within ``half`` frames of it (fewer at the ends),
+    at least ``threshold``. ``half = 0`` is each frame's own decision.
+
+    Parameters
+    ----------
+    scores : ndarray (T,), one window's scores (−inf for a frame that cannot be labelled)
+    threshold : float
+    half : int, frames either side
+
+    Returns
+    -------
+    ndarray (T,) bool
+    """
+    scores = np.asarray(scores, float)
+    if half <= 0 or len(scores) == 0:
+        return scores >= threshold
+    windows = np.lib.stride_tricks.sliding_window_view(np.pad(scores, half, mode="edge"), 2 * half + 1)
+    return np.median(windows, axis=1) >= threshold
+
+
 class SequenceLabeller:
     """Label a sequence window by window (the state: compiled components and running stats).
 
@@ -170,6 +199,9 @@ class SequenceLabeller:
     person_threshold : float or None
         Person-present threshold (nats per part): frames below it are labelled all missing and
         marked ``person=False``; None judges every frame to hold a person.
+    person_smooth : int
+        The decision compares with the threshold the median of the scores of the frames within
+        this many frames of each (inside its window; `person_decisions`); 0: each frame's own.
     temporal : "off" or "online"
         With "online", frames are labelled again with a prior from the labels of earlier
         frames along the candidates' tracks (`biomotion.label.temporal`); `label_window` then
@@ -180,7 +212,8 @@ class SequenceLabeller:
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
                  search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES,
                  time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | None = DEFAULT_PERSON_THRESHOLD,
-                 temporal: str = "off", temporal_settings: TemporalSettings | None = None):
+                 temporal: str = "off", temporal_settings: TemporalSettings | None = None,
+                 person_smooth: int = DEFAULT_PERSON_SMOOTH):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -199,6 +232,10 @@ class SequenceLabeller:
                                  params=("person_threshold",))
         self.time_budget = None if time_budget is None else float(time_budget)
         self.person_threshold = None if person_threshold is None else float(person_threshold)
+        if int(person_smooth) != person_smooth or person_smooth < 0:
+            raise BiomotionError(f"person_smooth must be a whole number of frames, 0 or more, got {person_smooth!r}",
+                                 params=("person_smooth",))
+        self.person_smooth = int(person_smooth)
         if temporal not in ("off", "online"):
             raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",
                                  params=("temporal",))
@@ -256,6 +293,8 @@ class SequenceLabeller:
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             st.dp_runs += res.nodes
             self._store(win, t, res, frames[t])
+        if self.person_threshold is not None and self.person_smooth and n:
+            self._smooth_decisions(win, shown, frames)
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
                                                       component=k))
@@ -301,11 +340,38 @@ class SequenceLabeller:
         # the score without the prior's bonus: the frame's own evidence
         win.score[t] = res.score + bonus / max(len(res.assignment), 1) if np.isfinite(res.score) else res.score
 
+    def _smooth_decisions(self, win: LabelledWindow, shown: list, frames: list) -> None:
+        """The person decision from the running median of the window's scores
+        (`person_decisions`): a frame judged empty alone but not by its neighbours is searched
+        and labelled (scored exactly), one judged a person alone is labelled all missing."""
+        st = self.stats
+        cm = self.cms[win.component]
+        person = person_decisions(win.score, self.person_threshold, self.person_smooth)
+        for t in np.flatnonzero(person & ~win.person):
+            res = solve_frames(cm, [shown[t]], allow_missing=self.allow_missing, max_nodes=self.max_nodes,
+                               time_budget=self.time_budget, person_threshold=None)[0]
+            st.dp_runs += res.nodes
+            st.inexact_frames += not res.exact
+            st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
+            if res.feasible:
+                st.empty_frames -= 1
+                self._store(win, t, res, frames[t])
+        for t in np.flatnonzero(~person & win.person):
+            st.inexact_frames -= not win.exact[t]
+            st.empty_frames += 1
+            win.candidate[t], win.values[t] = -1, np.nan
+            win.cost[t], win.exact[t], win.person[t] = none_cost(cm), True, False
+
     def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
         """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose
-        labels do not already take the best of them; ``win`` is updated in place."""
+        labels do not already take the best of them; ``win`` is updated in place. With the
+        smoothed person decision (``person_smooth``), frames judged empty stay so, and the
+        others keep their person."""
         parts = self.cms[win.component].parts
         redo = frames_to_resolve(win.candidate, priors, parts)
+        smoothed = self.person_threshold is not None and self.person_smooth > 0
+        if smoothed:
+            redo = redo[win.person[redo]] if len(redo) else redo
         if not len(redo):
             return
         priors = [priors[t] for t in redo]
@@ -315,7 +381,7 @@ class SequenceLabeller:
         for t, pr, res in zip(redo, priors, solve_frames(self.cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
-                                                         person_threshold=self.person_threshold)):
+                                                         person_threshold=None if smoothed else self.person_threshold)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
             st.empty_frames += int(not res.person) - int(not win.person[t])
@@ -331,7 +397,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                      max_nodes: int = DEFAULT_MAX_NODES, time_budget: float | None = DEFAULT_TIME_BUDGET,
                      person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, temporal: str = "off",
                      temporal_settings: TemporalSettings | None = None,
-                     windows: list | None = None) -> tuple[Labels, LabelStats]:
+                     windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -340,7 +406,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -369,7 +435,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                              params=("temporal",))
     seq = SequenceLabeller(cm, allow_missing=allow_missing, scale=scale, search=search,
                            view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
-                           person_threshold=person_threshold, temporal="online" if temporal == "online" else "off", temporal_settings=temporal_settings)
+                           person_threshold=person_threshold, temporal="online" if temporal == "online" else "off",
+                           temporal_settings=temporal_settings, person_smooth=person_smooth)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []

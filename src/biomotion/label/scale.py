@@ -31,13 +31,6 @@ best component (K·S + F·S DP runs for K components and S sampled frames instea
 for a coarse grid of C: 252 instead of 1,980 with the defaults). The view may jump to any
 component; the scale may move one coarse step a window. When the fine grid's best point is at
 its edge (the person's size moved further than that) the window is searched in full.
-
-The first window has no previous answer; it starts from a guess instead: the coarse grid on
-``first_sample`` (4) of its sampled frames, over four of the components (every (K // 4)-th:
-a person's size does not hang on the view), whose best scale then plays the previous window's
-part (4·C·4 + K·S + F·S runs: 460 instead of 1,980 with the defaults; the same scales and
-views, up to the mirror view, on 20 tuning videos). ``first_sample=0`` searches the first
-window in full.
 """
 
 from __future__ import annotations
@@ -51,16 +44,13 @@ from .kernels import dp_single, frame_tables
 
 __all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale"]
 
-_GUESS_VIEWS = 4  # the first window's guess scores every (K // 4)-th component only
-
 
 @dataclass(frozen=True)
 class ScaleSearch:
     """Settings of the scale search: the factor range [lo, hi], grid sizes, frames sampled per
     window, the per-frame clip of the cost excess (nats), the most candidates a sampled
-    frame may have, whether a window is searched near the previous window's answer
-    (``track``, module docstring) or always in full, and on how many frames the first window's
-    guess is made (``first_sample``; 0: the first window is searched in full)."""
+    frame may have, and whether a window is searched near the previous window's answer
+    (``track``, module docstring) or always in full."""
 
     lo: float = 0.25
     hi: float = 4.0
@@ -70,13 +60,12 @@ class ScaleSearch:
     clip: float = 40.0
     max_candidates: int = 64
     track: bool = True
-    first_sample: int = 4
 
     def __post_init__(self) -> None:
         if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
             raise ValueError(f"scale search range must satisfy 0 < lo < hi, got {self.lo}, {self.hi}")
-        if self.coarse < 2 or self.fine < 1 or self.sample < 1 or self.first_sample < 0:
-            raise ValueError("scale search needs coarse >= 2, fine >= 1, sample >= 1, first_sample >= 0")
+        if self.coarse < 2 or self.fine < 1 or self.sample < 1:
+            raise ValueError("scale search needs coarse >= 2, fine >= 1, sample >= 1")
 
 
 def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False) -> np.ndarray:
@@ -168,16 +157,8 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
         return _best_component(cms, sample, scale, search.clip), float(scale)
     grid = np.geomspace(search.lo, search.hi, search.coarse)
     step = float(np.log(grid[1] / grid[0]))
-    start = None
     if previous is not None and search.track:
-        start = float(np.clip(previous[1], search.lo, search.hi))
-    elif search.track and 0 < search.first_sample < len(sample):
-        # no previous window: a first guess from the coarse grid on a few of the sampled frames
-        few = [sample[i] for i in np.unique(np.linspace(0, len(sample) - 1, search.first_sample).round().astype(int))]
-        rows = np.concatenate([_grid_costs(cm, few, grid) for cm in cms[::max(1, len(cms) // _GUESS_VIEWS)]])
-        start = float(grid[int(np.argmin(_totals(rows, search.clip))) % len(grid)])
-    if start is not None:
-        s0 = start
+        s0 = float(np.clip(previous[1], search.lo, search.hi))
         k = _best_component(cms, sample, s0, search.clip)
         s, inside = _refine(cms[k], sample, s0, step, search)
         if inside:
