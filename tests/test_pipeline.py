@@ -67,22 +67,6 @@ def test_run_no_overlay_and_explicit_truth(videos, tmp_path):
     assert "eval" in rec and rec["settings"]["scale"] is None and rec["settings"]["max_nodes"] == 50
 
 
-def test_run_on_one_thread_gives_the_threaded_labels(videos, tmp_path):
-    """`run_video(threaded=False)` (how a multi-worker batch runs each video) runs the stages in
-    turn on one thread and writes the same candidates and labels as the threaded pipeline (no
-    time budget, so the search's outcome does not hang on the machine's load)."""
-    from biomotion.pipeline.run import run_video
-
-    recs = {}
-    for threaded in (True, False):
-        recs[threaded] = run_video(videos / "walk3.mp4", tmp_path / str(threaded), overlay=False, allow_missing=True,
-                                   time_budget=None, threaded=threaded)
-        assert recs[threaded]["settings"]["threaded"] is threaded
-    for name in ("candidates.csv", "labels.csv"):
-        assert (tmp_path / "True" / name).read_text() == (tmp_path / "False" / name).read_text()
-    assert recs[False]["eval"] == recs[True]["eval"]
-
-
 @pytest.mark.parametrize("name", ["broken.mp4", "empty.mp4", "missing.mp4"])
 def test_run_bad_video_one_line_and_nothing_left(videos, tmp_path, name):
     code, _, err = run_cli("run", videos / name, "--out", tmp_path / "o")

@@ -4,7 +4,8 @@
 frames, 240 by default), picks the view component and scale that explain each window best
 (`biomotion.label.scale.choose_view_and_scale`; in full for the first window, then near the
 previous window's answer), solves every frame exactly
-(`biomotion.label.dp.solve_frames`) and keeps running `LabelStats`. `label_candidates` is the
+(`biomotion.label.dp.solve_frames`), judges which frames hold a person from the running median
+of their person scores (`person_decisions`) and keeps running `LabelStats`. `label_candidates` is the
 one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
 come out of detection, so memory stays bounded by one window.
 """

@@ -169,7 +169,7 @@ def process_job(job: BatchJob, *, render_only: bool = False) -> dict:
             if render_only:
                 row.update(status="done", seconds=time.perf_counter() - t0, video=str(video))
                 return row
-        rec = run_video(video, job.out_dir, progress=False, **{"threaded": _STAGE_THREADS, **job.settings})
+        rec = run_video(video, job.out_dir, progress=False, **job.settings)
         row.update(status="done", frames=rec["frames"])
         _fill_eval(row, rec)
     except BiomotionError as exc:
@@ -201,19 +201,11 @@ def _skipped(job: BatchJob) -> dict | None:
     return row
 
 
-_STAGE_THREADS = True  # a worker process of a multi-worker batch runs each video's stages on one thread
-
-
 def _init_worker(single_threaded: bool) -> None:
-    """Worker set-up. With several workers (one per core), each runs its videos' stages one after
-    the other on one thread (`run_video` ``threaded=False``) and OpenCV on one thread: the
-    processes then share the cores instead of their threads fighting over them."""
-    global _STAGE_THREADS
     if single_threaded:
         import cv2
 
         cv2.setNumThreads(1)
-        _STAGE_THREADS = False
 
 
 def run_batch(jobs: list[BatchJob], *, workers: int = 1, scheduler: str | None = None, progress: bool = False,

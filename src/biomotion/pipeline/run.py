@@ -2,8 +2,7 @@
 
 `run_video` chains the stages on threads (`biomotion.threads.prefetch`): decoding, blob
 detection, tracking and labelling each run on their own thread, a few frames or one labelling
-window (`biomotion.label.run.DEFAULT_CHUNK` frames) ahead of the next (``threaded=False`` runs
-them in turn on one thread, as `batch`'s worker processes do); the main thread writes
+window (`biomotion.label.run.DEFAULT_CHUNK` frames) ahead of the next; the main thread writes
 the CSV rows and hands overlay frames to an encoder thread, which draws them on frames from a
 second decoder of the same video. Memory is bounded by one window, whatever the video's length.
 
@@ -107,7 +106,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
               progress: bool = False, chunk: int | None = None, temporal: str = DEFAULT_TEMPORAL_STREAM,
               time_budget: float | None = DEFAULT_TIME_BUDGET,
-              person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, threaded: bool = True) -> dict:
+              person_threshold: float | None = DEFAULT_PERSON_THRESHOLD) -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
 
     Parameters
@@ -124,9 +123,6 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
     progress : show a progress bar on stderr
-    threaded : run decoding, detection, tracking and labelling on threads of their own (the
-        default; one video then keeps about two cores busy). False runs them one after the other
-        on this thread: what `batch` does with several worker processes, one per core.
 
     Returns
     -------
@@ -164,7 +160,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
         raise BiomotionError(f"cannot create folder {out_dir}: {exc.strerror}") from None
     try:
         return _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, model_path, progress,
-                    chunk, t_start, threaded)
+                    chunk, t_start)
     except BaseException:
         if created:  # leave nothing behind: the folder was ours and holds no finished file
             with contextlib.suppress(OSError):
@@ -173,7 +169,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
 
 
 def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, model_path, progress, chunk,
-         t_start, threaded) -> dict:
+         t_start) -> dict:
     from ..detect import DetectStats, iter_candidates
     from ..threads import prefetch
     from ..video import ThreadedWriter, VideoWriter, read_video_frames
@@ -206,17 +202,11 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
                 VideoWriter(ov_tmp[0], fps=fps, size=(info["width"], info["height"]), codec="mp4v",
                             name=out_dir / "overlay.mp4"),
                 prepare=lambda item: draw_labels(*item[:4], candidates=item[4])))
-            originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=threaded)))
-        frames = read_video_frames(video, threaded=threaded)
-        cands = iter_candidates(frames, blob=blob, track=track, stats=dstats, threaded=threaded)
-
-        def label(w):
-            return w, seq.label_window([a for a, _ in w], [i for _, i in w])
-
-        if threaded:
-            labelled = prefetch(_windows(prefetch(cands, depth=16), chunk), label, depth=1)
-        else:
-            labelled = (label(w) for w in _windows(cands, chunk))
+            originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=True)))
+        frames = read_video_frames(video, threaded=True)
+        cands = prefetch(iter_candidates(frames, blob=blob, track=track, stats=dstats), depth=16)
+        labelled = prefetch(_windows(cands, chunk),
+                            lambda w: (w, seq.label_window([a for a, _ in w], [i for _, i in w])), depth=1)
         stack.enter_context(contextlib.closing(labelled))
         for win, res in labelled:
             for i, (arr, ids) in enumerate(win):
@@ -248,7 +238,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         "settings": {"model": "default" if not model else str(model_path), "model_file": str(model_path),
                      "allow_missing": seq.allow_missing, "scale": seq.scale, "max_nodes": seq.max_nodes,
                      "time_budget_s": seq.time_budget, "person_threshold": seq.person_threshold,
-                     "chunk": chunk, "temporal": seq.temporal, "threaded": bool(threaded),
+                     "chunk": chunk, "temporal": seq.temporal,
                      "overlay": bool(overlay), "blob": asdict(blob), "track": asdict(track)},
         "timings": {"seconds": t_pipeline, "fps": n / t_pipeline if t_pipeline > 0 else None,
                     "detect_busy_s": dstats.seconds_detect, "track_busy_s": dstats.seconds_track,

@@ -28,8 +28,7 @@ def add_parser(sub):
                    help="videos, folders, glob patterns or list files (with --synth: motion sources)")
     p.add_argument("--out", required=True, metavar="OUTDIR", help="output folder (created)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="parallel processes (default: the number of CPU cores, at most the number of files); "
-                        "with more than one, each runs its video's stages on one thread")
+                   help="parallel processes (default: the number of CPU cores, at most the number of files)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
                    help="run on Dask distributed: 'local' starts a LocalCluster with --workers workers, an "
                         "address (tcp://host:8786) uses a running scheduler (needs biomotion[distributed])")
