@@ -88,21 +88,19 @@ def evaluate(labels, truth):
     return evaluate_labels(labels, truth)
 
 
-def score(r, az):
-    return r["label_error_mod_swap"] if az in SWAP_AZIMUTHS else r["label_error"]
-
-
-_score_issue = score
-
-
-def _score_mod_all(r, az):
-    return r["label_error_mod_swap"]
+def score(r, az, *, mod_all=False):
+    """The issue's measure (strict, modulo left/right at the side views), or modulo left/right
+    at every azimuth with ``mod_all``."""
+    return r["label_error_mod_swap"] if mod_all or az in SWAP_AZIMUTHS else r["label_error"]
 
 
 def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False):
     """Print the error table of one model over the rows of ``results`` (``mod_all``: modulo
     left/right at every azimuth, the measure a 360° model can be held to; see the module docstring)."""
-    score = _score_mod_all if mod_all else _score_issue
+
+    def err(r, az):
+        return score(r, az, mod_all=mod_all)
+
     rows = [r for r in results if r["model"] == model_name]
     if not rows:
         return
@@ -116,18 +114,18 @@ def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False):
         cells, worst = [], (0.0, "")
         for c, p in cols:
             sel = [r for r in rows if r["azimuth"] == az and r["camera"] == c and r["px_per_m"] == p]
-            e = np.mean([score(r, az) for r in sel])
+            e = np.mean([err(r, az) for r in sel])
             fa = np.mean([r["false_accept_rate"] for r in sel])
             fr = np.mean([r["false_reject_rate"] for r in sel])
             cells.append(f"{e:.2%} (FA {fa:.2%}, FR {fr:.2%})")
             for r in sel:
-                if score(r, az) > worst[0]:
-                    worst = (score(r, az), f"{r['subject']} {c} {p}: {score(r, az):.1%}")
+                if err(r, az) > worst[0]:
+                    worst = (err(r, az), f"{r['subject']} {c} {p}: {err(r, az):.1%}")
         print(f"| {az} | " + " | ".join(cells) + f" | {worst[1]} |")
-    allv = [score(r, r["azimuth"]) for r in rows]
+    allv = [err(r, r["azimuth"]) for r in rows]
     by_setting = defaultdict(list)
     for r in rows:
-        by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(score(r, r["azimuth"]))
+        by_setting[(r["azimuth"], r["camera"], r["px_per_m"])].append(err(r, r["azimuth"]))
     print(f"frames where the search stopped at its budget (--max-nodes {max_nodes}): "
           f"{np.mean([r['inexact'] for r in rows]):.2%}" + (
               f"; frames judged to hold no person (all parts missing): {np.mean([r['no_person'] for r in rows]):.2%}"
@@ -136,15 +134,15 @@ def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False):
           f"{max(np.mean(v) for v in by_setting.values()):.2%}; frame error mean "
           f"{np.mean([r['frame_error'] for r in rows]):.2%}")
     print("per subject (mean over settings): " + ", ".join(
-        f"{s} {np.mean([score(r, r['azimuth']) for r in rows if r['subject'] == s]):.2%}"
+        f"{s} {np.mean([err(r, r['azimuth']) for r in rows if r['subject'] == s]):.2%}"
         for s in dict.fromkeys(r["subject"] for r in rows)))
     diffs = []
     for s in {r["subject"] for r in rows}:
         for az in azimuths:
             for p in (100, 250):
-                a = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
+                a = [err(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
                      == (s, az, p, "static")]
-                b = [score(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
+                b = [err(r, az) for r in rows if (r["subject"], r["azimuth"], r["px_per_m"], r["camera"])
                      == (s, az, p, "follow")]
                 diffs.append(abs(a[0] - b[0]))
     print(f"static vs following camera, same clip: |difference| median {np.median(diffs):.2%}, "

@@ -12,7 +12,6 @@ from biomotion.label import compile_model, fit_model
 from biomotion.label.default import default_model_path
 from biomotion.label.mixture import load_labeller
 from biomotion.label.run import label_candidates, training_truths
-import biomotion.label.scale as scale_mod
 from biomotion.label.scale import estimate_scale
 from biomotion.motion import Motion, load_motion, synthesize, write_motion_csv
 from biomotion.motion.augment import BONES, augment_motion
@@ -127,9 +126,13 @@ def test_scale_search_recovers_the_image_scale(relative_model, ppm):
     assert abs(np.log(s / (ppm / 200))) < 0.03, s
 
 
-def _counted_search(relative_model, monkeypatch):
-    """A walker at 1.6x the model's scale (320 px/m), its candidates, and a list that collects
-    how many frames each DP pass of the scale search runs on."""
+@pytest.mark.parametrize("previous", [0.85, 1.15, 1.6, 4.0])
+def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relative_model, monkeypatch, previous):
+    """Near the previous window's scale (within one coarse step of 1.26x) the search runs the
+    DP on a fraction of the frames the full search does and lands on the same scale; when the
+    person's size moved further, it falls back to the full search."""
+    import biomotion.label.scale as scale_mod
+
     cm = compile_model(relative_model)
     test = synthesize("walk", seed=1, n_frames=120)
     cam, _ = subject_camera(test, azimuth=45, px_per_m=320, follow=True, width=1400, height=1000)
@@ -138,16 +141,7 @@ def _counted_search(relative_model, monkeypatch):
     real = scale_mod.relaxed_costs
     monkeypatch.setattr(scale_mod, "relaxed_costs", lambda cm, frames, **kw: (runs.append(len(frames)),
                                                                                real(cm, frames, **kw))[1])
-    return cm, cands, runs
-
-
-@pytest.mark.parametrize("previous", [0.85, 1.15, 1.6, 4.0])
-def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relative_model, monkeypatch, previous):
-    """Near the previous window's scale (within one coarse step of 1.26x) the search runs the
-    DP on a fraction of the frames the full search does and lands on the same scale; when the
-    person's size moved further, it falls back to the full search."""
-    cm, cands, runs = _counted_search(relative_model, monkeypatch)
-    _, full = scale_mod.choose_view_and_scale([cm], cands.frames, search=scale_mod.ScaleSearch(track=False))
+    _, full = scale_mod.choose_view_and_scale([cm], cands.frames)
     n_full, runs[:] = sum(runs), []
     _, tracked = scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous))
     n_tracked = sum(runs)

@@ -188,7 +188,7 @@ def test_the_fast_reader_equals_the_careful_one(samples, tmp_path, kind, monkeyp
     import numpy as np
 
     read, fast_name = (read_truth, "_truth_fast") if kind == "truth" else (read_labels, "_labels_fast")
-    seen = {"fast": 0}
+    seen = {"parsed": 0}
 
     def same(data: bytes) -> None:
         path = tmp_path / f"eq.{kind}"
@@ -201,7 +201,7 @@ def test_the_fast_reader_equals_the_careful_one(samples, tmp_path, kind, monkeyp
         if isinstance(want, str):
             assert got == want
             return
-        seen["fast"] += 1
+        seen["parsed"] += 1
         for name in ("frame_numbers", "xy", "v", "visible", "candidate", "values", "labelled"):
             if hasattr(want, name):
                 np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
@@ -225,4 +225,4 @@ def test_the_fast_reader_equals_the_careful_one(samples, tmp_path, kind, monkeyp
         same(data)
 
     check()
-    assert seen["fast"] >= 2
+    assert seen["parsed"] >= 2

@@ -278,7 +278,7 @@ def _columns(rows: list, width: int) -> list | None:
     return list(zip(*rows))
 
 
-def _placed(frames: np.ndarray, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _placed(frames: np.ndarray, parts: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Frame numbers (as `_index_frames`), and each row's frame index; None when a frame number
     is out of range, a part unknown (index < 0) or a (frame, part) repeated."""
     if len(frames) == 0 or (frames < 0).any() or (frames >= 2**53).any() or (parts < 0).any():
@@ -288,7 +288,7 @@ def _placed(frames: np.ndarray, parts: np.ndarray) -> tuple[np.ndarray, np.ndarr
     key = t * len(PARTS) + parts
     if len(np.unique(key)) < len(key):
         return None
-    return numbers, t, parts
+    return numbers, t
 
 
 def _floats(cols: list, *, allow_empty: bool) -> np.ndarray | None:
@@ -309,7 +309,7 @@ def _floats(cols: list, *, allow_empty: bool) -> np.ndarray | None:
 
 def _ints(col) -> np.ndarray | None:
     try:
-        return np.array(col, dtype=str).astype(np.int64) if len(col) else np.zeros(0, np.int64)
+        return np.array(col, dtype=str).astype(np.int64)
     except (ValueError, OverflowError):
         return None
 
@@ -336,7 +336,7 @@ def _truth_fast(rows: list) -> "Truth | None":
     placed = _placed(frames, parts)
     if placed is None:
         return None
-    numbers, t, p = placed
+    (numbers, t), p = placed, parts
     xy = np.full((len(numbers), len(PARTS), 2), np.nan)
     v = np.full((len(numbers), len(PARTS), 2), np.nan)
     visible = np.zeros((len(numbers), len(PARTS)), bool)
@@ -358,7 +358,7 @@ def _labels_fast(rows: list) -> "Labels | None":
     placed = _placed(frames, parts)
     if placed is None:
         return None
-    numbers, t, p = placed
+    (numbers, t), p = placed, parts
     cand = np.full((len(numbers), len(PARTS)), -1, dtype=int)
     values = np.full((len(numbers), len(PARTS), 4), np.nan)
     labelled = np.zeros(len(PARTS), bool)

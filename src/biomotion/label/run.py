@@ -22,7 +22,7 @@ from ..body import PART_INDEX, PARTS
 from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
 from ..limits import limit
-from .dp import CompiledModel, none_cost, solve_frames
+from .dp import CompiledModel, FrameResult, none_cost, solve_frames
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
@@ -294,7 +294,7 @@ class SequenceLabeller:
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             st.dp_runs += res.nodes
             self._store(win, t, res, frames[t])
-        if self.person_threshold is not None and self.person_smooth and n:
+        if self._smoothed and n:
             self._smooth_decisions(win, shown, frames)
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
@@ -341,6 +341,11 @@ class SequenceLabeller:
         # the score without the prior's bonus: the frame's own evidence
         win.score[t] = res.score + bonus / max(len(res.assignment), 1) if np.isfinite(res.score) else res.score
 
+    @property
+    def _smoothed(self) -> bool:
+        """Whether the person decision reads a running median (`_smooth_decisions`)."""
+        return self.person_threshold is not None and self.person_smooth > 0
+
     def _smooth_decisions(self, win: LabelledWindow, shown: list, frames: list) -> None:
         """The person decision from the running median of the window's scores
         (`person_decisions`): a frame judged empty alone but not by its neighbours is searched
@@ -348,9 +353,10 @@ class SequenceLabeller:
         st = self.stats
         cm = self.cms[win.component]
         person = person_decisions(win.score, self.person_threshold, self.person_smooth)
-        for t in np.flatnonzero(person & ~win.person):
-            res = solve_frames(cm, [shown[t]], allow_missing=self.allow_missing, max_nodes=self.max_nodes,
-                               time_budget=self.time_budget, person_threshold=None)[0]
+        found = np.flatnonzero(person & ~win.person)
+        for t, res in zip(found, solve_frames(cm, [shown[t] for t in found], allow_missing=self.allow_missing,
+                                              max_nodes=self.max_nodes, time_budget=self.time_budget,
+                                              person_threshold=None)):
             st.dp_runs += res.nodes
             st.inexact_frames += not res.exact
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
@@ -360,8 +366,8 @@ class SequenceLabeller:
         for t in np.flatnonzero(~person & win.person):
             st.inexact_frames -= not win.exact[t]
             st.empty_frames += 1
-            win.candidate[t], win.values[t] = -1, np.nan
-            win.cost[t], win.exact[t], win.person[t] = none_cost(cm), True, False
+            nobody = FrameResult({p: -1 for p in cm.parts}, none_cost(cm), score=win.score[t], person=False)
+            self._store(win, t, nobody, frames[t])
 
     def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
         """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose
@@ -370,9 +376,8 @@ class SequenceLabeller:
         others keep their person."""
         parts = self.cms[win.component].parts
         redo = frames_to_resolve(win.candidate, priors, parts)
-        smoothed = self.person_threshold is not None and self.person_smooth > 0
-        if smoothed:
-            redo = redo[win.person[redo]] if len(redo) else redo
+        if self._smoothed:
+            redo = redo[win.person[redo]]
         if not len(redo):
             return
         priors = [priors[t] for t in redo]
@@ -382,7 +387,7 @@ class SequenceLabeller:
         for t, pr, res in zip(redo, priors, solve_frames(self.cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
-                                                         person_threshold=None if smoothed else self.person_threshold)):
+                                                         person_threshold=None if self._smoothed else self.person_threshold)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
             st.empty_frames += int(not res.person) - int(not win.person[t])
