@@ -1,12 +1,15 @@
 """Any viewpoint (issue "Any viewpoint..."): an unseen synthetic walker from pixels, all round.
 
     python benchmarks/any_view.py [--frames 200] [--step 15] [--out benchmarks/results/any_view.txt]
+                                  [--model M] [--tune] [--azimuths A,B,...]
 
 Renders walk (seed 41) at subject-relative azimuths 0, step, ..., 360 − step, and walk-turns
 (seed 42) and dance (seed 43) at 0, 90, 180 and 270 (following camera, 200 px/m, 640×480,
 noise 6, texture, 6 distractors); runs each through `biomotion run --allow-missing` with the
-default 360° model and every other setting at its default; prints the label error, strict and
-modulo left/right, per video. None of these seeds is in the default model's training.
+default 360° model (``--model`` for another) and every other setting at its default; prints the
+label error, strict and modulo left/right, per video. None of these seeds is in the default
+model's training. ``--tune`` runs the tuning seeds instead (walk 61, walk-turns 62, dance 63),
+the ones to choose settings on, into ``any_view_tune.txt``.
 """
 
 from __future__ import annotations
@@ -30,14 +33,14 @@ def _quiet(*argv) -> int:
         return cli([str(a) for a in argv])
 
 
-def one(work: Path, style: str, seed: int, azimuth: float, frames: int) -> dict:
+def one(work: Path, style: str, seed: int, azimuth: float, frames: int, model: str | None = None) -> dict:
     video = work / f"{style}-{seed}-{azimuth:03.0f}.mp4"
     code = _quiet("synth", "--motion", style, "--seed", seed, "--frames", frames, "--azimuth", azimuth, "--follow",
                   "--px-per-m", 200, "--noise", 6, "--texture", "--distractors", 6, "--out", video)
     assert code == 0, (style, azimuth)
     out = work / video.stem
     t0 = time.perf_counter()
-    code = _quiet("run", video, "--out", out, "--allow-missing", "--no-overlay")
+    code = _quiet("run", video, "--out", out, "--allow-missing", "--no-overlay", *(("--model", model) if model else ()))
     assert code == 0, (style, azimuth)
     rec = json.loads((out / "run.json").read_text())
     ev = json.loads((out / "eval.json").read_text())
@@ -51,17 +54,25 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--step", type=float, default=15.0)
-    ap.add_argument("--out", default="benchmarks/results/any_view.txt")
+    ap.add_argument("--out", default=None, help="results file (default benchmarks/results/any_view.txt, "
+                    "any_view_tune.txt with --tune)")
+    ap.add_argument("--model", default=None, help="model or mixture JSON (default: the packaged model)")
+    ap.add_argument("--tune", action="store_true", help="the tuning seeds (walk 61, walk-turns 62, dance 63)")
+    ap.add_argument("--azimuths", default=None, help="the walk's azimuths, comma-separated (default: every --step)")
     args = ap.parse_args(argv)
+    seeds = (61, 62, 63) if args.tune else (41, 42, 43)
+    out_file = args.out or f"benchmarks/results/any_view{'_tune' if args.tune else ''}.txt"
+    azimuths = ([float(a) for a in args.azimuths.split(",")] if args.azimuths
+                else [float(a) for a in np.arange(0.0, 360.0, args.step)])
     rows = []
     with tempfile.TemporaryDirectory() as d:
         work = Path(d)
-        for az in np.arange(0.0, 360.0, args.step):
-            rows.append(one(work, "walk", 41, float(az), args.frames))
+        for az in azimuths:
+            rows.append(one(work, "walk", seeds[0], az, args.frames, args.model))
             print(rows[-1], flush=True)
-        for style, seed in (("walk-turns", 42), ("dance", 43)):
+        for style, seed in (("walk-turns", seeds[1]), ("dance", seeds[2])):
             for az in (0.0, 90.0, 180.0, 270.0):
-                rows.append(one(work, style, seed, az, args.frames))
+                rows.append(one(work, style, seed, az, args.frames, args.model))
                 print(rows[-1], flush=True)
     lines = ["| motion | azimuth | label error | mod L/R | frame error | inexact frames |", "|---|---|---|---|---|---|"]
     lines += [f"| {r['style']} {r['seed']} | {r['azimuth']:g} | {r['label_error']:.2%} | {r['label_error_mod_swap']:.2%} "
@@ -72,7 +83,7 @@ def main(argv=None) -> int:
                  f"strict mean {np.mean([r['label_error'] for r in walk]):.2%}")
     text = "\n".join(lines)
     print(text)
-    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    Path(out_file).write_text(text + "\n", encoding="utf-8")
     return 0
 
 

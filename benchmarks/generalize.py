@@ -4,7 +4,8 @@ Subjects: the fourteen CMU subjects and the Bandai-Namco actor in the motion-cap
 (``$BIOMOTION_MOCAP``), plus one synthetic walker. For each subject
 held out in turn, a model is trained on every other subject's motion (all their files, two
 augmented copies each, plus synthetic walkers seeds 101–108), at 200 px/m, relative features,
-graph (a), at subject-relative azimuths A−10, A, A+10. It labels a clip of the held-out subject
+graph (a) — graph (c), trained with the markers each view hides, within 15° of a side view, as
+the default mixture has it — at subject-relative azimuths A−10, A, A+10. It labels a clip of the held-out subject
 (``--frames`` frames from the middle of its first file, 60 Hz) rendered at azimuth A (noise 10,
 texture, 10 distractors) and detected from the pixels, with a static and a following camera, at
 100 and 250 px/m, missing parts allowed, scale estimated. The same clips are labelled by the
@@ -153,6 +154,17 @@ def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False):
 _LOSO: dict = {}
 
 
+def loso_graph(az):
+    """The graph and training occlusion radius of the model for azimuth ``az``: as the default
+    mixture's components, graph (c) with the markers each view hides (0.03 m spheres) within 15°
+    of a side view, graph (a) with every marker seen elsewhere (DEFAULT_SETTINGS)."""
+    from biomotion.body import get_graph
+    from biomotion.label.default import DEFAULT_SETTINGS as D
+
+    side = min(az % 180, 180 - az % 180) <= 15
+    return (get_graph(D["side_graph"]), D["side_occlusion_radius_m"]) if side else (get_graph(D["graph"]), None)
+
+
 def _loso_init(aug, synth_aug, azimuths, max_nodes, temporal):
     """Worker set-up: the training motions and settings, sent once per process."""
     _LOSO.update(aug=aug, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
@@ -165,7 +177,6 @@ _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_
 def _loso_subject(task):
     """Worker: hold ``name`` out, train at each azimuth on everyone else, label its clips (and
     label them with the default model); returns (name, result rows)."""
-    from biomotion.body import get_graph
     from biomotion.label import compile_model, fit_model
     from biomotion.label.default import default_model_path
     from biomotion.label.mixture import load_labeller
@@ -174,14 +185,14 @@ def _loso_subject(task):
     name, videos = task
     aug, synth_aug, azimuths = _LOSO["aug"], _LOSO["synth_aug"], _LOSO["azimuths"]
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"])
-    graph = get_graph("a")
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
     train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
     rows = []
     for az in azimuths:
-        model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02),
-                          graph, features="relative")
+        graph, occlusion = loso_graph(az)
+        model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
+                                          occlusion_radius_m=occlusion), graph, features="relative")
         cm = compile_model(model)
         for cam_name, _, ppm, _ in SETTINGS:
             cands, truth = videos[(name, az, cam_name, ppm)]

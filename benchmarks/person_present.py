@@ -98,7 +98,7 @@ def main() -> None:
     print(f"  without judged 'no person':     {100 * (~judged('clutter', th)).mean():.2f}% "
           f"({100 * np.mean(clutter < th):.2f}%)")
     print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}   each frame alone: miss, false alarm")
-    grid = np.round(np.arange(3.0, 5.01, 0.05 if args.tune else 0.1), 2)
+    grid = np.round(np.arange(3.0, 6.01, 0.05 if args.tune else 0.1), 2)
     miss = [1 - judged("person", t).mean() for t in grid]
     fa = [judged("clutter", t).mean() for t in grid]
     for t, a, b in zip(grid, miss, fa):

@@ -1,6 +1,6 @@
 import pytest
 
-from biomotion.body import GRAPH_A, GRAPH_B, LEFT_RIGHT_SWAP, PARTS, Graph, validate_graph
+from biomotion.body import GRAPH_A, GRAPH_B, GRAPH_C, LEFT_RIGHT_SWAP, PARTS, Graph, validate_graph
 from biomotion.errors import BiomotionError
 
 
@@ -13,7 +13,7 @@ def test_parts_and_swap():
         assert LEFT_RIGHT_SWAP[j] == i
 
 
-@pytest.mark.parametrize("g", [GRAPH_A, GRAPH_B])
+@pytest.mark.parametrize("g", [GRAPH_A, GRAPH_B, GRAPH_C])
 def test_builtin_graphs_valid_and_cover(g):
     validate_graph(g, parts=PARTS)
     assert sorted(g.parts) == sorted(PARTS)
@@ -30,6 +30,20 @@ def test_graph_a_matches_design():
 
 def test_graphs_differ():
     assert set(GRAPH_A.triangles) != set(GRAPH_B.triangles)
+    assert len({frozenset(map(frozenset, g.triangles)) for g in (GRAPH_A, GRAPH_B, GRAPH_C)}) == 3
+
+
+def test_graph_c_joins_each_arm_to_the_opposite_leg_and_keeps_the_limb_chains():
+    tris = [set(t) for t in GRAPH_C.triangles]
+    for side, other in (("left", "right"), ("right", "left")):
+        # the arm meets the opposite knee (its swing partner), never its own leg
+        assert any({f"{side}_elbow", f"{side}_shoulder", f"{other}_knee"} <= t for t in tris)
+        assert not any(f"{side}_elbow" in t and f"{side}_knee" in t for t in tris)
+        # rigid chains kept: wrist-elbow-shoulder and foot-ankle-knee share a triangle each
+        assert {f"{side}_wrist", f"{side}_elbow", f"{side}_shoulder"} in tris
+        assert {f"{side}_foot", f"{side}_ankle", f"{side}_knee"} in tris
+    # no triangle holds both hips or both shoulders (they coincide in a side view)
+    assert not any({"left_hip", "right_hip"} <= t or {"left_shoulder", "right_shoulder"} <= t for t in tris)
 
 
 def _g(stages, final):

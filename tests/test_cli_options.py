@@ -240,6 +240,31 @@ def test_train_occlusion_radius_hides_the_far_side_in_a_side_view(tmp_path):
         assert code == 2 and "--occlusion-radius" in err
 
 
+def test_train_side_graph_and_side_occlusion_set_only_the_side_components(tmp_path):
+    code, out, err = run_cli("train", "--motion", "walk", "--frames", "120", "--views", "4", "--azimuth=-20,0,20",
+                             "--side-graph", "c", "--side-occlusion-radius", "0.03", "--out", tmp_path / "mix.json")
+    assert code == 0, err
+    doc = json.loads((tmp_path / "mix.json").read_text())
+    assert doc["azimuths"] == [0.0, 90.0, 180.0, 270.0]
+    comps = doc["components"]
+    assert [c["graph"]["name"] for c in comps] == ["c", "a", "c", "a"]
+
+    def presence(c, part):
+        return min(t["presence"][t["parts"].index(part)] for t in c["triangles"] if part in t["parts"])
+
+    # at 0 the camera sees the right side, at 180 the left: the far hip hides behind the near one
+    # (in the view at the centre of the three, not at +-20)
+    assert presence(comps[0], "left_hip") <= 0.75 and presence(comps[0], "right_hip") == 0.99
+    assert presence(comps[2], "right_hip") <= 0.75 and presence(comps[2], "left_hip") == 0.99
+    # front and back components see every marker (no occlusion asked for them)
+    assert all(presence(c, p) == 0.99 for c in comps[1::2] for p in ("left_hip", "right_hip"))
+    assert comps[0]["provenance"]["view_azimuth"] == 0.0
+    for flags, needle in ((("--side-graph", "c"), "need --views"), (("--views", "2", "--side-occlusion-radius", "0"),
+                                                                   "--side-occlusion-radius")):
+        code, _, err = run_cli("train", "--motion", "walk", "--frames", "30", *flags, "--out", tmp_path / "x.json")
+        assert code == 2 and needle in err and not (tmp_path / "x.json").exists(), err
+
+
 def test_corrupt_drop(tmp_path):
     code, _, err = run_cli("project", "--motion", "walk", "--frames", "50", "--azimuth", "60", "--out", tmp_path / "t.csv")
     assert code == 0, err

@@ -264,5 +264,9 @@ def test_default_model_command_builds_a_mixture(tmp_path):
     prov = build_default_model(tmp_path / "d.json", mocap=str(mocap), say=lambda *_: None,
                                settings={"views": 2, "augment": 0, "synthetic": {"walk": [101]}, "frames": 120})
     mix = load_labeller(tmp_path / "d.json")
-    assert mix.azimuths == [0.0, 180.0] and [m.graph.name for m in mix.models] == ["b", "b"]
+    assert mix.azimuths == [0.0, 180.0] and [m.graph.name for m in mix.models] == ["c", "c"]
+    # side components learn which hip the near one hides (0: the right side is seen)
+    q = {p: min(t.presence[t.parts.index(p)] for t in mix.models[0].triangles if p in t.parts)
+         for p in ("left_hip", "right_hip")}
+    assert q["left_hip"] < 0.6 < q["right_hip"]
     assert prov["cmu_files"] and all(f.endswith(".amc") for f in prov["cmu_files"])

@@ -17,7 +17,7 @@ from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tab
 from biomotion.label.mixture import load_labeller
 from biomotion.errors import BiomotionError
 from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
-from biomotion.label.search import none_cost
+from biomotion.label.search import clutter_cost, none_cost
 from biomotion.motion import synthesize
 from biomotion.tracks import write_candidates
 
@@ -126,6 +126,31 @@ def test_never_a_candidate_twice_whatever_the_budget(compiled, walk_truth):
     for r in exact:
         used = [c for c in r.assignment.values() if c >= 0]
         assert len(used) == len(set(used))
+
+
+def test_person_score_reference_does_not_depend_on_the_presence_priors(compiled, walk_truth):
+    """C_clutter is C_none without the presence priors' say: equal to C_none for a model that
+    expects every part seen (priors at 1 - floor), and the same whatever the priors (a side
+    view's far parts at 0.5), while C_none itself moves by the priors' terms."""
+    import dataclasses
+
+    model = compiled.model
+    assert all(np.allclose(t.presence, 1 - model.presence_floor) for t in model.triangles)
+    assert clutter_cost(compiled) == pytest.approx(none_cost(compiled), abs=1e-9)
+    hidden = {"left_hip", "left_shoulder", "left_knee"}
+    tris = [dataclasses.replace(t, presence=np.array([0.5 if p in hidden else q for p, q in zip(t.parts, t.presence)]))
+            for t in model.triangles]
+    side = compile_model(dataclasses.replace(model, triangles=tris))
+    free = [t.parts[0] for t in model.triangles[:-1]] + list(model.triangles[-1].parts)
+    shift = sum(np.log(0.5) - np.log(model.presence_floor) for p in free if p in hidden)  # -log(1-q) falls by this
+    assert none_cost(side) == pytest.approx(none_cost(compiled) - shift, abs=1e-6)
+    assert clutter_cost(side) == pytest.approx(clutter_cost(compiled), abs=1e-6)
+    # a frame's score is its best labelling's cost against C_clutter
+    cands, _, _ = corrupt(walk_truth, spurious=4, seed=3)
+    a, b = (solve_frames(cm, cands.frames[:3], allow_missing=True)[0] for cm in (compiled, side))
+    n = len(compiled.parts)
+    assert a.score == pytest.approx((clutter_cost(compiled) - a.cost) / n)
+    assert b.score == pytest.approx((clutter_cost(side) - b.cost) / n)
 
 
 def test_person_present_decision(default_components, walk_truth):

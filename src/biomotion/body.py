@@ -27,6 +27,7 @@ __all__ = [
     "Graph",
     "GRAPH_A",
     "GRAPH_B",
+    "GRAPH_C",
     "GRAPHS",
     "validate_graph",
     "get_graph",
@@ -206,7 +207,30 @@ GRAPH_B = _graph("b", [
     ("left_knee", ("right_knee", "left_hip")),
 ], ("right_knee", "left_hip", "right_hip"))
 
-GRAPHS: dict[str, Graph] = {"a": GRAPH_A, "b": GRAPH_B}
+#: Graph (c), for side views. In a side view the two hips, and the two shoulders, project onto
+#: nearly one point, so graph (a), which joins the arms to the legs only through them, cannot
+#: tell which arm goes with which leg. Here each arm hangs on the *opposite* knee (a walker's
+#: left arm swings with the right leg), the knees and the neck form the final triangle, and the
+#: hips hang on the neck and their own knee; the limbs keep their rigid chains (wrist-elbow-
+#: shoulder, foot-ankle-knee). Built in this order from the final triangle, each part joined
+#: to an edge that exists: hips, ankles, feet, shoulders, elbows, wrists, head.
+GRAPH_C = _graph("c", [
+    ("head", ("neck", "left_shoulder")),
+    ("right_wrist", ("right_elbow", "right_shoulder")),
+    ("left_wrist", ("left_elbow", "left_shoulder")),
+    ("right_elbow", ("right_shoulder", "left_knee")),
+    ("left_elbow", ("left_shoulder", "right_knee")),
+    ("right_shoulder", ("neck", "left_knee")),
+    ("left_shoulder", ("neck", "right_knee")),
+    ("right_foot", ("right_ankle", "right_knee")),
+    ("left_foot", ("left_ankle", "left_knee")),
+    ("right_ankle", ("right_knee", "right_hip")),
+    ("left_ankle", ("left_knee", "left_hip")),
+    ("right_hip", ("neck", "right_knee")),
+    ("left_hip", ("neck", "left_knee")),
+], ("neck", "left_knee", "right_knee"))
+
+GRAPHS: dict[str, Graph] = {"a": GRAPH_A, "b": GRAPH_B, "c": GRAPH_C}
 
 
 def get_graph(name: str) -> Graph:

@@ -168,6 +168,7 @@ class CompiledModel:
     parts: tuple[str, ...]
     stacks: dict
     none: float | None = None  # cost of the all-missing labelling, cached by `search.none_cost`
+    clutter: float | None = None  # the person score's reference cost, cached by `search.clutter_cost`
 
 
 def compile_model(model: LabelModel) -> CompiledModel:

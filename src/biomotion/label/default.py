@@ -3,8 +3,12 @@
 ``python -m biomotion.label.default --out src/biomotion/data/default_model.json`` (``make
 default-model``) trains a 12-view mixture (`biomotion.label.mixture`), graph (a), relative
 features (invariant to camera motion; the scale is searched at labelling time), on data the
-project may redistribute (graph (b) for the two pure side views, 0 and 180°: there graph
-(a) let the legs swap alone, 21.9% against 6.5% error modulo left/right on a synthetic walker):
+project may redistribute. The two side components (0 and 180°) use graph (c), trained with
+the markers that each view hides behind nearer ones (0.03 m spheres, as synth renders them):
+graph (a) joins arms and legs only through the hips, which coincide in a side view, and the
+components with graph (b) used before let the arms swap apart from the legs. On tuning walkers
+61 and 62 at 0 and 180° this took the error modulo left/right from 26.9–30.6% to 13.5–19.0%
+(``/tmp`` comparison of the two mixtures through ``biomotion run``; docs/GENERALISATION.md):
 
 * synthetic gaits: ``walk`` seeds 101–108, ``happy-walk`` seeds 101–104 (300 frames each);
 * the CMU motion capture (mocap.cs.cmu.edu) of the folder given by ``--mocap`` (default
@@ -28,7 +32,8 @@ from pathlib import Path
 
 __all__ = ["default_model_path", "find_mocap", "build_default_model", "DEFAULT_SETTINGS"]
 
-DEFAULT_SETTINGS = {"graph": "a", "side_graph": "b", "features": "relative", "views": 12, "offsets": [-10.0, 0.0, 10.0],
+DEFAULT_SETTINGS = {"graph": "a", "side_graph": "c", "side_occlusion_radius_m": 0.03, "features": "relative",
+                    "views": 12, "offsets": [-10.0, 0.0, 10.0],
                     "px_per_m": 200.0, "fps": 60.0, "dropout": 0.02, "augment": 2, "synthetic":
                     {"walk": list(range(101, 109)), "happy-walk": list(range(101, 105))}, "frames": 300}
 
@@ -79,9 +84,9 @@ def build_default_model(out: str | Path, *, mocap: str | None = None, settings: 
         f"{st['augment']} augmented copies each, {st['views']} views")
     motions = augment_motions(motions, copies=st["augment"], seed=0)
 
-    def project(azs):
+    def project(azs, occlusion_radius_m=st.get("occlusion_radius_m")):
         return training_truths(motions, azs, px_per_m=st["px_per_m"], dropout=st["dropout"], seed=1,
-                               occlusion_radius_m=st.get("occlusion_radius_m"))
+                               occlusion_radius_m=occlusion_radius_m)
 
     prov = {"built_by": "python -m biomotion.label.default", "settings": st,
             "cmu_files": [f.name for f in files],
@@ -89,6 +94,8 @@ def build_default_model(out: str | Path, *, mocap: str | None = None, settings: 
                                "The database was created with funding from NSF EIA-0196217."}
     mix = fit_view_mixture(project, get_graph(st["graph"]), views=st["views"], spread=st["offsets"],
                            side_graph=get_graph(st["side_graph"]) if st.get("side_graph") else None,
+                           side_project=(lambda azs: project(azs, st["side_occlusion_radius_m"]))
+                           if st.get("side_occlusion_radius_m") else None,
                            features=st["features"], provenance=prov)
     save_mixture(mix, out)
     say(f"wrote {out} ({Path(out).stat().st_size / 1e6:.2f} MB)")

@@ -56,13 +56,17 @@ class ViewMixture:
 
 def fit_view_mixture(project: Callable[[list[float]], list], graph: Graph, *, views: int,
                      spread: list[float] = (0.0,), provenance: dict | None = None,
-                     side_graph: Graph | None = None, side_within: float = 15.0, **fit) -> ViewMixture:
+                     side_graph: Graph | None = None, side_within: float = 15.0,
+                     side_project: Callable[[list[float]], list] | None = None, **fit) -> ViewMixture:
     """Fit ``views`` components; component k on ``project([360·k/views + o for o in spread])``.
 
     ``project`` maps a list of subject-relative azimuths to training tracks; ``fit`` goes to
-    `fit_model` (var_floor, presence_floor, features). With ``side_graph``, components centred
-    within ``side_within`` degrees of a pure side view (0 or 180) use that graph instead: in a
-    side view graph (a), whose arms and legs meet only at the hips, lets the legs swap alone.
+    `fit_model` (var_floor, presence_floor, features). Components centred within
+    ``side_within`` degrees of a pure side view (0 or 180) are *side components*: with
+    ``side_graph`` they use that graph (graph (a), whose arms and legs meet only at the hips,
+    lets them swap apart in a side view; graph (c) is made for it), and with ``side_project``
+    their tracks come from it instead of ``project`` (e.g. with the markers each side view
+    hides, so that the presence priors tell the near side from the far one).
     """
     if not 1 <= views <= 72:
         raise BiomotionError(f"views must be between 1 and 72, got {views}", params=("views",))
@@ -72,7 +76,8 @@ def fit_view_mixture(project: Callable[[list[float]], list], graph: Graph, *, vi
         azs = [(centre + o) % 360.0 for o in spread]
         side = min(centre % 180.0, 180.0 - centre % 180.0) <= side_within
         g = side_graph if (side_graph is not None and side) else graph
-        models.append(fit_model(project(azs), g, provenance={"view_azimuth": centre, "azimuths": azs}, **fit))
+        tracks = (side_project if (side_project is not None and side) else project)(azs)
+        models.append(fit_model(tracks, g, provenance={"view_azimuth": centre, "azimuths": azs}, **fit))
         azimuths.append(centre)
     return ViewMixture(models, azimuths, dict(provenance or {}))
 

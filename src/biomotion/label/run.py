@@ -41,8 +41,10 @@ DEFAULT_TIME_BUDGET = 0.015
 #: Person-present threshold, nats per part (`biomotion.label.search`): frames scoring below it
 #: are judged to hold no person and labelled all missing. Set on the tuning walkers
 #: (`benchmarks/person_present.py --tune`) as the threshold minimising the larger of the two
-#: error rates, each over its target (1% of persons missed, 5% of clutter taken for a person).
-DEFAULT_PERSON_THRESHOLD = 4.1
+#: error rates, each over its target (1% of persons missed, 5% of clutter taken for a person);
+#: that rule is at its optimum from 4.5 to 4.85 with the view-normalised score (the
+#: presence-floor reference of `biomotion.label.search`), and the default is the middle.
+DEFAULT_PERSON_THRESHOLD = 4.7
 #: Half-width (frames) of the running median of the person score that the decision reads: a
 #: person does not come and go from one frame to the next, one frame's score does. Chosen on
 #: the tuning walkers (`benchmarks/person_present.py --tune`): a median of 5 frames took the

@@ -16,13 +16,18 @@ labelling ever gives one candidate to two parts.
 
 Person present? (Song, Feng & Perona 2000.) With the missing state, the labelling "every part
 missing" explains every candidate as clutter: its cost C_none is the model's density of the
-frame without a person. The score of a frame is the per-part log likelihood ratio of its best
-labelling against it,
+frame without a person. That cost holds the presence priors, −log(1 − q) per part, which say
+how often a *present* person's part is hidden; they are not evidence that nobody is there, and
+they differ between models (a side view's components expect the far hip and shoulder hidden,
+q ≈ 0.5, a front view's q ≈ 0.99). The reference, C_clutter, is C_none with every part's prior
+term at the model's presence floor instead, −log(floor) (what q = 1 − floor gives): for a model
+that expects every part seen it is C_none itself. The score of a frame is the per-part log
+likelihood ratio of its best labelling against it,
 
-    score = (C_none − C_best) / N        (nats per part, N parts in the graph),
+    score = (C_clutter − C_best) / N        (nats per part, N parts in the graph),
 
-so one threshold serves graphs of any size. The relaxed DP's cost is a lower bound on C_best,
-so when (C_none − C_relaxed) / N is already below the threshold the frame holds no person
+so one threshold serves graphs of any size and models of any view. The relaxed DP's cost is a lower bound on C_best,
+so when (C_clutter − C_relaxed) / N is already below the threshold the frame holds no person
 whatever the search would find: it is labelled all missing at once (exact, and no search is
 needed on clutter-only frames, where the search is slowest). A frame the search did not solve
 exactly is scored from the tightest lower bound on C_best it proved (the cheapest open node's
@@ -42,7 +47,7 @@ from ..errors import BiomotionError
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables
 
-__all__ = ["FrameResult", "solve_frame", "solve_frames", "dp_frame", "none_cost"]
+__all__ = ["FrameResult", "solve_frame", "solve_frames", "dp_frame", "none_cost", "clutter_cost"]
 
 _INF = np.inf
 
@@ -77,6 +82,17 @@ def none_cost(cm: CompiledModel) -> float:
         cm.none = float(dp_single(stack, np.zeros((n_u, 0)), np.zeros((n_p, 0, 0)), np.zeros((len(cm.parts), 1)),
                                   allow_missing=True)[0])
     return cm.none
+
+
+def clutter_cost(cm: CompiledModel) -> float:
+    """C_clutter: the reference cost of the person score (nats; module docstring): C_none with
+    each part's presence-prior term −log(1 − q) (q from the triangle the part is free in, or
+    the final one) replaced by −log(presence floor)."""
+    if cm.clutter is None:
+        tris = cm.model.triangles
+        prior = sum(-np.log1p(-t.presence[0]) for t in tris[:-1]) + sum(-np.log1p(-q) for q in tris[-1].presence)
+        cm.clutter = none_cost(cm) - float(prior) - len(cm.parts) * float(np.log(cm.model.presence_floor))
+    return cm.clutter
 
 
 def _prior_pen(cm: CompiledModel, prior: dict | None, m: int, allow_missing: bool) -> np.ndarray | None:
@@ -292,7 +308,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     state is returned infeasible (all missing, cost inf).
     """
     n_parts = len(cm.parts)
-    c_none = none_cost(cm)
+    c_none, c_ref = none_cost(cm), clutter_cost(cm)
     results: list = []
     for b, cands in enumerate(frames):
         start = time.perf_counter()
@@ -305,13 +321,13 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         res = frame.solve({})
         if res is None:  # pragma: no cover - every frame here has a feasible labelling
             res = FrameResult({p: -1 for p in cm.parts}, _INF, 1, True, False)
-        bound = (c_none - res.cost) / n_parts
+        bound = (c_ref - res.cost) / n_parts
         if person_threshold is not None and bound < person_threshold:
             res = _nobody(cm, c_none, bound)
         else:
             if _conflict(res.assignment) is not None:
                 res = _branch_and_bound(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start)
-            res.score = (c_none - (res.cost if res.exact else res.bound)) / n_parts
+            res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
             if person_threshold is not None and res.score < person_threshold:
                 res = _nobody(cm, c_none, res.score)
         res.seconds = time.perf_counter() - start

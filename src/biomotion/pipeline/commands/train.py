@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 
+from ...body import GRAPHS
 from ...errors import BiomotionError
 from .common import command_line, parse_azimuths, parse_seeds, say, say_motion
 
@@ -57,7 +58,14 @@ def add_parser(sub):
                    help="hide, in the training tracks, each marker that a nearer marker sphere of radius M "
                         "metres covers by more than half, as synth's truth does (learns which markers each "
                         "view hides; default: none hidden)")
-    p.add_argument("--graph", default="a", choices=["a", "b"], help="triangulated graph (default a)")
+    p.add_argument("--graph", default="a", choices=sorted(GRAPHS),
+                   help="triangulated graph (default a; c is made for side views, docs/MODEL.md)")
+    p.add_argument("--side-graph", default=None, choices=sorted(GRAPHS),
+                   help="with --views: the graph of the components within 15 deg of a side view (0 or 180; "
+                        "default: --graph)")
+    p.add_argument("--side-occlusion-radius", type=float, default=None, metavar="M",
+                   help="with --views: --occlusion-radius for the side components only (default: "
+                        "--occlusion-radius)")
     p.add_argument("--var-floor", type=float, default=0.25,
                    help="eigenvalue floor of the covariances, px^2 (default 0.25)")
     p.add_argument("--presence-floor", type=float, default=0.01,
@@ -90,6 +98,11 @@ def main(args) -> int:
         raise BiomotionError(f"--occlusion-radius must be a positive number of metres, got {args.occlusion_radius}")
     if args.occlusion_radius is not None and args.truth:
         raise BiomotionError("--occlusion-radius needs --motion (truth files already say what is visible)")
+    side_r = args.side_occlusion_radius
+    if side_r is not None and not (np.isfinite(side_r) and side_r > 0):
+        raise BiomotionError(f"--side-occlusion-radius must be a positive number of metres, got {side_r}")
+    if (args.side_graph is not None or side_r is not None) and not args.views:
+        raise BiomotionError("--side-graph and --side-occlusion-radius need --views (they set the side components)")
     for flag, v in (("--augment-seed", args.augment_seed), ("--dropout-seed", args.dropout_seed)):
         if v < 0:
             raise BiomotionError(f"{flag} must be 0 or more, got {v}")
@@ -113,23 +126,26 @@ def main(args) -> int:
         motions = augment_motions(motions, copies=args.augment, seed=args.augment_seed, bones=args.augment_bones,
                                   markers=args.augment_markers, speed=args.augment_speed)
 
-        def project(azs):
+        def project(azs, occlusion_radius=args.occlusion_radius):
             return [t for follow in cameras
                     for t in training_truths(motions, azs, elevation=args.elevation, px_per_m=args.px_per_m,
                                              dropout=args.dropout, seed=args.dropout_seed, follow=follow,
-                                             world=args.world_azimuth, occlusion_radius_m=args.occlusion_radius)]
+                                             world=args.world_azimuth, occlusion_radius_m=occlusion_radius)]
         truths = None if args.views else project(azimuths)
     prov = {"command": command_line() if sys.argv[0].endswith("biomotion") else None,
             "sources": sources}
     if args.motion:
         prov.update(azimuths=parse_azimuths(args.azimuth), relative_azimuths=not args.world_azimuth,
                     elevation=args.elevation, px_per_m=args.px_per_m, fps=args.fps, dropout=args.dropout,
-                    occlusion_radius_m=args.occlusion_radius, camera=args.camera,
+                    occlusion_radius_m=args.occlusion_radius, side_graph=args.side_graph,
+                    side_occlusion_radius_m=side_r, camera=args.camera,
                     augment={"copies": args.augment, "bones": args.augment_bones, "markers": args.augment_markers,
                              "speed": args.augment_speed, "seed": args.augment_seed})
     fit = dict(var_floor=args.var_floor, presence_floor=args.presence_floor, features=args.features)
     if args.views:
         mix = fit_view_mixture(project, graph, views=args.views, spread=parse_azimuths(args.azimuth),
+                               side_graph=get_graph(args.side_graph) if args.side_graph else None,
+                               side_project=(lambda azs: project(azs, side_r)) if side_r is not None else None,
                                provenance={k: v for k, v in prov.items() if v is not None}, **fit)
         save_mixture(mix, args.out)
         n = sum(c.provenance.get("frames", 0) for c in mix.models)
