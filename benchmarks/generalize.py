@@ -5,9 +5,9 @@ Subjects: the fourteen CMU subjects and the Bandai-Namco actor in the motion-cap
 held out in turn, a model is trained on every other subject's motion (all their files, two
 augmented copies each, plus synthetic walkers seeds 101–108), at 200 px/m, relative features,
 graph (a) — graph (c), trained with the markers each view hides, within 15° of a side view, as
-the default mixture has it — at subject-relative azimuths A−10, A, A+10. It labels a clip of the held-out subject
-(``--frames`` frames from the middle of its first file, 60 Hz) rendered at azimuth A (noise 10,
-texture, 10 distractors) and detected from the pixels, with a static and a following camera, at
+the default mixture has it — at subject-relative azimuths A−10, A, A+10. It labels a clip of the
+held-out subject (``--frames`` frames from the middle of its first file, 60 Hz) rendered at
+azimuth A (noise 10, texture, 10 distractors) and detected from the pixels, with a static and a following camera, at
 100 and 250 px/m, missing parts allowed, scale estimated. The same clips are labelled by the
 default model (which has seen the CMU subjects, not the Bandai actor nor the synthetic one).
 

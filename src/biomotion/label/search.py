@@ -26,8 +26,9 @@ likelihood ratio of its best labelling against it,
 
     score = (C_clutter − C_best) / N        (nats per part, N parts in the graph),
 
-so one threshold serves graphs of any size and models of any view. The relaxed DP's cost is a lower bound on C_best,
-so when (C_clutter − C_relaxed) / N is already below the threshold the frame holds no person
+so one threshold serves graphs of any size and models of any view. The relaxed DP's cost is a
+lower bound on C_best, so when (C_clutter − C_relaxed) / N is already below the threshold the
+frame holds no person
 whatever the search would find: it is labelled all missing at once (exact, and no search is
 needed on clutter-only frames, where the search is slowest). A frame the search did not solve
 exactly is scored from the tightest lower bound on C_best it proved (the cheapest open node's
