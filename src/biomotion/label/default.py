@@ -8,7 +8,7 @@ the markers that each view hides behind nearer ones (0.03 m spheres, as synth re
 graph (a) joins arms and legs only through the hips, which coincide in a side view, and the
 components with graph (b) used before let the arms swap apart from the legs. On tuning walkers
 61 and 62 at 0 and 180° this took the error modulo left/right from 26.9–30.6% to 13.5–19.0%
-(``/tmp`` comparison of the two mixtures through ``biomotion run``; docs/GENERALISATION.md):
+(the two mixtures through ``biomotion run``; docs/GENERALISATION.md, "Side views"):
 
 * synthetic gaits: ``walk`` seeds 101–108, ``happy-walk`` seeds 101–104 (300 frames each);
 * the CMU motion capture (mocap.cs.cmu.edu) of the folder given by ``--mocap`` (default
