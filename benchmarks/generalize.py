@@ -160,9 +160,11 @@ def loso_graph(az):
     of a side view, graph (a) with every marker seen elsewhere (DEFAULT_SETTINGS)."""
     from biomotion.body import get_graph
     from biomotion.label.default import DEFAULT_SETTINGS as D
+    from biomotion.label.mixture import is_side_view
 
-    side = min(az % 180, 180 - az % 180) <= 15
-    return (get_graph(D["side_graph"]), D["side_occlusion_radius_m"]) if side else (get_graph(D["graph"]), None)
+    if is_side_view(az):
+        return get_graph(D["side_graph"]), D["side_occlusion_radius_m"]
+    return get_graph(D["graph"]), None
 
 
 def _loso_init(aug, synth_aug, azimuths, max_nodes, temporal):

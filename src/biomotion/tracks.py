@@ -336,11 +336,11 @@ def _truth_fast(rows: list) -> "Truth | None":
     placed = _placed(frames, parts)
     if placed is None:
         return None
-    (numbers, t), p = placed, parts
+    numbers, t = placed
     xy = np.full((len(numbers), len(PARTS), 2), np.nan)
     v = np.full((len(numbers), len(PARTS), 2), np.nan)
     visible = np.zeros((len(numbers), len(PARTS)), bool)
-    xy[t, p], v[t, p], visible[t, p] = vals[:, :2], vals[:, 2:], vis == "1"
+    xy[t, parts], v[t, parts], visible[t, parts] = vals[:, :2], vals[:, 2:], vis == "1"
     return Truth(xy, v, visible, frame_numbers=numbers)
 
 
@@ -358,14 +358,14 @@ def _labels_fast(rows: list) -> "Labels | None":
     placed = _placed(frames, parts)
     if placed is None:
         return None
-    (numbers, t), p = placed, parts
+    numbers, t = placed
     cand = np.full((len(numbers), len(PARTS)), -1, dtype=int)
     values = np.full((len(numbers), len(PARTS), 4), np.nan)
     labelled = np.zeros(len(PARTS), bool)
     c = np.full(len(rows), -1, dtype=int)
     c[given] = nums
-    cand[t, p], values[t, p] = c, vals
-    labelled[p] = True
+    cand[t, parts], values[t, parts] = c, vals
+    labelled[parts] = True
     return Labels(cand, values, labelled=labelled, frame_numbers=numbers)
 
 

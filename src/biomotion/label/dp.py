@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from .compiled import CompiledModel, compile_model
 from .kernels import batch_tables
-from .search import FrameResult, dp_frame, none_cost, solve_frame, solve_frames
+from .search import FrameResult, dp_frame, nobody, none_cost, solve_frame, solve_frames
 
 __all__ = ["CompiledModel", "compile_model", "FrameResult", "solve_frame", "solve_frames", "dp_frame", "batch_tables",
-           "none_cost"]
+           "none_cost", "nobody"]

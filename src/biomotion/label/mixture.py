@@ -24,7 +24,7 @@ from ..fileio import atomic_write
 from .model import (MODEL_FORMAT, LabelModel, fit_model, model_from_dict, model_from_document, model_to_dict,
                     read_model_json)
 
-__all__ = ["MIXTURE_FORMAT", "ViewMixture", "fit_view_mixture", "save_mixture", "load_labeller", "parse_labeller"]
+__all__ = ["MIXTURE_FORMAT", "ViewMixture", "is_side_view", "fit_view_mixture", "save_mixture", "load_labeller", "parse_labeller"]
 
 MIXTURE_FORMAT = "biomotion-label-mixture"
 MIXTURE_VERSION = 1
@@ -54,6 +54,13 @@ class ViewMixture:
         return self.models[0].features
 
 
+def is_side_view(azimuth: float, *, within: float = 15.0) -> bool:
+    """Whether a subject-relative azimuth (degrees) lies within ``within`` degrees of a pure side
+    view (0 or 180): the views where a mixture uses its side components."""
+    a = azimuth % 180.0
+    return min(a, 180.0 - a) <= within
+
+
 def fit_view_mixture(project: Callable[[list[float]], list], graph: Graph, *, views: int,
                      spread: list[float] = (0.0,), provenance: dict | None = None,
                      side_graph: Graph | None = None, side_within: float = 15.0,
@@ -74,7 +81,7 @@ def fit_view_mixture(project: Callable[[list[float]], list], graph: Graph, *, vi
     for k in range(views):
         centre = 360.0 * k / views
         azs = [(centre + o) % 360.0 for o in spread]
-        side = min(centre % 180.0, 180.0 - centre % 180.0) <= side_within
+        side = is_side_view(centre, within=side_within)
         g = side_graph if (side_graph is not None and side) else graph
         tracks = (side_project if (side_project is not None and side) else project)(azs)
         models.append(fit_model(tracks, g, provenance={"view_azimuth": centre, "azimuths": azs}, **fit))

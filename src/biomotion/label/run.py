@@ -22,7 +22,7 @@ from ..body import PART_INDEX, PARTS
 from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
 from ..limits import limit
-from .dp import CompiledModel, FrameResult, none_cost, solve_frames
+from .dp import CompiledModel, nobody, solve_frames
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
@@ -368,8 +368,7 @@ class SequenceLabeller:
         for t in np.flatnonzero(~person & win.person):
             st.inexact_frames -= not win.exact[t]
             st.empty_frames += 1
-            nobody = FrameResult({p: -1 for p in cm.parts}, none_cost(cm), score=win.score[t], person=False)
-            self._store(win, t, nobody, frames[t])
+            self._store(win, t, nobody(cm, win.score[t]), frames[t])
 
     def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
         """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose

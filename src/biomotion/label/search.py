@@ -48,7 +48,7 @@ from ..errors import BiomotionError
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables
 
-__all__ = ["FrameResult", "solve_frame", "solve_frames", "dp_frame", "none_cost", "clutter_cost"]
+__all__ = ["FrameResult", "solve_frame", "solve_frames", "dp_frame", "none_cost", "clutter_cost", "nobody"]
 
 _INF = np.inf
 
@@ -276,8 +276,10 @@ def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_
     return root
 
 
-def _nobody(cm: CompiledModel, c_none: float, score: float) -> FrameResult:
-    return FrameResult({p: -1 for p in cm.parts}, c_none, 1, True, True, score, False)
+def nobody(cm: CompiledModel, score: float) -> FrameResult:
+    """The result of a frame judged to hold no person: every part missing, cost C_none, the
+    frame's ``score`` kept."""
+    return FrameResult({p: -1 for p in cm.parts}, none_cost(cm), 1, True, True, score, False)
 
 
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200, time_budget: float | None = None, priors: list | None = None,
@@ -309,7 +311,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     state is returned infeasible (all missing, cost inf).
     """
     n_parts = len(cm.parts)
-    c_none, c_ref = none_cost(cm), clutter_cost(cm)
+    c_ref = clutter_cost(cm)
     results: list = []
     for b, cands in enumerate(frames):
         start = time.perf_counter()
@@ -324,13 +326,13 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
             res = FrameResult({p: -1 for p in cm.parts}, _INF, 1, True, False)
         bound = (c_ref - res.cost) / n_parts
         if person_threshold is not None and bound < person_threshold:
-            res = _nobody(cm, c_none, bound)
+            res = nobody(cm, bound)
         else:
             if _conflict(res.assignment) is not None:
                 res = _branch_and_bound(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start)
             res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
             if person_threshold is not None and res.score < person_threshold:
-                res = _nobody(cm, c_none, res.score)
+                res = nobody(cm, res.score)
         res.seconds = time.perf_counter() - start
         results.append(res)
     return results
