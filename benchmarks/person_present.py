@@ -18,6 +18,7 @@ Prints the rates at the default threshold, a table against the threshold, the la
 the slowest frame, and writes the two error rates against the threshold as a PNG.
 
 Usage: python benchmarks/person_present.py [--frames 60] [--png benchmarks/results/person_present.png] [--tune]
+                                          [--model M]
 """
 
 from __future__ import annotations
@@ -61,8 +62,9 @@ def main() -> None:
     ap.add_argument("--png", default="benchmarks/results/person_present.png")
     ap.add_argument("--tune", action="store_true",
                     help="the tuning walkers (walk 201, 202, happy walk 201) instead of the reported ones (41, 42)")
+    ap.add_argument("--model", default=None, help="model or mixture JSON (default: the packaged model)")
     args = ap.parse_args()
-    mix = load_labeller(default_model_path())
+    mix = load_labeller(args.model or default_model_path())
     cms = [compile_model(m) for m in mix.models]
     seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None, person_threshold=None)
     rng = np.random.default_rng(0)

@@ -156,6 +156,42 @@ def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relati
         assert n_tracked > n_full
 
 
+def test_scale_search_on_a_motion_the_model_explains_poorly():
+    """A dance seen from the front is explained poorly by the default model (many parts
+    labelled missing); the search still finds its size (the old one, which charged every
+    labelling the full dimension, ran to 0.79 on these clips)."""
+    from biomotion.label.scale import choose_view_and_scale
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(m) for m in mix.models]
+    for seed in (1, 2, 3):
+        test = synthesize("dance", seed=seed, n_frames=120)
+        cam, _ = subject_camera(test, azimuth=90, px_per_m=200, follow=True)
+        frames = corrupt(project_motion(test, cam), spurious=6, jitter=0.3, seed=1)[0].frames
+        s = choose_view_and_scale(cms, frames)[1]
+        assert abs(np.log(s)) < 0.05, (seed, s)
+
+
+def test_stage_dimensions_count_the_coordinates_each_stage_explains():
+    """With relative features, k present parts that are joined explain 4(k − 1) image
+    coordinates (their positions and velocities relative to one another): a stage adds its free
+    part's 4 when the free part and one of its two neighbours are present, else nothing; the
+    final triangle holds 4(k − 1) for k present; and the all-present sum is the model's dims."""
+    from biomotion.label.compiled import pattern_index
+    from biomotion.label.features import FULL, PATTERNS
+
+    for m in load_labeller(default_model_path()).models[:2]:
+        cm = compile_model(m)
+        for allow_missing in (False, True):
+            lay = cm.stacks[allow_missing].layout
+            assert lay.dims[:, pattern_index(FULL)].sum() == m.dims == 4 * len(m.parts) - 4
+        lay = cm.stacks[True].layout
+        for pat in PATTERNS:
+            g = pattern_index(pat)
+            assert (lay.dims[:-1, g] == (4 if pat[0] and (pat[1] or pat[2]) else 0)).all(), pat
+            assert lay.dims[-1, g] == 4 * max(sum(pat) - 1, 0), pat
+
+
 def _labelled_error(cm, motion, *, ppm, follow, seed=0, **kw):
     cam, _ = subject_camera(motion, azimuth=45, px_per_m=ppm, follow=follow, width=4000, height=1000)
     cands, _, kept = corrupt(project_motion(motion, cam), spurious=8, drop_per_frame=1, jitter=0.05, seed=seed)

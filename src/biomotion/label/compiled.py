@@ -38,13 +38,14 @@ class _Terms:
     quad: dict          # role -> (Q (4,4), g (4,))
     pair: dict          # (r, s) r<s -> Q_rs (4,4)
     const: float
+    dims: int = 0       # dimension of the density (features of the pattern; a stage: joint's − marginal's)
 
 
 def _gaussian_terms(mats, mu: np.ndarray, cov: np.ndarray, pattern) -> _Terms:
     d = mu.shape[0]
     quad, pair = {}, {}
     if d == 0:
-        return _Terms(tuple(pattern), {r: (np.zeros((4, 4)), np.zeros(4)) for r in range(3) if pattern[r]}, {}, 0.0)
+        return _Terms(tuple(pattern), {r: (np.zeros((4, 4)), np.zeros(4)) for r in range(3) if pattern[r]}, {}, 0.0, 0)
     lam = np.linalg.inv(cov)
     lam = (lam + lam.T) / 2
     for r in range(3):
@@ -55,7 +56,7 @@ def _gaussian_terms(mats, mu: np.ndarray, cov: np.ndarray, pattern) -> _Terms:
             if pattern[r] and pattern[s]:
                 pair[(r, s)] = mats[r].T @ lam @ mats[s]
     _, logdet = np.linalg.slogdet(2 * np.pi * cov)
-    return _Terms(tuple(pattern), quad, pair, float(0.5 * mu @ lam @ mu + 0.5 * logdet))
+    return _Terms(tuple(pattern), quad, pair, float(0.5 * mu @ lam @ mu + 0.5 * logdet), d)
 
 
 def _pattern_terms(tri: TriangleModel, pattern) -> _Terms:
@@ -67,13 +68,14 @@ def _minus(a: _Terms, b: _Terms) -> _Terms:
     """Terms of a − b (b over a subset of a's roles)."""
     quad = {r: (q - b.quad[r][0], g - b.quad[r][1]) if r in b.quad else (q, g) for r, (q, g) in a.quad.items()}
     pair = {k: q - b.pair[k] if k in b.pair else q for k, q in a.pair.items()}
-    return _Terms(a.pattern, quad, pair, a.const - b.const)
+    return _Terms(a.pattern, quad, pair, a.const - b.const, a.dims - b.dims)
 
 
 @dataclass
 class _Stage:
     parts: tuple[str, str, str]      # (free, a, b), or the final triangle
     terms: dict                      # pattern -> (unary columns {role: u}, pair columns {(r, s): p}, const)
+    dims: dict = field(default_factory=dict)  # pattern -> dimension of the stage's density
 
 
 @dataclass
@@ -103,6 +105,8 @@ class KernelLayout:
     ucol : ndarray (S, 8, 3) int      unary table of each role per pattern (`pattern_index`), −1 if absent
     pcol : ndarray (S, 8, 3) int      pair table of (0, 1), (0, 2), (1, 2) per pattern, −1 if absent
     const : ndarray (S, 8)            pattern constant; +inf where the pattern is not in the state space
+    dims : ndarray (S, 8)             dimension of the stage's density per pattern (a labelling's
+                                      stages sum to the number of image coordinates it explains)
     edge : ndarray (S, 3) int         message slot read on (free, a), (free, b) and written on (a, b)
                                       (the final stage reads (a, b)); −1: none
     flip : ndarray (S, 3) bool        the slot holds the transpose of that edge
@@ -116,6 +120,7 @@ class KernelLayout:
     edge: np.ndarray
     flip: np.ndarray
     n_slots: int
+    dims: np.ndarray
 
 
 def _layout(stages: list, parts: tuple) -> KernelLayout:
@@ -124,6 +129,7 @@ def _layout(stages: list, parts: tuple) -> KernelLayout:
     ucol = np.full((n, 8, 3), -1, dtype=np.int64)
     pcol = np.full((n, 8, 3), -1, dtype=np.int64)
     const = np.full((n, 8), np.inf)
+    dims = np.zeros((n, 8))
     edge = np.full((n, 3), -1, dtype=np.int64)
     flip = np.zeros((n, 3), dtype=np.bool_)
     slots: dict = {}  # (p, q) -> slot holding the (p, q) matrix, as the numpy DP's message dict
@@ -139,6 +145,7 @@ def _layout(stages: list, parts: tuple) -> KernelLayout:
         for pattern, (ucols, pcols, c) in st.terms.items():
             g = pattern_index(pattern)
             const[s, g] = c
+            dims[s, g] = st.dims.get(pattern, 0)
             for r, col in ucols.items():
                 ucol[s, g, r] = col
             for key, col in pcols.items():
@@ -154,7 +161,7 @@ def _layout(stages: list, parts: tuple) -> KernelLayout:
                 slot = slots[(j, k)] = len(slots)
             edge[s, 2], flip[s, 2] = slot, fl
     return KernelLayout(np.array([[index[p] for p in st.parts] for st in stages], dtype=np.int64), ucol, pcol, const,
-                        edge, flip, len(slots))
+                        edge, flip, len(slots), dims)
 
 
 @dataclass
@@ -191,7 +198,7 @@ def compile_model(model: LabelModel) -> CompiledModel:
     for allow_missing in (False, True):
         qu, gu, qp, stages = [], [], [], []
         for parts, terms in raw:
-            idx = {}
+            idx, dims = {}, {}
             for pattern in (PATTERNS if allow_missing else (FULL,)):
                 t = terms[pattern]
                 ucols, pcols = {}, {}
@@ -203,7 +210,8 @@ def compile_model(model: LabelModel) -> CompiledModel:
                     pcols[key] = len(qp)
                     qp.append(q)
                 idx[pattern] = (ucols, pcols, t.const)
-            stages.append(_Stage(parts, idx))
+                dims[pattern] = t.dims
+            stages.append(_Stage(parts, idx, dims))
         stack = _Stack(stages, np.concatenate(qu, 1), np.stack(gu, 1), np.concatenate(qp, 1))
         if not allow_missing:
             full = [st.terms[FULL] for st in stages]

@@ -381,8 +381,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     return best_cost, state
 
 
-def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, allow_missing: bool
-              ) -> tuple[float, np.ndarray]:
+def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, allow_missing: bool,
+              log_scale: float = 0.0) -> tuple[float, np.ndarray]:
     """Relaxed optimum of one frame, in compiled code.
 
     Parameters
@@ -393,6 +393,10 @@ def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, a
     pen : ndarray (n_parts, k) added cost of each part taking each state (k = m + 1 with the
         missing state, the last column; else m); +inf forbids
     allow_missing : bool
+    log_scale : float
+        log s: each stage's cost is raised by its density's dimension times log s
+        (`KernelLayout.dims`), so that the cost is that of the candidates before they were
+        divided by s (`biomotion.label.scale`); 0 leaves the costs as they are
 
     Returns
     -------
@@ -400,8 +404,9 @@ def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, a
     state : ndarray (n_parts,) int, the state of each part (m = missing)
     """
     lay = stack.layout
+    const = lay.const if log_scale == 0.0 else lay.const + lay.dims * float(log_scale)
     return _single(np.ascontiguousarray(u), np.ascontiguousarray(p), np.ascontiguousarray(pen, dtype=np.float64),
-                   lay.parts, lay.ucol, lay.pcol, lay.const, lay.edge, lay.flip, lay.n_slots, bool(allow_missing))
+                   lay.parts, lay.ucol, lay.pcol, const, lay.edge, lay.flip, lay.n_slots, bool(allow_missing))
 
 
 def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

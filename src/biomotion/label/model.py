@@ -152,8 +152,10 @@ class LabelModel:
     def dims(self) -> int:
         """Dimensions of the labelling density: 4N − 2 (paper features) or 4N − 4 (relative).
 
-        Every labelling (any presence pattern) is a density over this many dimensions, so
-        rescaling all candidates by s changes every cost by the same ``dims · log s``.
+        A labelling with every part present is a density over this many image coordinates,
+        so rescaling all candidates by s changes its cost by ``dims · log s``; each part
+        labelled missing changes that (`KernelLayout.dims` counts it stage by stage;
+        `biomotion.label.scale`).
         """
         n = len(self.parts)
         return 4 * n - (2 if self.features == "paper" else 4)

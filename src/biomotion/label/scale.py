@@ -6,18 +6,35 @@ velocities alike: both are proportional to pixels per metre), a person shown s t
 looks like the training data again. The density of the candidates under the model scaled by s
 is, by the change of variables c → c / s,
 
-    −log p_s(c) = cost(c / s) + D · log s,
+    −log p_s(c) = cost(c / s) + D_L · log s,
 
-with cost the labelling cost of `biomotion.label.dp` and D = `LabelModel.dims` the dimension of
-the labelling density (the same for every labelling and presence pattern, so the correction is
-exact). The scale of a window of frames is the s minimising Σ_frames min(cost_f(s) − min_s
-cost_f(s), clip) over a log-spaced grid, using the DP's relaxed optimum (a lower bound, cheap
-and sharp enough to rank scales); clipping keeps one odd frame from dominating. The coarse grid
-uses the DP with every part present: with the "missing" state, a far too small s would make
-labelling everything missing cheap (the missing-part volumes shrink as s⁴). Forcing every part
-present biases s upwards a little (a part that is not seen takes a clutter point, which a larger
-s makes cheaper), so the fine grid, within one coarse step of the best, allows missing parts,
-and a parabola through the best fine point and its neighbours (in log s) gives the estimate.
+with cost the labelling cost of `biomotion.label.dp` and D_L the number of image coordinates
+the labelling L explains (its density's dimension: `LabelModel.dims` when every part is
+present, fewer when some are missing, whose candidates are left to the clutter, the same at
+every scale). D_L is summed stage by stage: each stage's Gaussian for each presence pattern
+knows its dimension (`KernelLayout.dims`), so the DP adds it to the stage's constant
+(`kernels.dp_single` ``log_scale``) and the correction is exact for every labelling and
+presence pattern. The scale of a window of frames is the s minimising Σ_frames
+min(cost_f(s) − min_s cost_f(s), clip) over a log-spaced grid, using the DP's relaxed optimum
+(a lower bound, cheap and sharp enough to rank scales); clipping keeps one odd frame from
+dominating. The coarse grid uses the DP with every part present; the fine grid, within one
+coarse step of the best, allows missing parts, and a parabola through its best point and their
+neighbours (in log s) gives the estimate.
+
+Earlier versions charged every labelling the full dims · log s. A missing part explains no
+coordinate, so that rewarded missing parts at s < 1, and a person the model explains poorly
+(many parts labelled missing) was made small: on a tuning dance seen from the side (seed 63,
+default model, from pixels) the fine grid ran to its lower edge, 0.79, and 89% of the labels
+were wrong; with D_L, 0.98 and 43% (the model knows few dances). With D_L the coarse grid
+could allow missing parts too, and on synthetic walkers it then found the scale with 30% of
+the parts dropped (1.01× against 1.6× with every part present: a part that is not seen takes
+a clutter point, cheaper at a larger s); but on tuning videos from pixels (synthetic walkers
+61 and 62 seen from the side at 250 px/m, leave-one-out models) it still ran to small scales,
+0.31–0.32 instead of 1.22–1.25, with 89% of the labels wrong (second clips of CMU 02, 16, 03
+and 131 were about the same either way), and on the leave-one-subject-out benchmark
+(`benchmarks/generalize.py --frames 60 --step 30`) the mean error modulo left/right was
+23.8% against 19.9%. So the coarse grid keeps every part present.
+
 Frames with fewer candidates than parts are not used, nor frames with more than
 ``ScaleSearch.max_candidates`` (64): the search runs the O(m³) DP on each sampled frame at every
 grid scale and for every view component (12 × 22 × 12 runs at most per window), which at m = 500
@@ -26,7 +43,7 @@ window with no usable frame keeps the previous window's view and scale.
 
 Tracking. A person's view and size change slowly from one window to the next, so once a window
 has been searched in full, the next one is searched near its answer: every component at the
-previous scale (with missing parts allowed), then the fine grid round the previous scale for the
+previous scale, then the fine grid round the previous scale for the
 best component (K·S + F·S DP runs for K components and S sampled frames instead of K·C·S + F·S
 for a coarse grid of C: 252 instead of 1,980 with the defaults). The view may jump to any
 component; the scale may move one coarse step a window. When the fine grid's best point is at
@@ -43,6 +60,7 @@ from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables
 
 __all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale"]
+
 
 
 @dataclass(frozen=True)
@@ -68,23 +86,28 @@ class ScaleSearch:
             raise ValueError("scale search needs coarse >= 2, fine >= 1, sample >= 1")
 
 
-def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False) -> np.ndarray:
-    """Cost (nats) of the DP's relaxed optimum for each frame (m_f, 4) -> (F,) (inf: infeasible)."""
+def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False,
+                  log_scale: np.ndarray | None = None) -> np.ndarray:
+    """Cost (nats) of the DP's relaxed optimum for each frame (m_f, 4) -> (F,) (inf: infeasible).
+
+    ``log_scale`` (F,): log s of each frame, already divided by s; each labelling's cost then
+    includes D_L · log s (module docstring)."""
     stack = cm.stacks[allow_missing]
     n = len(cm.parts)
     out = np.empty(len(frames))
     for b, f in enumerate(frames):
         u, p = frame_tables(stack, f)
         pen = np.zeros((n, u.shape[1] + 1 if allow_missing else u.shape[1]))
-        out[b] = dp_single(stack, u, p, pen, allow_missing=allow_missing)[0]
+        ls = 0.0 if log_scale is None else float(log_scale[b])
+        out[b] = dp_single(stack, u, p, pen, allow_missing=allow_missing, log_scale=ls)[0]
     return out
 
 
-def _grid_costs(cm: CompiledModel, frames: list, grid: np.ndarray, *, allow_missing: bool = False) -> np.ndarray:
+def _grid_costs(cm: CompiledModel, frames: list, grid: np.ndarray, *, allow_missing: bool = True) -> np.ndarray:
     """−log p_s of each frame at each scale: (len(grid), len(frames)), NaN where infeasible."""
     scaled = [f / s for s in grid for f in frames]
-    c = relaxed_costs(cm, scaled, allow_missing=allow_missing).reshape(len(grid), len(frames))
-    c = c + cm.model.dims * np.log(grid)[:, None]
+    log_s = np.repeat(np.log(grid), len(frames))
+    c = relaxed_costs(cm, scaled, allow_missing=allow_missing, log_scale=log_s).reshape(len(grid), len(frames))
     return np.where(np.isfinite(c), c, np.nan)
 
 
@@ -108,7 +131,7 @@ def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
     """The best scale within ``step`` (log units) of ``centre``, and whether it lies inside
     the fine grid (False: at its edge, so the best may lie beyond)."""
     log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
-    total = _totals(_grid_costs(cm, sample, np.exp(log_fine), allow_missing=True), search.clip)
+    total = _totals(_grid_costs(cm, sample, np.exp(log_fine)), search.clip)
     k = int(np.argmin(total))
     if 0 < k < len(log_fine) - 1:
         y0, y1, y2 = total[k - 1:k + 2]
@@ -123,7 +146,7 @@ def _best_component(cms: list, sample: list, scale: float, clip: float) -> int:
     """The component whose costs at ``scale`` (missing parts allowed) explain ``sample`` best."""
     if len(cms) == 1:
         return 0
-    rows = np.concatenate([_grid_costs(cm, sample, np.array([scale]), allow_missing=True) for cm in cms])
+    rows = np.concatenate([_grid_costs(cm, sample, np.array([scale])) for cm in cms])
     return int(np.argmin(_totals(rows, clip)))
 
 
@@ -163,7 +186,7 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
         s, inside = _refine(cms[k], sample, s0, step, search)
         if inside:
             return k, s
-    rows = np.concatenate([_grid_costs(cm, sample, grid) for cm in cms])
+    rows = np.concatenate([_grid_costs(cm, sample, grid, allow_missing=False) for cm in cms])
     best = int(np.argmin(_totals(rows, search.clip)))
     k, g = divmod(best, len(grid))
     return k, _refine(cms[k], sample, float(grid[g]), step, search)[0]
