@@ -25,7 +25,7 @@ Earlier versions charged every labelling the full dims · log s. A missing part 
 coordinate, so that rewarded missing parts at s < 1, and a person the model explains poorly
 (many parts labelled missing) was made small: on a tuning dance seen from the side (seed 63,
 default model, from pixels) the fine grid ran to its lower edge, 0.79, and 89% of the labels
-were wrong; with D_L, 0.98 and 43% (the model knows few dances). With D_L the coarse grid
+were wrong; with D_L, 1.00 and 43% (the model knows few dances). With D_L the coarse grid
 could allow missing parts too, and on synthetic walkers it then found the scale with 30% of
 the parts dropped (1.01× against 1.6× with every part present: a part that is not seen takes
 a clutter point, cheaper at a larger s); but on tuning videos from pixels (synthetic walkers
