@@ -94,13 +94,12 @@ def main(args) -> int:
         raise BiomotionError(f"--augment must be 0 or more copies, got {args.augment}")
     if not (np.isfinite(args.dropout) and 0 <= args.dropout < 1):
         raise BiomotionError(f"--dropout must be a probability in [0, 1), got {args.dropout}")
-    if args.occlusion_radius is not None and not (np.isfinite(args.occlusion_radius) and args.occlusion_radius > 0):
-        raise BiomotionError(f"--occlusion-radius must be a positive number of metres, got {args.occlusion_radius}")
+    side_r = args.side_occlusion_radius
+    for flag, v in (("--occlusion-radius", args.occlusion_radius), ("--side-occlusion-radius", side_r)):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise BiomotionError(f"{flag} must be a positive number of metres, got {v}")
     if args.occlusion_radius is not None and args.truth:
         raise BiomotionError("--occlusion-radius needs --motion (truth files already say what is visible)")
-    side_r = args.side_occlusion_radius
-    if side_r is not None and not (np.isfinite(side_r) and side_r > 0):
-        raise BiomotionError(f"--side-occlusion-radius must be a positive number of metres, got {side_r}")
     if (args.side_graph is not None or side_r is not None) and not args.views:
         raise BiomotionError("--side-graph and --side-occlusion-radius need --views (they set the side components)")
     for flag, v in (("--augment-seed", args.augment_seed), ("--dropout-seed", args.dropout_seed)):
