@@ -10,7 +10,7 @@ detect_video runs blob detection on a background thread ahead of the tracking (-
 turns that off, to see the one-core cost).
 
 Usage: python benchmarks/bench_detect.py [--frames 300] [--repeats 3] [--clean]
-                                         [--style walk] [--seed 3] [--single-thread] [--fit-clusters]
+                                         [--style walk] [--seed 3] [--single-thread] [--no-fit-clusters]
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ def main():
     ap.add_argument("--style", default="walk")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--single-thread", action="store_true")
-    ap.add_argument("--fit-clusters", action="store_true", help="as `biomotion detect --fit-clusters`")
+    ap.add_argument("--fit-clusters", action=argparse.BooleanOptionalAction, default=BlobParams().cluster_fit,
+                    help="as `biomotion detect --fit-clusters` (default on; --no-fit-clusters to compare)")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
     motion = synthesize(args.style, seed=args.seed, n_frames=args.frames)
@@ -49,7 +50,7 @@ def main():
     blob = BlobParams(cluster_fit=args.fit_clusters)
     print(f"{args.frames} frames 640x480, {args.style} seed {args.seed}, "
           f"{'clean' if args.clean else 'noise 10, texture, 10 distractors'}, "
-          f"{'threaded' if threaded else 'single thread'}{', cluster fit' if args.fit_clusters else ''}")
+          f"{'threaded' if threaded else 'single thread'}{', cluster fit' if args.fit_clusters else ', no cluster fit'}")
     print(f"{'codec':6s} {'decode fps':>10s} {'detect+track fps':>17s} {'whole fps':>10s} {'whole/decode':>13s} "
           f"{'recall':>8s} {'pos med':>8s} {'pos p95':>8s} {'vel med':>8s} {'spur/fr':>8s} {'merged':>7s}")
     for ext in (".mkv", ".mp4"):

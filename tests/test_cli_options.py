@@ -80,7 +80,8 @@ def test_detect_options_change_what_they_say(clip, tmp_path):
     assert _detect(clip, tmp_path, "--min-area", "100000", "--max-area", "200000")[0] == 0
     assert _detect(clip, tmp_path, "--min-area", "1", "--max-area", "2")[0] < n0
     assert _detect(clip, tmp_path, "--background-px", "15")[0] > 0
-    assert _detect(clip, tmp_path, "--fit-clusters")[0] >= n0
+    assert _detect(clip, tmp_path, "--fit-clusters")[0] == n0  # on by default
+    assert _detect(clip, tmp_path, "--no-fit-clusters")[0] <= n0  # the cluster fit only adds candidates
     _, c = _detect(clip, tmp_path, "--predict-gate", "0")
     assert c["predicted"] == 0 and c["resumed"] == 0 and c["Lucas-Kanade"] > c0["Lucas-Kanade"]
     _, c = _detect(clip, tmp_path, "--coast-frames", "0")
@@ -107,14 +108,14 @@ def test_run_and_batch_pass_detection_options_through(clip, tmp_path):
     assert rec["settings"]["blob"]["min_area"] == 100000 and rec["detect"]["detections"] == 0
     code, _, err = run_cli("batch", clip, "--out", tmp_path / "b", "--no-overlay", "--no-lk", "--nn-max", "5",
                            "--predict-gate", "2.5", "--coast-frames", "5",
-                           "--fb-max", "0.25", "--noise-sigma", "4", "--background-px", "21", "--fit-clusters",
+                           "--fb-max", "0.25", "--noise-sigma", "4", "--background-px", "21", "--no-fit-clusters",
                            "--workers", "1", "--allow-missing")
     assert code == 0, err
     rec = json.loads((tmp_path / "b" / "w" / "run.json").read_text())
     assert rec["settings"]["track"] == {**rec["settings"]["track"], "use_lk": False, "nn_max": 5.0, "fb_max": 0.25,
                                            "predict_gate_px": 2.5, "coast_frames": 5}
     assert rec["settings"]["blob"]["noise_sigma"] == 4.0 and rec["settings"]["blob"]["background_px"] == 21
-    assert rec["settings"]["blob"]["cluster_fit"] is True and rec["detect"]["lk_tracked"] == 0
+    assert rec["settings"]["blob"]["cluster_fit"] is False and rec["detect"]["lk_tracked"] == 0
 
 
 # ----------------------------------------------------------------------------- motion and rendering options

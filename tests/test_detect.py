@@ -84,8 +84,8 @@ def test_cluster_fit_separates_a_chain_of_three(spacing):
     d = spacing * r
     centres = np.array([(50.3, 60.2), (50.3 + d, 60.6), (50.3 + 2 * d, 61.0 + 0.5 * d)])
     img = _disc_image(centres, r=r)
-    plain, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
-    fitted, _ = detect_blobs(img, BlobParams(noise_sigma=1.0, cluster_fit=True))
+    plain, _ = detect_blobs(img, BlobParams(noise_sigma=1.0, cluster_fit=False))
+    fitted, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))  # the fit is on by default
     assert len(plain) == 2  # the two-disc model alone cannot see the middle one
     assert len(fitted) == 3
     assert np.linalg.norm(fitted[:, None] - centres[None], axis=2).min(axis=0).max() < 0.15
@@ -93,9 +93,45 @@ def test_cluster_fit_separates_a_chain_of_three(spacing):
 
 def test_cluster_fit_leaves_explained_blobs_alone():
     centres = [(30.4, 40.2), (90.7, 35.5), (60.1, 90.9), (64.0, 93.2)]  # three singles and a pair
-    a, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0))
+    a, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0, cluster_fit=False))
     b, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0, cluster_fit=True))
     assert len(a) == len(b) == 4 and np.allclose(np.sort(a, 0), np.sort(b, 0))
+
+
+def test_disc_model_jacobian_matches_finite_differences():
+    from biomotion.detect.blobs import _disc_model
+
+    theta = np.array([20.3, 21.1, 27.8, 22.4, 24.0, 28.9, 4.6])  # three discs, r 4.6
+    gy, gx = np.mgrid[10:40, 10:40] + 0.5
+    gx, gy = gx.ravel().astype(float), gy.ravel().astype(float)
+    model, jac = np.empty(len(gx)), np.empty((len(gx), len(theta)))
+    _disc_model(theta, gx, gy, model, jac, True)
+    assert 0 < ((model > 0) & (model < 1)).sum() < len(gx)  # some pixels lie on the ramp
+    eps = 1e-6
+    for c in range(len(theta)):
+        up, down = theta.copy(), theta.copy()
+        up[c] += eps
+        down[c] -= eps
+        mu, md = np.empty(len(gx)), np.empty(len(gx))
+        _disc_model(up, gx, gy, mu, np.empty((0, 0)), False)
+        _disc_model(down, gx, gy, md, np.empty((0, 0)), False)
+        num = (mu - md) / (2 * eps)
+        ramp = (model > 1e-4) & (model < 1 - 1e-4) & (np.abs(num) < 10)  # away from kinks of max/clip
+        assert np.allclose(jac[ramp, c], num[ramp], atol=1e-4), c
+
+
+def test_levenberg_marquardt_recovers_three_discs_from_their_coverage():
+    from biomotion.detect.blobs import _disc_model, _levenberg_marquardt
+
+    truth = np.array([30.2, 30.7, 36.9, 31.3, 33.1, 37.6, 4.0])
+    gy, gx = np.mgrid[20:48, 20:48] + 0.5
+    gx, gy = gx.ravel().astype(float), gy.ravel().astype(float)
+    obs = np.empty(len(gx))
+    _disc_model(truth, gx, gy, obs, np.empty((0, 0)), False)
+    start = truth + np.array([0.8, -0.6, -0.7, 0.5, 0.6, -0.9, -0.4])
+    got, rms = _levenberg_marquardt(start, gx, gy, obs, 30)
+    assert rms < 0.01
+    assert np.abs(got - truth).max() < 0.05
 
 
 def test_threaded_detection_equals_single_thread():

@@ -30,12 +30,19 @@ Per frame (grey uint8):
    three touching discs ~0.85), and whose distance transform has three or more separated
    maxima is split, each pixel going to its nearest maximum. Tighter clusters of three are
    not separated (they fall back to steps 4–5);
-7. optionally (``cluster_fit``, off by default: it costs several ms a fitted blob), a blob the
+7. (``cluster_fit``, on by default) a blob the
    one- or two-disc solution does not explain — RMS of its coverage residual R/L − model above
    ``cluster_rms``, L the frame's marker brightness — gets one more disc, fitted by least
    squares (Levenberg-Marquardt, analytic Jacobian) to its coverage image, with model coverage
    max_k clip(r − |p − c_k| + ½, 0, 1); the fit is kept when it cuts the RMS below
    ``cluster_gain`` of the old one. Chains of three touching markers come out within 0.1 px.
+   The fit is compiled (numba) and sums the normal equations over the ramp pixels only: about
+   0.1 ms a fitted blob. In a side view the neck and the two shoulders, or a wrist and the two
+   hips, often form one blob of three; with the fit, 94–100% of the visible markers of side
+   views at 250 px/m have a candidate within 3 px, against 88–96% without (second clips of
+   CMU 02, 16 and 03, from pixels, noise 10 and 10 distractors), and their label error (leave-
+   one-subject-out models, modulo left/right) falls from 31% to 26% at 0°, 4.1% to 2.4% at
+   150°, 2.8% to 2.3% at 30° (2.9% and 2.8% at 90°, 28.4% and 28.2% at 180°).
 
 Measured choice (on 2-core Debian machines; benchmarks/bench_detect.py): threshold + connected
 components with vectorised per-component sums costs well under 1 ms a 640×480 frame and gives
@@ -50,6 +57,7 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
+from numba import njit
 
 __all__ = ["BlobParams", "estimate_noise", "detect_blobs", "background", "two_disc_moments"]
 
@@ -70,7 +78,7 @@ class BlobParams:
     split_min_area: int = 20
     multi_area: float = 2.3
     multi_fill: float = 1.0
-    cluster_fit: bool = False
+    cluster_fit: bool = True
     cluster_fill: float = 1.06
     cluster_rms: float = 0.1
     cluster_gain: float = 0.6
@@ -231,29 +239,138 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     return np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
 
 
-def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, *, jacobian: bool = False):
+@njit(cache=True)
+def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.ndarray, jac: np.ndarray,
+                with_jacobian: bool) -> None:
     """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, …, xk, yk, r):
-    max over discs of clip(r − distance + ½, 0, 1) (a one-pixel ramp at the edge); with
-    ``jacobian`` also its derivatives (n, 2k + 1) — on the ramp of the disc that gives the max,
-    ∂/∂c = (p − c)/|p − c| and ∂/∂r = 1, else 0."""
-    c = theta[:-1].reshape(-1, 2)
-    dx, dy = gx[None] - c[:, 0, None], gy[None] - c[:, 1, None]
-    d = np.sqrt(dx * dx + dy * dy)
-    u = theta[-1] - d + 0.5
-    best = u.argmax(axis=0)
-    ub = u[best, np.arange(len(gx))]
-    model = np.clip(ub, 0.0, 1.0)
-    if not jacobian:
-        return model
-    ramp = (ub > 0) & (ub < 1)
-    jac = np.zeros((len(gx), len(theta)))
-    i = np.flatnonzero(ramp)
-    k = best[i]
-    dd = np.maximum(d[k, i], 1e-9)
-    jac[i, 2 * k] = dx[k, i] / dd
-    jac[i, 2 * k + 1] = dy[k, i] / dd
-    jac[i, -1] = 1.0
-    return model, jac
+    max over discs of clip(r − distance + ½, 0, 1) (a one-pixel ramp at the edge), written to
+    ``model`` (n,); with ``with_jacobian`` also its derivatives to ``jac`` (n, 2k + 1) — on the
+    ramp of the disc that gives the max, ∂/∂c = (p − c)/|p − c| and ∂/∂r = 1, else 0
+    (compiled, numba)."""
+    k = (theta.shape[0] - 1) // 2
+    r = theta[-1]
+    for i in range(gx.shape[0]):
+        best, ub, bdx, bdy, bd = 0, -np.inf, 0.0, 0.0, 1.0
+        for j in range(k):
+            dx = gx[i] - theta[2 * j]
+            dy = gy[i] - theta[2 * j + 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            u = r - d + 0.5
+            if u > ub:
+                best, ub, bdx, bdy, bd = j, u, dx, dy, d
+        model[i] = min(max(ub, 0.0), 1.0)
+        if with_jacobian:
+            for c in range(jac.shape[1]):
+                jac[i, c] = 0.0
+            if 0.0 < ub < 1.0:
+                dd = max(bd, 1e-9)
+                jac[i, 2 * best] = bdx / dd
+                jac[i, 2 * best + 1] = bdy / dd
+                jac[i, -1] = 1.0
+
+
+@njit(cache=True)
+def _solve_small(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """x with a x = b for a small dense system (Gaussian elimination, partial pivoting); the
+    flag is False when ``a`` is singular."""
+    n = b.shape[0]
+    m = np.empty((n, n + 1))
+    m[:, :n] = a
+    m[:, n] = b
+    for c in range(n):
+        piv = c + int(np.argmax(np.abs(m[c:, c])))
+        if abs(m[piv, c]) < 1e-300:
+            return np.zeros(n), False
+        if piv != c:
+            tmp = m[c].copy()
+            m[c] = m[piv]
+            m[piv] = tmp
+        for r in range(c + 1, n):
+            f = m[r, c] / m[c, c]
+            m[r, c:] -= f * m[c, c:]
+    x = np.zeros(n)
+    for r in range(n - 1, -1, -1):
+        x[r] = (m[r, n] - np.dot(m[r, r + 1:n], x[r + 1:])) / m[r, r]
+    return x, True
+
+
+@njit(cache=True)
+def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np.ndarray,
+                      jtj: np.ndarray, g: np.ndarray) -> float:
+    """Residual f = model − obs of `_disc_model` at θ: returns fᵀf and writes JᵀJ (p, p) and
+    Jᵀf (p,) in one pass. A pixel's row of J has at most three non-zero entries (the centre
+    of the disc that gives the max, and r), and only on the ramp, so the sums skip the
+    (n, p) matrix."""
+    p = theta.shape[0]
+    k = (p - 1) // 2
+    r = theta[-1]
+    jtj[:, :] = 0.0
+    g[:] = 0.0
+    cost = 0.0
+    for i in range(gx.shape[0]):
+        best, ub, bdx, bdy, bd = 0, -np.inf, 0.0, 0.0, 1.0
+        for j in range(k):
+            dx = gx[i] - theta[2 * j]
+            dy = gy[i] - theta[2 * j + 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            u = r - d + 0.5
+            if u > ub:
+                best, ub, bdx, bdy, bd = j, u, dx, dy, d
+        f = min(max(ub, 0.0), 1.0) - obs[i]
+        cost += f * f
+        if 0.0 < ub < 1.0:
+            dd = max(bd, 1e-9)
+            ia, ib, ic = 2 * best, 2 * best + 1, p - 1
+            ja, jb = bdx / dd, bdy / dd
+            jtj[ia, ia] += ja * ja
+            jtj[ia, ib] += ja * jb
+            jtj[ia, ic] += ja
+            jtj[ib, ib] += jb * jb
+            jtj[ib, ic] += jb
+            jtj[ic, ic] += 1.0
+            g[ia] += ja * f
+            g[ib] += jb * f
+            g[ic] += f
+    for a in range(p):  # the upper triangle was summed; mirror it
+        for b in range(a + 1, p):
+            jtj[b, a] = jtj[a, b]
+    return cost
+
+
+@njit(cache=True)
+def _levenberg_marquardt(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np.ndarray,
+                         iterations: int = 15) -> tuple[np.ndarray, float]:
+    """Least-squares fit of `_disc_model` to ``obs`` from ``theta``: damped Gauss-Newton steps
+    (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀ f, λ shrunk after a step that lowers the cost and grown after
+    one that does not. Returns (θ, RMS residual). Compiled (numba), with the normal equations
+    summed over the edge pixels only (`_normal_equations`)."""
+    n, p = gx.shape[0], theta.shape[0]
+    jtj, g = np.empty((p, p)), np.empty(p)
+    jtj2, g2 = np.empty((p, p)), np.empty(p)
+    theta = theta.copy()
+    cost = _normal_equations(theta, gx, gy, obs, jtj, g)
+    lam = 1e-2
+    for _ in range(iterations):
+        a = jtj.copy()
+        for c in range(p):
+            a[c, c] += lam * (jtj[c, c] + 1e-9)
+        step, ok = _solve_small(a, -g)
+        if not ok:
+            break
+        cand = theta + step
+        c2 = _normal_equations(cand, gx, gy, obs, jtj2, g2)
+        if c2 < cost:
+            small = cost - c2 < 1e-6 * cost
+            theta, cost, lam = cand, c2, lam / 3
+            jtj, jtj2 = jtj2, jtj
+            g, g2 = g2, g
+            if small:
+                break
+        else:
+            lam *= 4
+            if lam > 1e6:
+                break
+    return theta, float(np.sqrt(cost / n))
 
 
 def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: BlobParams) -> np.ndarray:
@@ -266,57 +383,46 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
     RMS coverage residual below ``cluster_gain`` times the k-disc one, which itself exceeded
     ``cluster_rms``.
     """
-    k = len(centres)
-    x0, y0 = xs.min() - 2, ys.min() - 2
-    obs = np.zeros((ys.max() - y0 + 3, xs.max() - x0 + 3))
-    obs[ys - y0, xs - x0] = np.clip(cov, 0, 1.2)
-    gy, gx = np.mgrid[y0:y0 + obs.shape[0], x0:x0 + obs.shape[1]] + 0.5
-    gx, gy, o = gx.ravel(), gy.ravel(), obs.ravel()
     if r is None:
-        r = float(np.sqrt(max(cov.sum(), 1.0) / (np.pi * k)))
-    theta = np.append(centres.ravel(), r)
-    model = _disc_model(theta, gx, gy)
-    rms = float(np.sqrt(np.mean((model - o) ** 2)))
-    if rms <= params.cluster_rms:
+        r = float(np.sqrt(max(float(cov.sum()), 1.0) / (np.pi * len(centres))))
+    return _fit_one_more_disc(xs.astype(np.int64), ys.astype(np.int64), cov.astype(np.float64),
+                              np.ascontiguousarray(centres, dtype=np.float64), float(r),
+                              float(params.cluster_rms), float(params.cluster_gain))
+
+
+@njit(cache=True)
+def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
+    """`_refine_cluster` compiled: the blob's coverage image on its bounding box grown by 2 px,
+    the k-disc solution's RMS residual, and when that exceeds ``rms_limit`` a (k+1)-disc fit
+    started at the worst-explained pixel, kept when its RMS is under ``gain`` times the old."""
+    x0, y0 = xs.min() - 2, ys.min() - 2
+    hh, ww = ys.max() - y0 + 3, xs.max() - x0 + 3
+    obs = np.zeros(hh * ww)
+    for i in range(xs.shape[0]):
+        obs[(ys[i] - y0) * ww + (xs[i] - x0)] = min(max(cov[i], 0.0), 1.2)
+    gx, gy = np.empty(hh * ww), np.empty(hh * ww)
+    for a in range(hh):
+        for b in range(ww):
+            gx[a * ww + b] = x0 + b + 0.5
+            gy[a * ww + b] = y0 + a + 0.5
+    k = centres.shape[0]
+    theta = np.empty(2 * k + 1)
+    theta[:2 * k] = centres.ravel()
+    theta[-1] = r
+    model = np.empty(hh * ww)
+    _disc_model(theta, gx, gy, model, np.empty((0, 0)), False)
+    resid = model - obs
+    rms = np.sqrt(np.mean(resid * resid))
+    if rms <= rms_limit:
         return centres
-    worst = int(np.argmax(o - model))  # the light the solution leaves unexplained
-    start = np.concatenate([centres.ravel(), [gx[worst], gy[worst]], [r * 0.95]])
-    theta, rms_new = _levenberg_marquardt(start, gx, gy, o)
-    if rms_new < params.cluster_gain * rms:
-        return theta[:-1].reshape(-1, 2)
+    worst = int(np.argmax(obs - model))  # the light the solution leaves unexplained
+    start = np.empty(2 * k + 3)
+    start[:2 * k] = centres.ravel()
+    start[2 * k], start[2 * k + 1], start[-1] = gx[worst], gy[worst], r * 0.95
+    fit, rms_new = _levenberg_marquardt(start, gx, gy, obs, 15)
+    if rms_new < gain * rms:
+        return fit[:-1].copy().reshape(-1, 2)
     return centres
-
-
-def _levenberg_marquardt(theta: np.ndarray, gx, gy, obs, *, iterations: int = 15) -> tuple[np.ndarray, float]:
-    """Least-squares fit of `_disc_model` to ``obs`` from ``theta``: damped Gauss-Newton steps
-    (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀ f, λ shrunk after a step that lowers the cost and grown after
-    one that does not. Returns (θ, RMS residual)."""
-    model, jac = _disc_model(theta, gx, gy, jacobian=True)
-    f = model - obs
-    cost = float(f @ f)
-    lam = 1e-2
-    for _ in range(iterations):
-        jtj = jac.T @ jac
-        g = jac.T @ f
-        a = jtj + lam * np.diag(np.diag(jtj) + 1e-9)
-        try:
-            step = np.linalg.solve(a, -g)
-        except np.linalg.LinAlgError:
-            break
-        cand = theta + step
-        m2, j2 = _disc_model(cand, gx, gy, jacobian=True)
-        f2 = m2 - obs
-        c2 = float(f2 @ f2)
-        if c2 < cost:
-            small = cost - c2 < 1e-6 * cost
-            theta, jac, f, cost, lam = cand, j2, f2, c2, lam / 3
-            if small:
-                break
-        else:
-            lam *= 4
-            if lam > 1e6:
-                break
-    return theta, float(np.sqrt(cost / len(obs)))
 
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):

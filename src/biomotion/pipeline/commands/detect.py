@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -30,9 +31,10 @@ def add_detect_args(p) -> None:
     g.add_argument("--elongation", type=float, default=b.elongation,
                    help="split a blob into two markers when the ratio of its major to minor second moment is at "
                         f"least this (default {b.elongation:g}; one disc gives 1.0; 0 or less: never split pairs)")
-    g.add_argument("--fit-clusters", action="store_true",
+    g.add_argument("--fit-clusters", action=argparse.BooleanOptionalAction, default=b.cluster_fit,
                    help="fit one more disc, by least squares, to blobs that one or two discs do not explain "
-                        "(clusters of three markers); better recall on tight clusters, slower on cluttered video")
+                        "(clusters of three markers, as the neck and shoulders of a side view); "
+                        f"--no-fit-clusters turns it off (default {'on' if b.cluster_fit else 'off'})")
     g.add_argument("--predict-gate", type=float, default=t.predict_gate_px,
                    help="link each candidate first to the previous frame's candidate whose constant-velocity "
                         "prediction lies nearest (one to one, least total distance), within this many px "
