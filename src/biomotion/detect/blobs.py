@@ -240,6 +240,22 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
 
 
 @njit(cache=True)
+def _top_disc(theta: np.ndarray, x: float, y: float) -> tuple[int, float, float, float, float]:
+    """The disc of θ = (x1, y1, …, xk, yk, r) whose ramp value u = r − |p − c| + ½ at the pixel
+    centre p = (x, y) is largest: (index, u, p − c as dx, dy, |p − c|)."""
+    r = theta[-1]
+    best, ub, bdx, bdy, bd = 0, -np.inf, 0.0, 0.0, 1.0
+    for j in range((theta.shape[0] - 1) // 2):
+        dx = x - theta[2 * j]
+        dy = y - theta[2 * j + 1]
+        d = np.sqrt(dx * dx + dy * dy)
+        u = r - d + 0.5
+        if u > ub:
+            best, ub, bdx, bdy, bd = j, u, dx, dy, d
+    return best, ub, bdx, bdy, bd
+
+
+@njit(cache=True)
 def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.ndarray, jac: np.ndarray,
                 with_jacobian: bool) -> None:
     """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, …, xk, yk, r):
@@ -247,17 +263,8 @@ def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.nda
     ``model`` (n,); with ``with_jacobian`` also its derivatives to ``jac`` (n, 2k + 1) — on the
     ramp of the disc that gives the max, ∂/∂c = (p − c)/|p − c| and ∂/∂r = 1, else 0
     (compiled, numba)."""
-    k = (theta.shape[0] - 1) // 2
-    r = theta[-1]
     for i in range(gx.shape[0]):
-        best, ub, bdx, bdy, bd = 0, -np.inf, 0.0, 0.0, 1.0
-        for j in range(k):
-            dx = gx[i] - theta[2 * j]
-            dy = gy[i] - theta[2 * j + 1]
-            d = np.sqrt(dx * dx + dy * dy)
-            u = r - d + 0.5
-            if u > ub:
-                best, ub, bdx, bdy, bd = j, u, dx, dy, d
+        best, ub, bdx, bdy, bd = _top_disc(theta, gx[i], gy[i])
         model[i] = min(max(ub, 0.0), 1.0)
         if with_jacobian:
             for c in range(jac.shape[1]):
@@ -302,20 +309,11 @@ def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np
     of the disc that gives the max, and r), and only on the ramp, so the sums skip the
     (n, p) matrix."""
     p = theta.shape[0]
-    k = (p - 1) // 2
-    r = theta[-1]
     jtj[:, :] = 0.0
     g[:] = 0.0
     cost = 0.0
     for i in range(gx.shape[0]):
-        best, ub, bdx, bdy, bd = 0, -np.inf, 0.0, 0.0, 1.0
-        for j in range(k):
-            dx = gx[i] - theta[2 * j]
-            dy = gy[i] - theta[2 * j + 1]
-            d = np.sqrt(dx * dx + dy * dy)
-            u = r - d + 0.5
-            if u > ub:
-                best, ub, bdx, bdy, bd = j, u, dx, dy, d
+        best, ub, bdx, bdy, bd = _top_disc(theta, gx[i], gy[i])
         f = min(max(ub, 0.0), 1.0) - obs[i]
         cost += f * f
         if 0.0 < ub < 1.0:
