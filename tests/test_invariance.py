@@ -306,3 +306,32 @@ def test_default_model_command_builds_a_mixture(tmp_path):
          for p in ("left_hip", "right_hip")}
     assert q["left_hip"] < 0.6 < q["right_hip"]
     assert prov["cmu_files"] and all(f.endswith(".amc") for f in prov["cmu_files"])
+
+
+def test_fine_grid_falls_back_to_every_part_present_when_its_best_is_at_the_edge(monkeypatch):
+    """The fine grid allows missing parts; when that runs to the grid's edge (a poorly explained
+    person made small), the same grid scored with every part present decides."""
+    import biomotion.label.scale as scale_mod
+
+    calls = []
+
+    def fake_costs(minimum_missing, minimum_present):
+        def grid_costs(cm, sample, grid, *, allow_missing=True):
+            calls.append(allow_missing)
+            best = minimum_missing if allow_missing else minimum_present
+            return ((np.log(grid) - np.log(best)) ** 2)[:, None] * 100.0  # one frame
+        return grid_costs
+
+    step = float(np.log(4.0 / 0.25) / 12)  # the default coarse step
+    search = scale_mod.ScaleSearch()
+    monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.3, 1.1))  # missing: far below the grid
+    s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
+    assert calls == [True, False] and inside and s == pytest.approx(1.1, rel=1e-6)
+    calls.clear()
+    monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.95, 1.1))  # missing: inside the grid
+    s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
+    assert calls == [True] and inside and s == pytest.approx(0.95, rel=1e-6)
+    calls.clear()
+    monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.3, 0.3))  # both at the edge: flagged
+    s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
+    assert calls == [True, False] and not inside and s < 1.0

@@ -35,6 +35,19 @@ and 131 were about the same either way), and on the leave-one-subject-out benchm
 (`benchmarks/generalize.py --frames 60 --step 30`) the mean error modulo left/right was
 23.8% against 19.9%. So the coarse grid keeps every part present.
 
+The fine grid's fallback. Allowing missing parts still favours small scales for a person the
+model explains poorly: a shrunk model fits a tight group of candidates (the neck and both
+shoulders of a side view, split by the detector's cluster fit) and leaves the rest missing.
+On a leave-one-out side view at 250 px/m (CMU 02's first clip, the benchmark's) one window's
+fine grid ran to its lower edge, 0.63 for a true 1.25, although the all-present costs had their
+minimum near 1, and tracking then carried the small scale on. So when the fine grid's best
+point lies at its edge, the same fine grid is scored again with every part present and that
+answer is kept (its edge flag too, so tracking falls back to the full search as before). On
+the development clips (second clips of CMU 02, 16, 03 and 131, synthetic walkers 61 and 62;
+0, 30, 150 and 180°; four camera settings; two windows each) it changed 3 of 96 windows: CMU 03
+at 0° from 0.85 to 1.05 of the rendered scale, and CMU 131 (a smaller skeleton, whose other
+windows lie at 0.76–0.91) from 0.79 to 0.89 and 0.94.
+
 Frames with fewer candidates than parts are not used, nor frames with more than
 ``ScaleSearch.max_candidates`` (64): the search runs the O(m³) DP on each sampled frame at every
 grid scale and for every view component (12 × 22 × 12 runs at most per window), which at m = 500
@@ -129,17 +142,29 @@ def _sample(frames: list, n_parts: int, k: int, most: int) -> list:
 def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
             search: "ScaleSearch") -> tuple[float, bool]:
     """The best scale within ``step`` (log units) of ``centre``, and whether it lies inside
-    the fine grid (False: at its edge, so the best may lie beyond)."""
+    the fine grid (False: at its edge, so the best may lie beyond).
+
+    The fine grid allows missing parts; when its best point lies at its edge, the grid is
+    scored again with every part present (as the coarse grid is), and that answer is kept
+    (module docstring, "The fine grid's fallback")."""
     log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
-    total = _totals(_grid_costs(cm, sample, np.exp(log_fine)), search.clip)
+    got = _parabola(log_fine, _totals(_grid_costs(cm, sample, np.exp(log_fine)), search.clip))
+    if got[1]:
+        return got
+    return _parabola(log_fine, _totals(_grid_costs(cm, sample, np.exp(log_fine), allow_missing=False), search.clip))
+
+
+def _parabola(log_grid: np.ndarray, total: np.ndarray) -> tuple[float, bool]:
+    """The minimum of ``total`` over ``log_grid``, refined by a parabola through its best point
+    and their neighbours, and whether it lies inside the grid."""
     k = int(np.argmin(total))
-    if 0 < k < len(log_fine) - 1:
+    if 0 < k < len(log_grid) - 1:
         y0, y1, y2 = total[k - 1:k + 2]
-        h = log_fine[1] - log_fine[0]
+        h = log_grid[1] - log_grid[0]
         curv = y0 - 2 * y1 + y2
         if curv > 0:
-            return float(np.exp(log_fine[k] + 0.5 * h * (y0 - y2) / curv)), True
-    return float(np.exp(log_fine[k])), 0 < k < len(log_fine) - 1 or len(log_fine) == 1
+            return float(np.exp(log_grid[k] + 0.5 * h * (y0 - y2) / curv)), True
+    return float(np.exp(log_grid[k])), 0 < k < len(log_grid) - 1 or len(log_grid) == 1
 
 
 def _best_component(cms: list, sample: list, scale: float, clip: float) -> int:
