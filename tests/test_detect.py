@@ -358,3 +358,25 @@ def test_bad_videos(tmp_path, make, match):
     code, out, err = run_cli("detect", f, "--out", tmp_path / "c.csv")
     assert code == 2 and match in err and "Traceback" not in err and err.count("\n") == 1
     assert not (tmp_path / "c.csv").exists()
+
+
+def test_a_diverged_cluster_fit_is_not_kept(monkeypatch):
+    """A least-squares fit that leaves the blob (or returns NaN) must not put a candidate off
+    the image (the tracker's crop around it would be empty)."""
+    import biomotion.detect.blobs as blobs_mod
+
+    r = 5.0
+    centres = np.array([(50.3, 60.2), (55.3, 60.6), (60.3, 63.5)])  # a chain of three
+    img = _disc_image(centres, r=r)
+    plain, _ = detect_blobs(img, BlobParams(noise_sigma=1.0, cluster_fit=False))
+    # the compiled fit's Python source, so that it calls the diverging stand-in below
+    monkeypatch.setattr(blobs_mod, "_fit_one_more_disc", blobs_mod._fit_one_more_disc.py_func)
+    for wild in (1e6, np.nan, -40.0):
+        def diverged(theta, gx, gy, obs, iterations=15, wild=wild):
+            out = theta.copy()
+            out[-3:-1] = wild  # the new disc's centre far away (or NaN)
+            return out, 0.0  # and a perfect RMS, so only the position check can refuse it
+        monkeypatch.setattr(blobs_mod, "_levenberg_marquardt", diverged)
+        got, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
+        assert np.isfinite(got).all() and len(got) == len(plain)
+        assert np.allclose(np.sort(got, 0), np.sort(plain, 0))

@@ -236,7 +236,9 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
             parts = _refine_cluster(px[sel], py[sel], res[sel] / L, parts, r, params)
         out.append(parts)
         areas.append(np.full(len(parts), area[k]))
-    return np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
+    xy, ar = np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
+    inside = np.isfinite(xy).all(1) & (xy[:, 0] >= 0) & (xy[:, 0] <= w) & (xy[:, 1] >= 0) & (xy[:, 1] <= h)
+    return xy[inside], ar[inside]  # every centre in the image, whatever a split or fit gave
 
 
 @njit(cache=True)
@@ -392,7 +394,8 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
 def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
     """`_refine_cluster` compiled: the blob's coverage image on its bounding box grown by 2 px,
     the k-disc solution's RMS residual, and when that exceeds ``rms_limit`` a (k+1)-disc fit
-    started at the worst-explained pixel, kept when its RMS is under ``gain`` times the old."""
+    started at the worst-explained pixel, kept when its RMS is under ``gain`` times the old and
+    its radius and every centre are finite and lie inside the box (comparisons with NaN fail)."""
     x0, y0 = xs.min() - 2, ys.min() - 2
     hh, ww = ys.max() - y0 + 3, xs.max() - x0 + 3
     obs = np.zeros(hh * ww)
@@ -418,9 +421,13 @@ def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
     start[:2 * k] = centres.ravel()
     start[2 * k], start[2 * k + 1], start[-1] = gx[worst], gy[worst], r * 0.95
     fit, rms_new = _levenberg_marquardt(start, gx, gy, obs, 15)
-    if rms_new < gain * rms:
-        return fit[:-1].copy().reshape(-1, 2)
-    return centres
+    if not rms_new < gain * rms or not 0.0 < fit[-1] < max(hh, ww):
+        return centres
+    for j in range(k + 1):  # every disc centred inside the blob's box (a diverged fit is not kept)
+        cx, cy = fit[2 * j], fit[2 * j + 1]
+        if not (x0 <= cx <= x0 + ww and y0 <= cy <= y0 + hh):
+            return centres
+    return fit[:-1].copy().reshape(-1, 2)
 
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):

@@ -98,6 +98,8 @@ def _lk(half_a: np.ndarray, half_b: np.ndarray, pts: np.ndarray, tp: TrackParams
     x0, y0 = np.maximum(0, np.floor(p0.min(0)).astype(int) - reach)
     x1, y1 = np.minimum([hw, hh], np.ceil(p0.max(0)).astype(int) + reach + 1)
     a, b = half_a[y0:y1, x0:x1], half_b[y0:y1, x0:x1]
+    if a.size == 0 or not np.isfinite(pts).all():  # points off the image: nothing to track
+        return np.full_like(pts, np.nan, dtype=np.float64), np.zeros(len(pts), bool)
     off = np.array([x0, y0], np.float64)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
     kw = dict(winSize=(tp.window, tp.window), maxLevel=tp.levels, criteria=crit)
