@@ -716,3 +716,24 @@ def test_a_failing_consumer_stops_every_stage_of_a_chain():
     while time.time() < deadline and any(t.name == "biomotion-prefetch" for t in threading.enumerate()):
         time.sleep(0.01)
     assert not [t for t in threading.enumerate() if t.name == "biomotion-prefetch"]
+
+
+def test_a_signal_a_library_swallowed_still_stops_the_command(monkeypatch, capsys):
+    """trimesh catches BaseException around ``import networkx``: a SIGHUP that lands there is
+    swallowed and the import fails later with an unrelated error. The command must still stop
+    as terminated (128 + signal), not with a traceback."""
+    import biomotion.pipeline.cli as cli_mod
+
+    def swallowing_run(args):
+        try:
+            cli_mod._terminate(signal.SIGHUP, None)  # what the handler does when the signal lands
+        except BaseException:  # noqa: BLE001 - as the library does
+            pass
+        raise ValueError("duplicate name in dispatch namespace")  # the later, unrelated failure
+
+    monkeypatch.setattr(cli_mod, "_run", swallowing_run)
+    assert cli_mod.main(["eval", "--labels", "x.csv", "--truth", "y.csv"]) == 128 + signal.SIGHUP
+    assert capsys.readouterr().err.strip().endswith("terminated by SIGHUP")
+    monkeypatch.setattr(cli_mod, "_run", lambda args: (_ for _ in ()).throw(ValueError("plain bug")))
+    with pytest.raises(ValueError):  # no signal: a bug still shows as one
+        cli_mod.main(["eval", "--labels", "x.csv", "--truth", "y.csv"])

@@ -125,8 +125,15 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+#: The signals received during `main` (a library may swallow the `Terminated` it raised, as
+#: trimesh does around ``import networkx``, and fail later with an unrelated error).
+_RECEIVED: list = []
+
+
 def _terminate(signum, frame):
-    raise Terminated(signum)
+    exc = Terminated(signum)
+    _RECEIVED.append(exc)
+    raise exc
 
 
 def _install_signal_handlers() -> dict:
@@ -151,6 +158,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status."""
+    _RECEIVED.clear()
     old = _install_signal_handlers()
     try:
         with warnings.catch_warnings():
@@ -162,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         return _stopped(exc)
     except Exception as exc:  # a signal that arrived inside a library (numba) comes out wrapped
-        cause = _signal_inside(exc)
+        cause = _signal_inside(exc) or (_RECEIVED[-1] if _RECEIVED else None)
         if cause is None:
             raise
         return _stopped(cause)
