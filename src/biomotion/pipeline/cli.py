@@ -160,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     _RECEIVED.clear()
     old = _install_signal_handlers()
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", BiomotionWarning)
@@ -175,8 +177,18 @@ def main(argv: list[str] | None = None) -> int:
             raise
         return _stopped(cause)
     finally:
+        sys.unraisablehook = old_hook
         for sig, handler in old.items():
             signal.signal(sig, handler)
+
+
+def _unraisable(unraisable) -> None:
+    """A `Terminated` raised where Python cannot propagate it (inside a C callback, such as
+    llvmlite's object cache while numba compiles) is not printed as "Exception ignored"; any
+    other unraisable exception is shown as usual."""
+    if isinstance(unraisable.exc_value, Terminated):
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 def _stopped(exc: KeyboardInterrupt) -> int:
