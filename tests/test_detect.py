@@ -98,26 +98,32 @@ def test_cluster_fit_leaves_explained_blobs_alone():
     assert len(a) == len(b) == 4 and np.allclose(np.sort(a, 0), np.sort(b, 0))
 
 
-def test_disc_model_jacobian_matches_finite_differences():
-    from biomotion.detect.blobs import _disc_model
+def test_normal_equations_match_finite_differences():
+    from biomotion.detect.blobs import _disc_model, _normal_equations
 
-    theta = np.array([20.3, 21.1, 27.8, 22.4, 24.0, 28.9, 4.6])  # three discs, r 4.6
+    # three discs, r 4.61; no pixel centre exactly on a kink of the clip (where the derivative jumps)
+    theta = np.array([20.31, 21.13, 27.82, 22.41, 24.03, 28.92, 4.61])
     gy, gx = np.mgrid[10:40, 10:40] + 0.5
     gx, gy = gx.ravel().astype(float), gy.ravel().astype(float)
-    model, jac = np.empty(len(gx)), np.empty((len(gx), len(theta)))
-    _disc_model(theta, gx, gy, model, jac, True)
+    obs = np.clip(np.random.default_rng(5).normal(0.5, 0.4, len(gx)), 0, 1)
+    model = np.empty(len(gx))
+    _disc_model(theta, gx, gy, model)
     assert 0 < ((model > 0) & (model < 1)).sum() < len(gx)  # some pixels lie on the ramp
+    jtj, g = np.empty((7, 7)), np.empty(7)
+    cost = _normal_equations(theta, gx, gy, obs, jtj, g)
+    assert cost == pytest.approx(float(((model - obs) ** 2).sum()))
     eps = 1e-6
+    num = np.empty((len(gx), len(theta)))  # the Jacobian by central differences
     for c in range(len(theta)):
         up, down = theta.copy(), theta.copy()
         up[c] += eps
         down[c] -= eps
         mu, md = np.empty(len(gx)), np.empty(len(gx))
-        _disc_model(up, gx, gy, mu, np.empty((0, 0)), False)
-        _disc_model(down, gx, gy, md, np.empty((0, 0)), False)
-        num = (mu - md) / (2 * eps)
-        ramp = (model > 1e-4) & (model < 1 - 1e-4) & (np.abs(num) < 10)  # away from kinks of max/clip
-        assert np.allclose(jac[ramp, c], num[ramp], atol=1e-4), c
+        _disc_model(up, gx, gy, mu)
+        _disc_model(down, gx, gy, md)
+        num[:, c] = (mu - md) / (2 * eps)
+    assert np.allclose(g, num.T @ (model - obs), atol=1e-4)
+    assert np.allclose(jtj, num.T @ num, atol=1e-4)
 
 
 def test_levenberg_marquardt_recovers_three_discs_from_their_coverage():
@@ -127,7 +133,7 @@ def test_levenberg_marquardt_recovers_three_discs_from_their_coverage():
     gy, gx = np.mgrid[20:48, 20:48] + 0.5
     gx, gy = gx.ravel().astype(float), gy.ravel().astype(float)
     obs = np.empty(len(gx))
-    _disc_model(truth, gx, gy, obs, np.empty((0, 0)), False)
+    _disc_model(truth, gx, gy, obs)
     start = truth + np.array([0.8, -0.6, -0.7, 0.5, 0.6, -0.9, -0.4])
     got, rms = _levenberg_marquardt(start, gx, gy, obs, 30)
     assert rms < 0.01

@@ -258,24 +258,12 @@ def _top_disc(theta: np.ndarray, x: float, y: float) -> tuple[int, float, float,
 
 
 @njit(cache=True)
-def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.ndarray, jac: np.ndarray,
-                with_jacobian: bool) -> None:
+def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.ndarray) -> None:
     """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, …, xk, yk, r):
     max over discs of clip(r − distance + ½, 0, 1) (a one-pixel ramp at the edge), written to
-    ``model`` (n,); with ``with_jacobian`` also its derivatives to ``jac`` (n, 2k + 1) — on the
-    ramp of the disc that gives the max, ∂/∂c = (p − c)/|p − c| and ∂/∂r = 1, else 0
-    (compiled, numba)."""
+    ``model`` (n,) (compiled, numba; its derivatives are summed by `_normal_equations`)."""
     for i in range(gx.shape[0]):
-        best, ub, bdx, bdy, bd = _top_disc(theta, gx[i], gy[i])
-        model[i] = min(max(ub, 0.0), 1.0)
-        if with_jacobian:
-            for c in range(jac.shape[1]):
-                jac[i, c] = 0.0
-            if 0.0 < ub < 1.0:
-                dd = max(bd, 1e-9)
-                jac[i, 2 * best] = bdx / dd
-                jac[i, 2 * best + 1] = bdy / dd
-                jac[i, -1] = 1.0
+        model[i] = min(max(_top_disc(theta, gx[i], gy[i])[1], 0.0), 1.0)
 
 
 @njit(cache=True)
@@ -307,9 +295,9 @@ def _solve_small(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
 def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np.ndarray,
                       jtj: np.ndarray, g: np.ndarray) -> float:
     """Residual f = model − obs of `_disc_model` at θ: returns fᵀf and writes JᵀJ (p, p) and
-    Jᵀf (p,) in one pass. A pixel's row of J has at most three non-zero entries (the centre
-    of the disc that gives the max, and r), and only on the ramp, so the sums skip the
-    (n, p) matrix."""
+    Jᵀf (p,) in one pass. A pixel's row of J has at most three non-zero entries, and only on
+    the ramp of the disc that gives the max: ∂/∂c = (p − c)/|p − c| for its centre and
+    ∂/∂r = 1, so the sums skip the (n, p) matrix."""
     p = theta.shape[0]
     jtj[:, :] = 0.0
     g[:] = 0.0
@@ -411,7 +399,7 @@ def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
     theta[:2 * k] = centres.ravel()
     theta[-1] = r
     model = np.empty(hh * ww)
-    _disc_model(theta, gx, gy, model, np.empty((0, 0)), False)
+    _disc_model(theta, gx, gy, model)
     resid = model - obs
     rms = np.sqrt(np.mean(resid * resid))
     if rms <= rms_limit:

@@ -148,10 +148,11 @@ def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
     scored again with every part present (as the coarse grid is), and that answer is kept
     (module docstring, "The fine grid's fallback")."""
     log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
-    got = _parabola(log_fine, _totals(_grid_costs(cm, sample, np.exp(log_fine)), search.clip))
+    fine = np.exp(log_fine)
+    got = _parabola(log_fine, _totals(_grid_costs(cm, sample, fine), search.clip))
     if got[1]:
         return got
-    return _parabola(log_fine, _totals(_grid_costs(cm, sample, np.exp(log_fine), allow_missing=False), search.clip))
+    return _parabola(log_fine, _totals(_grid_costs(cm, sample, fine, allow_missing=False), search.clip))
 
 
 def _parabola(log_grid: np.ndarray, total: np.ndarray) -> tuple[float, bool]:
