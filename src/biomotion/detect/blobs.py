@@ -267,31 +267,6 @@ def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.nda
 
 
 @njit(cache=True)
-def _solve_small(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
-    """x with a x = b for a small dense system (Gaussian elimination, partial pivoting); the
-    flag is False when ``a`` is singular."""
-    n = b.shape[0]
-    m = np.empty((n, n + 1))
-    m[:, :n] = a
-    m[:, n] = b
-    for c in range(n):
-        piv = c + int(np.argmax(np.abs(m[c:, c])))
-        if abs(m[piv, c]) < 1e-300:
-            return np.zeros(n), False
-        if piv != c:
-            tmp = m[c].copy()
-            m[c] = m[piv]
-            m[piv] = tmp
-        for r in range(c + 1, n):
-            f = m[r, c] / m[c, c]
-            m[r, c:] -= f * m[c, c:]
-    x = np.zeros(n)
-    for r in range(n - 1, -1, -1):
-        x[r] = (m[r, n] - np.dot(m[r, r + 1:n], x[r + 1:])) / m[r, r]
-    return x, True
-
-
-@njit(cache=True)
 def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np.ndarray,
                       jtj: np.ndarray, g: np.ndarray) -> float:
     """Residual f = model − obs of `_disc_model` at θ: returns fᵀf and writes JᵀJ (p, p) and
@@ -342,8 +317,9 @@ def _levenberg_marquardt(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs:
         a = jtj.copy()
         for c in range(p):
             a[c, c] += lam * (jtj[c, c] + 1e-9)
-        step, ok = _solve_small(a, -g)
-        if not ok:
+        try:
+            step = np.linalg.solve(a, -g)
+        except Exception:  # singular (numba raises LinAlgError)
             break
         cand = theta + step
         c2 = _normal_equations(cand, gx, gy, obs, jtj2, g2)
