@@ -13,6 +13,8 @@ V = π^{d/2} / Γ(d/2 + 1) · r^d · sqrt(det Σ).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy import special, stats
 
@@ -51,6 +53,14 @@ def neg_log_density(x: np.ndarray, mu: np.ndarray, cov: np.ndarray) -> np.ndarra
 def log_ellipsoid_volume(cov: np.ndarray, *, mass: float = 0.99) -> float:
     """log volume of the ellipsoid holding ``mass`` of N(·, cov) (cov (d, d))."""
     d = cov.shape[0]
-    r2 = stats.chi2.ppf(mass, d)
     _, logdet = np.linalg.slogdet(cov)
-    return float(d / 2 * np.log(np.pi) - special.gammaln(d / 2 + 1) + d / 2 * np.log(r2) + 0.5 * logdet)
+    return _log_unit_ellipsoid_volume(float(mass), d) + 0.5 * float(logdet)
+
+
+@lru_cache(maxsize=64)
+def _log_unit_ellipsoid_volume(mass: float, d: int) -> float:
+    """log volume of the ellipsoid holding ``mass`` of the standard normal in d dimensions.
+    Cached: scipy's χ² quantile costs about 0.1 ms a call, and loading a model asks for the same
+    few (mass, d) pairs a thousand times."""
+    r2 = stats.chi2.ppf(mass, d)
+    return float(d / 2 * np.log(np.pi) - special.gammaln(d / 2 + 1) + d / 2 * np.log(r2))

@@ -1,5 +1,10 @@
 """Plots of labelling errors (matplotlib, Agg backend: no screen needed), written atomically as PNG.
 
+Figures are made with matplotlib's object interface (`matplotlib.figure.Figure` on an Agg
+canvas), not pyplot: no global figure state (plots may be made from any thread, and a figure is
+freed with its last reference) and pyplot's import is saved (0.5 s the first time in a process;
+`biomotion run` plots once per video that has a truth file).
+
 * `plot_part_errors`: per-part label error, strict and modulo a left/right swap (paper Fig. 8/9).
 * `plot_view_errors`: label error against viewing azimuth over several runs (paper Fig. 7).
 * `plot_file_errors`: label error of each file of a batch.
@@ -18,22 +23,28 @@ __all__ = ["plot_part_errors", "plot_view_errors", "plot_file_errors", "plot_exp
 
 
 def _figure(width: float, height: float):
-    import matplotlib
+    """A new figure of ``width`` × ``height`` inches at 100 dpi on an Agg canvas, and its one axes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
 
-    return plt, plt.subplots(figsize=(width, height), dpi=100)
 
-
-def _save(plt, fig, out: str | Path) -> Path:
+def _save(fig, out: str | Path, *, margins: dict | None = None) -> Path:
+    """Write ``fig`` to ``out`` (PNG, atomically). ``margins`` (`Figure.subplots_adjust`
+    fractions) for a figure whose layout is known, which saves `Figure.tight_layout`'s extra
+    drawing pass; otherwise the layout is fitted."""
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise BiomotionError(f"{out}: plots are written as PNG; use a .png file name")
-    fig.tight_layout()
+    if margins:
+        fig.subplots_adjust(**margins)
+    else:
+        fig.tight_layout()
     with atomic_path(out) as tmp:
         fig.savefig(tmp, format="png")
-    plt.close(fig)
     return out
 
 
@@ -49,7 +60,7 @@ def plot_part_errors(result: dict, out: str | Path, *, title: str | None = None)
     parts = list(result["per_part_error"])
     strict = np.array([result["per_part_error"][p] for p in parts]) * 100
     mod = np.array([result["per_part_error_mod_swap"][p] for p in parts]) * 100
-    plt, (fig, ax) = _figure(9, 4)
+    fig, ax = _figure(9, 4)
     x = np.arange(len(parts))
     ax.bar(x - 0.2, strict, 0.4, label="strict", color="#d95f02")
     ax.bar(x + 0.2, mod, 0.4, label="modulo left/right swap", color="#1b9e77")
@@ -59,7 +70,8 @@ def plot_part_errors(result: dict, out: str | Path, *, title: str | None = None)
                           f"{result['frame_error']:.2%} frame-by-frame ({result['frames']} frames)")
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
-    return _save(plt, fig, out)
+    # The 16 part names and a one-line title always fit these margins (what tight_layout chose).
+    return _save(fig, out, margins=dict(left=0.07, right=0.985, top=0.91, bottom=0.25))
 
 
 def plot_view_errors(rows: list[dict], out: str | Path, *, title: str | None = None) -> Path:
@@ -67,7 +79,7 @@ def plot_view_errors(rows: list[dict], out: str | Path, *, title: str | None = N
     ``label_error`` and ``label_error_mod_swap`` (fractions), and optionally ``series`` (one line each)."""
     if not rows:
         raise BiomotionError("no runs with both a viewing azimuth and an evaluation to plot")
-    plt, (fig, ax) = _figure(7, 4)
+    fig, ax = _figure(7, 4)
     series = sorted({r.get("series", "") for r in rows})
     for name in series:
         sel = sorted((r for r in rows if r.get("series", "") == name), key=lambda r: r["azimuth"])
@@ -80,7 +92,7 @@ def plot_view_errors(rows: list[dict], out: str | Path, *, title: str | None = N
     ax.set_title(title or f"label error against viewpoint ({len(rows)} runs)")
     ax.grid(alpha=0.3)
     ax.legend()
-    return _save(plt, fig, out)
+    return _save(fig, out)
 
 
 def plot_file_errors(rows: list[dict], out: str | Path) -> Path:
@@ -88,7 +100,7 @@ def plot_file_errors(rows: list[dict], out: str | Path) -> Path:
     ``label_error_mod_swap``."""
     if not rows:
         raise BiomotionError("no evaluated files to plot")
-    plt, (fig, ax) = _figure(max(5, 0.5 * len(rows) + 2), 4)
+    fig, ax = _figure(max(5, 0.5 * len(rows) + 2), 4)
     x = np.arange(len(rows))
     ax.bar(x - 0.2, [100 * r["label_error"] for r in rows], 0.4, label="strict", color="#d95f02")
     ax.bar(x + 0.2, [100 * r["label_error_mod_swap"] for r in rows], 0.4, label="modulo left/right swap",
@@ -98,7 +110,7 @@ def plot_file_errors(rows: list[dict], out: str | Path) -> Path:
     ax.set_title(f"label error per file ({len(rows)} files)")
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
-    return _save(plt, fig, out)
+    return _save(fig, out)
 
 
 def plot_experiment(results: dict, out: str | Path) -> Path:
@@ -107,7 +119,7 @@ def plot_experiment(results: dict, out: str | Path) -> Path:
 
     name = results["experiment"]
     title = f"{name}: {results['subject']} subject, {results['mode']}"
-    plt, (fig, ax) = _figure(9, 4)
+    fig, ax = _figure(9, 4)
     if name == "fig5":
         fig.clf()
         for col, key in enumerate(("joint_error", "conditional_error")):
@@ -171,4 +183,4 @@ def plot_experiment(results: dict, out: str | Path) -> Path:
         ax.set_ylabel("label-by-label error (%)")
         ax.legend()
         ax.set_title(title)
-    return _save(plt, fig, out)
+    return _save(fig, out)
