@@ -193,7 +193,7 @@ def fit(truth: Truth, graph: str = "a"):
     from .label import fit_model
     from .label.compiled import compile_model
 
-    return compile_model(fit_model([truth], get_graph(graph), features="paper"))
+    return compile_model(fit_model([truth], get_graph(graph), features="paper", full_body=False))
 
 
 def label_and_score(cm, cands: Candidates, truth: Truth, *, allow_missing: bool) -> dict:
@@ -242,7 +242,7 @@ def _fig5(seqs, *, from_pixels, cache, quick):
     train = project_sequence(seqs["W1"], [TEST_AZIMUTH])
     cands, truth = evaluation_data(seqs["W2"], TEST_AZIMUTH, from_pixels=from_pixels, cache=cache,
                              max_frames=200 if quick else 1000)
-    models = {g: fit_model([train], get_graph(g), features="paper") for g in ("a", "b")}
+    models = {g: fit_model([train], get_graph(g), features="paper", full_body=False) for g in ("a", "b")}
     # per triangle: its parts' indices and a square root of its precision (q = |x W|^2)
     tris = {g: [([PARTS.index(p) for p in tri.parts], tri.mean, np.linalg.cholesky(np.linalg.inv(tri.cov)))
                 for tri in m.triangles] for g, m in models.items()}

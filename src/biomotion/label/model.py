@@ -13,6 +13,10 @@ the model holds:
   ``visible`` flags, clipped to [``presence_floor``, 1 − ``presence_floor``]; a presence pattern
   S has prior Π_{r∈S} q_r · Π_{r∉S} (1 − q_r) (members independent).
 
+Beside the triangles, a model may hold a full-body Gaussian over every part (``full_body``;
+`biomotion.label.fullbody`), which checks each frame's legs after the DP. Files without it
+(written before it existed, or fit with ``full_body=False``) label without that check.
+
 Training data are 2-D tracks (`Truth`): truth CSVs, or 3-D motion projected at several azimuths.
 """
 
@@ -30,6 +34,7 @@ from ..errors import BiomotionError
 from ..fileio import atomic_write
 from ..tracks import Truth
 from .features import FEATURE_KINDS, pattern_projection, role_vectors, triangle_features
+from .fullbody import FullBodyGaussian, fit_full_body
 from .gaussian import fit_gaussian, log_ellipsoid_volume
 
 __all__ = ["TriangleModel", "LabelModel", "fit_model", "save_model", "load_model", "model_to_dict", "model_from_dict",
@@ -124,9 +129,12 @@ class LabelModel:
     presence_floor: float = 0.01
     mass: float = 0.99
     provenance: dict = field(default_factory=dict)
+    full_body: FullBodyGaussian | None = None  # the leg check's density (`biomotion.label.fullbody`)
 
     def __post_init__(self) -> None:
         _check_mass(self.mass)
+        if self.full_body is not None and tuple(self.full_body.parts) != tuple(self.graph.parts):
+            raise BiomotionError("the full-body Gaussian must cover the model's parts, in its order")
         if not (np.isfinite(self.var_floor) and self.var_floor > 0):
             raise BiomotionError(f"var_floor must be a positive number of px^2, got {self.var_floor}",
                                  params=("var_floor",))
@@ -185,7 +193,8 @@ def _presence(visible: np.ndarray, floor: float) -> np.ndarray:
 
 
 def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, presence_floor: float = 0.01,
-              mass: float = 0.99, features: str = "paper", provenance: dict | None = None) -> LabelModel:
+              mass: float = 0.99, features: str = "paper", provenance: dict | None = None,
+              full_body: bool = True) -> LabelModel:
     """Fit a `LabelModel` on 2-D tracks.
 
     Parameters
@@ -202,6 +211,9 @@ def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, pre
     features : {"paper", "relative"}
         Feature kind (`biomotion.label.features`): the paper's absolute velocities, or velocities
         relative to a reference part of each triangle (invariant to camera motion).
+    full_body : bool
+        Also fit the full-body Gaussian that checks each frame's legs
+        (`biomotion.label.fullbody`); False gives the paper's model alone.
     """
     if features not in FEATURE_KINDS:
         raise BiomotionError(f"unknown feature kind {features!r}; expected one of {', '.join(FEATURE_KINDS)}")
@@ -226,7 +238,9 @@ def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, pre
     prov = dict(provenance or {})
     prov.setdefault("frames", int(feats.shape[0]))
     prov.setdefault("biomotion_version", __version__)
-    return LabelModel(graph, tris, var_floor=var_floor, presence_floor=presence_floor, mass=mass, provenance=prov)
+    body = fit_full_body(truths, graph.parts) if full_body else None
+    return LabelModel(graph, tris, var_floor=var_floor, presence_floor=presence_floor, mass=mass, provenance=prov,
+                      full_body=body)
 
 
 def model_to_dict(model: LabelModel) -> dict:
@@ -234,7 +248,8 @@ def model_to_dict(model: LabelModel) -> dict:
     return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "parts": list(model.parts),
            "graph": model.graph.to_dict(), "features": model.features, "feature": "X = (vx_i,vx_j,vx_k,vy_i,vy_j,vy_k,px_i-px_j,px_k-px_j,py_i-py_j,py_k-py_j)",
            "var_floor": model.var_floor, "presence_floor": model.presence_floor, "missing_mass": model.mass,
-           "provenance": model.provenance, "triangles": [t.to_dict() for t in model.triangles]}
+           "provenance": model.provenance, "triangles": [t.to_dict() for t in model.triangles],
+           **({"full_body": model.full_body.to_dict()} if model.full_body is not None else {})}
 
 
 def save_model(model: LabelModel, path: str | Path) -> None:
@@ -285,8 +300,12 @@ def model_from_dict(doc: dict, *, where: str = "model") -> LabelModel:
             raise BiomotionError(f"{where}: unknown feature kind {kind!r}")
         tris = [TriangleModel(tuple(t["parts"]), np.array(t["mean"]), np.array(t["cov"]), int(t["n_samples"]),
                               np.array(t["presence"]), mass=mass, features=kind) for t in doc["triangles"]]
+        try:
+            body = FullBodyGaussian.from_dict(doc["full_body"]) if doc.get("full_body") is not None else None
+        except BiomotionError as exc:
+            raise BiomotionError(f"{where}: {exc}") from None
         return LabelModel(graph, tris, var_floor=float(doc["var_floor"]), presence_floor=float(doc["presence_floor"]),
-                          mass=mass, provenance=dict(doc.get("provenance", {})))
+                          mass=mass, provenance=dict(doc.get("provenance", {})), full_body=body)
     except (KeyError, TypeError, ValueError) as exc:
         raise BiomotionError(f"{where}: malformed model ({type(exc).__name__}: {exc})") from None
 

@@ -5,7 +5,8 @@ frames, 240 by default), picks the view component and scale that explain each wi
 (`biomotion.label.scale.choose_view_and_scale`; in full for the first window, then near the
 previous window's answer), solves every frame exactly
 (`biomotion.label.dp.solve_frames`), judges which frames hold a person from the running median
-of their person scores (`person_decisions`) and keeps running `LabelStats`. `label_candidates` is the
+of their person scores (`person_decisions`), checks each frame's legs with the model's full-body
+Gaussian (`biomotion.label.fullbody`) and keeps running `LabelStats`. `label_candidates` is the
 one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
 come out of detection, so memory stays bounded by one window.
 """
@@ -23,6 +24,7 @@ from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
 from ..limits import limit
 from .dp import CompiledModel, nobody, solve_frames
+from .fullbody import check_leg_swaps
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
@@ -83,6 +85,8 @@ class LabelStats:
     temporal : str             the temporal mode used (off, online, offline)
     temporal_resolved : int    frames labelled again with the track prior
     temporal_changed : int     frames whose labels the track prior changed
+    legs_exchanged : int       frames whose legs the full-body check exchanged
+                               (`biomotion.label.fullbody`)
     """
 
     frames: int = 0
@@ -99,6 +103,7 @@ class LabelStats:
     temporal: str = "off"
     temporal_resolved: int = 0
     temporal_changed: int = 0
+    legs_exchanged: int = 0
 
     @property
     def fps(self) -> float:
@@ -210,13 +215,17 @@ class SequenceLabeller:
         frames along the candidates' tracks (`biomotion.label.temporal`); `label_window` then
         needs the tracks. (Offline smoothing needs the whole sequence: `label_candidates`.)
     temporal_settings : TemporalSettings, optional
+    body_check : bool
+        Check each frame's legs with the model's full-body Gaussian, when it has one
+        (`biomotion.label.fullbody`), before the temporal prior; False labels with the
+        triangles alone (the paper's model).
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
                  search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES,
                  time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | None = DEFAULT_PERSON_THRESHOLD,
                  temporal: str = "off", temporal_settings: TemporalSettings | None = None,
-                 person_smooth: int = DEFAULT_PERSON_SMOOTH):
+                 person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -243,6 +252,7 @@ class SequenceLabeller:
             raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",
                                  params=("temporal",))
         self.temporal = temporal
+        self.body_check = bool(body_check)
         self.temporal_settings = temporal_settings or TemporalSettings()
         self._votes = TrackVotes(self.temporal_settings.decay)
         self._t0 = 0  # index of the next frame in the sequence
@@ -298,6 +308,9 @@ class SequenceLabeller:
             self._store(win, t, res, frames[t])
         if self._smoothed and n:
             self._smooth_decisions(win, shown, frames)
+        body = self.cms[k].model.full_body
+        if self.body_check and body is not None and n:
+            st.legs_exchanged += check_leg_swaps(body, win.candidate, win.values, scale=s)
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
                                                       component=k))
@@ -404,7 +417,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                      max_nodes: int = DEFAULT_MAX_NODES, time_budget: float | None = DEFAULT_TIME_BUDGET,
                      person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, temporal: str = "off",
                      temporal_settings: TemporalSettings | None = None,
-                     windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH) -> tuple[Labels, LabelStats]:
+                     windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH,
+                     body_check: bool = True) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -413,7 +427,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -443,7 +457,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
     seq = SequenceLabeller(cm, allow_missing=allow_missing, scale=scale, search=search,
                            view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
                            person_threshold=person_threshold, temporal="online" if temporal == "online" else "off",
-                           temporal_settings=temporal_settings, person_smooth=person_smooth)
+                           temporal_settings=temporal_settings, person_smooth=person_smooth, body_check=body_check)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []

@@ -227,5 +227,22 @@ def _run(args: argparse.Namespace) -> int:
         return 2
 
 
+def console_main() -> None:
+    """The ``biomotion`` program: `main`, then exit with its status.
+
+    A command stopped by a signal exits at once (`os._exit`, after flushing stdout and
+    stderr) instead of through the interpreter's shutdown: its outputs were already removed as
+    the signal unwound the work, and a library thread still running at shutdown (OpenCV's or
+    numba's) can abort the process from a C++ destructor ("terminate called without an active
+    exception": status −6 instead of 128 + signal; seen once in the kill test of ``detect``).
+    """
+    code = main()
+    if _RECEIVED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -1,0 +1,222 @@
+"""Which leg is which: a full-body Gaussian checks each frame's labelling against its leg swap.
+
+The triangulated graph scores a labelling as a product of triangle densities, so it sees the
+legs only through the triangles that hold them: the knees' and ankles' positions and velocities
+against the hips. In an oblique view (30–60° off the front or the back) the two legs differ
+there only by where they sit across the body, a few centimetres that vary from person to
+person, and the DP's best labelling often has the legs exchanged (knee, ankle and foot of one
+side given the other side's candidates) while every other part is right. Measured on held-out
+people (second clips of CMU 02, 16 and 03 with leave-one-subject-out models, every visible
+marker given as a candidate, frames labelled alone): the legs were exchanged in 20–40% of the
+frames at 150°, and nothing else was wrong.
+
+What does tell the legs apart is the rest of the body: a walker's left arm swings forward with
+the right leg, the trunk turns with the pelvis. No triangle holds both an arm and the far leg,
+but one Gaussian over every part can. So each model also carries a **full-body Gaussian**:
+the joint density of all n parts' (x, y, vx, vy) relative to the first part of the model
+(``parts[0]``), fit on the training frames in which every part is projected (hidden or dropped
+markers included: the geometry is what is learned), with its eigenvalues floored as the
+triangles' are (`biomotion.label.gaussian.floor_covariance`).
+
+**The check.** A frame's labelling L and its leg swap L' (the candidates of left and right
+knee, ankle and foot exchanged) are scored by the full-body density of the parts they label,
+marginalised over the missing ones (exact for a Gaussian): the values of the present parts S
+relative to the first of them, r, are y = M z with z the stored vector and M the differences
+s − r for s ∈ S \\ {r}, so y ~ N(M μ, M Σ Mᵀ). The labelling with the higher density is kept.
+The same candidates are used either way, so the clutter's share of the cost is unchanged, and
+the two labellings explain the same number of coordinates; nothing is tuned. It runs on each
+frame's own labelling, before the temporal labeller's votes (`biomotion.label.temporal`), so
+that the votes carry the corrected legs.
+
+Measured on the development clips (from rendered pixels, 100 and 250 px/m, static camera,
+online temporal labeller, modulo left/right): 2.3% → 0.8% at 30°, 1.9% → 0.7% at 150°,
+25% → 21% at 180°, and no change at 0°, 90° and 120° (docs/GENERALISATION.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from ..body import PART_INDEX
+from ..errors import BiomotionError
+from .gaussian import floor_covariance
+
+__all__ = ["FULL_BODY_VAR_FLOOR", "LEG_PAIRS", "FullBodyGaussian", "fit_full_body", "leg_swap",
+           "check_leg_swaps"]
+
+#: Eigenvalue floor of the full-body covariance, px² and (px/frame)² (σ 1 px).
+FULL_BODY_VAR_FLOOR = 1.0
+#: The left/right pairs a leg swap exchanges.
+LEG_PAIRS = (("left_knee", "right_knee"), ("left_ankle", "right_ankle"), ("left_foot", "right_foot"))
+
+
+@dataclass
+class FullBodyGaussian:
+    """N(μ, Σ) over the (x, y, vx, vy) of ``parts[1:]`` minus those of ``parts[0]``.
+
+    Attributes
+    ----------
+    parts : tuple of n part names (the model's)
+    mean : ndarray (4(n−1),), pixels and pixels/frame, part by part (x, y, vx, vy)
+    cov : ndarray (4(n−1), 4(n−1))
+    n_samples : int, training frames
+    """
+
+    parts: tuple[str, ...]
+    mean: np.ndarray
+    cov: np.ndarray
+    n_samples: int
+    _marginals: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.parts = tuple(self.parts)
+        self.mean = np.asarray(self.mean, float)
+        self.cov = np.asarray(self.cov, float)
+        d = 4 * (len(self.parts) - 1)
+        if len(self.parts) < 2 or self.mean.shape != (d,) or self.cov.shape != (d, d):
+            raise BiomotionError(f"full-body Gaussian: bad shapes for {len(self.parts)} parts "
+                                 f"(mean {self.mean.shape}, cov {self.cov.shape})")
+        if not (np.isfinite(self.mean).all() and np.isfinite(self.cov).all()):
+            raise BiomotionError("full-body Gaussian: non-finite mean or covariance")
+        if np.linalg.eigvalsh((self.cov + self.cov.T) / 2).min() <= 0:
+            raise BiomotionError("full-body Gaussian: covariance is not positive definite")
+
+    def _marginal(self, present: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """(M μ, L⁻¹, log normaliser) of the present parts' differences, ``present`` (n,) bool,
+        with L the Cholesky factor of M Σ Mᵀ; cached per presence pattern."""
+        key = present.tobytes()
+        got = self._marginals.get(key)
+        if got is None:
+            idx = np.flatnonzero(present)
+            n = len(self.parts)
+            rows = np.zeros((4 * (len(idx) - 1), 4 * (n - 1)))
+            for a, s in enumerate(idx[1:]):
+                for c in range(4):
+                    if s > 0:
+                        rows[4 * a + c, 4 * (s - 1) + c] = 1.0
+                    if idx[0] > 0:
+                        rows[4 * a + c, 4 * (idx[0] - 1) + c] -= 1.0
+            sig = rows @ self.cov @ rows.T
+            chol = np.linalg.cholesky((sig + sig.T) / 2)
+            inv = solve_triangular(chol, np.eye(len(chol)), lower=True)
+            const = -np.log(np.diag(chol)).sum() - 0.5 * len(chol) * np.log(2 * np.pi)
+            got = (rows @ self.mean, inv, float(const))
+            if len(self._marginals) > 4096:  # presence patterns seen; bounded
+                self._marginals.clear()
+            self._marginals[key] = got
+        return got
+
+    def log_density(self, values: np.ndarray, present: np.ndarray) -> float:
+        """log density of the present parts' values relative to the first present one.
+
+        Parameters
+        ----------
+        values : ndarray (n, 4), (x, y, vx, vy) of each of ``parts`` (ignored where not present)
+        present : ndarray (n,) bool
+
+        Returns
+        -------
+        float (nats); 0.0 when fewer than two parts are present.
+        """
+        return float(self.log_densities(np.asarray(values, float)[None], np.asarray(present, bool)[None])[0])
+
+    def log_densities(self, values: np.ndarray, present: np.ndarray) -> np.ndarray:
+        """`log_density` of many frames at once: ``values`` (T, n, 4), ``present`` (T, n) bool -> (T,).
+        Frames are grouped by presence pattern, so each pattern's factor is applied as one product."""
+        out = np.zeros(len(values))
+        present = np.asarray(present, bool)
+        patterns, which = np.unique(present, axis=0, return_inverse=True)
+        for k, pat in enumerate(patterns):
+            idx = np.flatnonzero(pat)
+            if len(idx) < 2:
+                continue
+            rows = np.flatnonzero(which.reshape(-1) == k)
+            mu, inv, const = self._marginal(pat)
+            y = (values[rows][:, idx[1:]] - values[rows][:, idx[:1]]).reshape(len(rows), -1)
+            w = (y - mu) @ inv.T
+            out[rows] = const - 0.5 * np.einsum("ij,ij->i", w, w)
+        return out
+
+    def to_dict(self) -> dict:
+        return {"parts": list(self.parts), "reference": self.parts[0], "mean": self.mean.tolist(),
+                "cov": self.cov.tolist(), "n_samples": self.n_samples}
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> "FullBodyGaussian":
+        return cls(tuple(doc["parts"]), np.array(doc["mean"], float), np.array(doc["cov"], float),
+                   int(doc["n_samples"]))
+
+
+def fit_full_body(truths: list, parts: tuple[str, ...], *,
+                  var_floor: float = FULL_BODY_VAR_FLOOR) -> FullBodyGaussian | None:
+    """Fit the full-body Gaussian of ``parts`` on training tracks.
+
+    Parameters
+    ----------
+    truths : list of Truth, the model's training tracks
+    parts : the model's parts (the first is the reference)
+    var_floor : eigenvalue floor, px² and (px/frame)²
+
+    Returns
+    -------
+    FullBodyGaussian, or None when fewer than 10·4(n−1) frames have every part projected.
+    """
+    cols = [PART_INDEX[p] for p in parts]
+    rows = []
+    for t in truths:
+        f = np.concatenate([t.xy, t.v], -1)[:, cols]            # (T, n, 4), hidden parts included
+        ok = np.isfinite(f).all(axis=(1, 2))
+        rows.append((f[ok, 1:] - f[ok, :1]).reshape(int(ok.sum()), -1))
+    z = np.concatenate(rows) if rows else np.zeros((0, 4 * (len(parts) - 1)))
+    if len(parts) < 2 or len(z) < 10 * z.shape[1]:
+        return None
+    cov = floor_covariance(np.cov(z, rowvar=False), var_floor)
+    return FullBodyGaussian(tuple(parts), z.mean(0), cov, len(z))
+
+
+def leg_swap(parts: tuple[str, ...]) -> np.ndarray | None:
+    """The permutation (n,) of ``parts`` that exchanges the legs, or None if they are not all there."""
+    perm = np.arange(len(parts))
+    pos = {p: i for i, p in enumerate(parts)}
+    for a, b in LEG_PAIRS:
+        if a not in pos or b not in pos:
+            return None
+        perm[pos[a]], perm[pos[b]] = pos[b], pos[a]
+    return perm
+
+
+def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.ndarray, *,
+                    scale: float = 1.0) -> int:
+    """Exchange the legs of the frames whose leg swap the full-body density prefers (in place).
+
+    Parameters
+    ----------
+    body : FullBodyGaussian of the model that labelled the frames
+    candidate : ndarray (T, 16) int, candidate per part (−1 missing), over `biomotion.body.PARTS`
+    values : ndarray (T, 16, 4), the chosen candidates' (x, y, vx, vy), image pixels
+    scale : the frames' scale (values are divided by it, as the DP's candidates were)
+
+    Returns
+    -------
+    int, the number of frames changed.
+    """
+    perm = leg_swap(body.parts)
+    if perm is None:
+        return 0
+    cols = np.array([PART_INDEX[p] for p in body.parts])
+    swapped_cols = cols[perm]
+    legs = perm != np.arange(len(perm))
+    present = candidate[:, cols] >= 0                                   # (T, n)
+    todo = np.flatnonzero((present.sum(1) >= 2) & present[:, legs].any(1))  # else nothing to exchange
+    if not len(todo):
+        return 0
+    x = np.nan_to_num(values[todo][:, cols]) / scale
+    p = present[todo]
+    swap = todo[body.log_densities(x[:, perm], p[:, perm]) > body.log_densities(x, p)]
+    if len(swap):
+        candidate[swap[:, None], cols] = candidate[swap][:, swapped_cols]
+        values[swap[:, None], cols] = values[swap][:, swapped_cols]
+    return int(len(swap))

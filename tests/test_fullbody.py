@@ -1,0 +1,123 @@
+"""The full-body Gaussian and its leg check (`biomotion.label.fullbody`)."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from biomotion.body import GRAPH_A, PART_INDEX, PARTS
+from biomotion.camera import subject_camera, project_motion
+from biomotion.corrupt import corrupt
+from biomotion.errors import BiomotionError
+from biomotion.label import compile_model, fit_model, load_model, save_model
+from biomotion.label.fullbody import FullBodyGaussian, check_leg_swaps, fit_full_body, leg_swap
+from biomotion.label.run import label_candidates, training_truths
+from biomotion.motion import synthesize
+
+
+def _random_body(rng, n=4):
+    d = 4 * (n - 1)
+    a = rng.normal(size=(d, d))
+    return FullBodyGaussian(tuple(PARTS[:n]), rng.normal(size=d) * 3, a @ a.T + 0.5 * np.eye(d), 100)
+
+
+@pytest.mark.parametrize("present", [(True, True, True, True), (False, True, True, False), (True, False, True, True)])
+def test_marginal_density_matches_sampled_differences(present):
+    """The density of the present parts relative to the first present one, built from the
+    stored Gaussian, agrees with a Gaussian fit on sampled bodies (Monte Carlo)."""
+    rng = np.random.default_rng(0)
+    body = _random_body(rng)
+    z = rng.multivariate_normal(body.mean, body.cov, size=200_000)          # parts 1..3 relative to part 0
+    x = np.concatenate([np.zeros((len(z), 1, 4)), z.reshape(len(z), 3, 4)], 1)  # (S, 4 parts, 4)
+    idx = np.flatnonzero(present)
+    y = (x[:, idx[1:]] - x[:, idx[:1]]).reshape(len(z), -1)
+    mc = stats.multivariate_normal(y.mean(0), np.cov(y, rowvar=False))
+    values = x[123] + rng.normal(size=(4, 4)) * 0.1                              # a body near the sample
+    values[~np.array(present)] = 1e6                                             # absent parts are ignored
+    got = body.log_density(values, np.array(present))
+    want = mc.logpdf((values[idx[1:]] - values[idx[:1]]).reshape(-1))
+    assert got == pytest.approx(want, abs=0.05)
+
+
+def test_density_needs_two_parts_and_rejects_bad_shapes():
+    rng = np.random.default_rng(1)
+    body = _random_body(rng)
+    assert body.log_density(np.zeros((4, 4)), np.array([False, True, False, False])) == 0.0
+    with pytest.raises(BiomotionError, match="bad shapes"):
+        FullBodyGaussian(tuple(PARTS[:4]), np.zeros(5), np.eye(5), 10)
+    with pytest.raises(BiomotionError, match="positive definite"):
+        FullBodyGaussian(tuple(PARTS[:4]), np.zeros(12), -np.eye(12), 10)
+
+
+def test_leg_swap_exchanges_knee_ankle_and_foot():
+    perm = leg_swap(PARTS)
+    moved = {PARTS[i]: PARTS[j] for i, j in enumerate(perm) if i != j}
+    assert moved == {"left_knee": "right_knee", "right_knee": "left_knee", "left_ankle": "right_ankle",
+                     "right_ankle": "left_ankle", "left_foot": "right_foot", "right_foot": "left_foot"}
+    assert leg_swap(tuple(p for p in PARTS if p != "left_foot")) is None
+
+
+@pytest.fixture(scope="module")
+def walkers_150():
+    """Tracks of 6 synthetic walkers at 140–160° (relative to the subject) and a new walker at 150°."""
+    train = training_truths([synthesize("walk", seed=s, n_frames=240) for s in range(30, 36)], [140, 150, 160],
+                            px_per_m=200)
+    m = synthesize("walk", seed=77, n_frames=120)
+    cam, _ = subject_camera(m, azimuth=150, px_per_m=200, follow=True)
+    return train, project_motion(m, cam)
+
+
+def test_check_puts_exchanged_legs_back_and_leaves_right_ones(walkers_150):
+    train, test = walkers_150
+    body = fit_full_body(train, PARTS)
+    T = test.n_frames
+    cand = np.tile(np.arange(16), (T, 1))
+    vals = np.concatenate([test.xy, test.v], -1).copy()
+    perm = leg_swap(PARTS)
+    bad = np.arange(T) % 2 == 1                    # every other frame: the legs exchanged
+    cand[bad] = cand[bad][:, perm]
+    vals[bad] = vals[bad][:, perm]
+    cand[5, PART_INDEX["head"]] = -1               # a frame with a part missing still works
+    changed = check_leg_swaps(body, cand, vals)
+    assert changed == bad.sum()
+    want = np.tile(np.arange(16), (T, 1))
+    want[5, PART_INDEX["head"]] = -1
+    np.testing.assert_array_equal(cand, want)
+    np.testing.assert_allclose(vals[:, 2:], np.concatenate([test.xy, test.v], -1)[:, 2:])
+
+
+def test_check_scales_values_like_the_dp(walkers_150):
+    """Shown 2.5x larger, the frames are checked after dividing by the scale."""
+    train, test = walkers_150
+    body = fit_full_body(train, PARTS)
+    perm = leg_swap(PARTS)
+    cand = np.tile(np.arange(16), (test.n_frames, 1))[:, perm]
+    vals = (np.concatenate([test.xy, test.v], -1) * 2.5)[:, perm]
+    assert check_leg_swaps(body, cand, vals, scale=2.5) == test.n_frames
+
+
+def test_model_keeps_its_full_body_and_old_files_label_without_it(tmp_path, walkers_150):
+    train, test = walkers_150
+    model = fit_model(train, GRAPH_A, features="relative")
+    assert model.full_body is not None and model.full_body.parts == model.parts
+    assert fit_model(train, GRAPH_A, full_body=False).full_body is None
+    path = tmp_path / "m.json"
+    save_model(model, path)
+    back = load_model(path)
+    np.testing.assert_allclose(back.full_body.cov, model.full_body.cov)
+    doc = json.loads(path.read_text())
+    del doc["full_body"]                                   # a model written before the check existed
+    (tmp_path / "old.json").write_text(json.dumps(doc))
+    old = load_model(tmp_path / "old.json")
+    assert old.full_body is None
+    cands, _, kept = corrupt(test, spurious=4, seed=3)
+    lab_old, st_old = label_candidates(compile_model(old), cands, allow_missing=True, person_threshold=None)
+    lab_off, st_off = label_candidates(compile_model(back), cands, allow_missing=True, person_threshold=None,
+                                       body_check=False)
+    assert st_old.legs_exchanged == st_off.legs_exchanged == 0
+    np.testing.assert_array_equal(lab_old.candidate, lab_off.candidate)
+    doc["full_body"] = {"parts": list(model.parts), "mean": [0.0], "cov": [[1.0]], "n_samples": 1}
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    with pytest.raises(BiomotionError, match="bad.json: full-body Gaussian: bad shapes"):
+        load_model(tmp_path / "bad.json")
