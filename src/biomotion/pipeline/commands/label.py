@@ -89,6 +89,7 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str) -> None:
         f"; scale x{st.scale_median:.3g} of the model's" + (" (estimated)" if scale == "auto" else "")
         + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "")
         + f"; {st.empty_frames} frame(s) judged to hold no person"
+        + (f"; legs exchanged by the full-body check in {st.legs_exchanged} frame(s)" if st.legs_exchanged else "")
         + (f"; temporal {st.temporal}: {st.temporal_resolved} frames labelled again, {st.temporal_changed} changed"
            if st.temporal != "off" else "") + f" -> {out}")
     warn_about(st.to_dict(), n_parts=n_parts)
