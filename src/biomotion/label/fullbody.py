@@ -15,8 +15,9 @@ the right leg, the trunk turns with the pelvis. No triangle holds both an arm an
 but one Gaussian over every part can. So each model also carries a **full-body Gaussian**:
 the joint density of all n parts' (x, y, vx, vy) relative to the first part of the model
 (``parts[0]``), fit on the training frames in which every part is projected (hidden or dropped
-markers included: the geometry is what is learned), with its eigenvalues floored as the
-triangles' are (`biomotion.label.gaussian.floor_covariance`).
+markers included: the geometry is what is learned), with its eigenvalues raised to at least
+1 px² and 1 (px/frame)² (`biomotion.label.gaussian.floor_covariance`; the triangles use 0.25;
+1 was the value of the first trial and was not tuned).
 
 **The check.** A frame's labelling L and its leg swap L' (the candidates of left and right
 knee, ankle and foot exchanged) are scored by the full-body density of the parts they label,
