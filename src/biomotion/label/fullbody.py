@@ -92,14 +92,10 @@ class FullBodyGaussian:
         got = self._marginals.get(key)
         if got is None:
             idx = np.flatnonzero(present)
-            n = len(self.parts)
-            rows = np.zeros((4 * (len(idx) - 1), 4 * (n - 1)))
-            for a, s in enumerate(idx[1:]):
-                for c in range(4):
-                    if s > 0:
-                        rows[4 * a + c, 4 * (s - 1) + c] = 1.0
-                    if idx[0] > 0:
-                        rows[4 * a + c, 4 * (idx[0] - 1) + c] -= 1.0
+            d = len(self.mean)
+            # each part's (x, y, vx, vy) as a linear map of z: zero for parts[0], a slice of z for the rest
+            embed = np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
+            rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, d)          # M: differences to the first present
             sig = rows @ self.cov @ rows.T
             chol = np.linalg.cholesky((sig + sig.T) / 2)
             inv = solve_triangular(chol, np.eye(len(chol)), lower=True)
@@ -165,6 +161,8 @@ def fit_full_body(truths: list, parts: tuple[str, ...], *,
     -------
     FullBodyGaussian, or None when fewer than 10·4(n−1) frames have every part projected.
     """
+    if len(parts) < 2:
+        return None
     cols = [PART_INDEX[p] for p in parts]
     rows = []
     for t in truths:
@@ -172,7 +170,7 @@ def fit_full_body(truths: list, parts: tuple[str, ...], *,
         ok = np.isfinite(f).all(axis=(1, 2))
         rows.append((f[ok, 1:] - f[ok, :1]).reshape(int(ok.sum()), -1))
     z = np.concatenate(rows) if rows else np.zeros((0, 4 * (len(parts) - 1)))
-    if len(parts) < 2 or len(z) < 10 * z.shape[1]:
+    if len(z) < 10 * z.shape[1]:
         return None
     cov = floor_covariance(np.cov(z, rowvar=False), var_floor)
     return FullBodyGaussian(tuple(parts), z.mean(0), cov, len(z))
