@@ -128,6 +128,37 @@ def test_never_a_candidate_twice_whatever_the_budget(compiled, walk_truth):
         assert len(used) == len(set(used))
 
 
+def test_lagrangian_bounds_find_the_same_optimum_as_plain_splitting(compiled, walk_truth, monkeypatch):
+    """Frames where many parts share candidates (a few of a walker's points, tripled): the
+    search with subgradient steps on the multipliers finds labellings of the same cost as the
+    search without them (every node bounded by its relaxed optimum alone), each distinct and of
+    its reported cost. (On such copies the steps cost more DP runs than they save; on frames
+    recorded from the labeller they save: `_lagrangian_search`.)"""
+    import biomotion.label.search as search
+
+    rng = np.random.default_rng(17)
+    frames = []
+    for t in range(0, 120, 30):  # 6 of a walker's points, each with two near copies: 18 candidates
+        f = walk_truth.features()[t]
+        f = f[~np.isnan(f[:, 0])]
+        keep = f[rng.choice(len(f), 6, replace=False)]
+        frames.append(np.concatenate([keep + rng.normal(0, 0.3, keep.shape) for _ in range(3)]))
+    runs, default = {}, search._LAG_STEPS
+    for steps in (default, 0):
+        monkeypatch.setattr(search, "_LAG_STEPS", steps)
+        res = solve_frames(compiled, frames, allow_missing=True, max_nodes=100000)
+        runs[steps] = res
+        for r, f in zip(res, frames):
+            assert r.exact
+            used = [c for c in r.assignment.values() if c >= 0]
+            assert len(used) == len(set(used))
+            own = assignment_costs(compiled.model, f, np.array([[r.assignment[p] for p in compiled.parts]]))[0]
+            assert own == pytest.approx(r.cost, rel=1e-9)
+    with_steps, plain = runs[default], runs[0]
+    assert [r.cost for r in with_steps] == pytest.approx([r.cost for r in plain], rel=1e-9, abs=1e-7)
+    assert [r.nodes for r in with_steps] != [r.nodes for r in plain]  # the steps ran
+
+
 def test_person_score_reference_does_not_depend_on_the_presence_priors(compiled, walk_truth):
     """C_clutter is C_none without the presence priors' say: equal to C_none for a model that
     expects every part seen (priors at 1 - floor), and the same whatever the priors (a side
@@ -162,7 +193,9 @@ def test_person_present_decision(default_components, walk_truth):
     rng = np.random.default_rng(11)
     cands, _, _ = corrupt(walk_truth, spurious=8, jitter=0.5, seed=2)
     clutter = [_clutter(walk_truth, t, int(rng.integers(16, 33)), rng) for t in range(60)]
-    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=azimuths, scale=None)
+    # the search bounded by DP runs only: a frame that ends over the budget is scored from a
+    # bound, and with a time budget that bound (so the scores asserted) would follow the load
+    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=azimuths, scale=None, time_budget=None)
     person = seq.label_window(cands.frames[:60])
     empty = seq.label_window(clutter)
     assert person.person.mean() >= 0.95

@@ -277,26 +277,32 @@ def _tables(c, qu, gu, qp):  # pragma: no cover - compiled
     return u, p
 
 
-@njit(cache=True, nogil=True)
+# fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros,
+# so that the inner min over the free part vectorises; no reassociation, so every sum is the
+# same as without it and the argmin recomputed in the backtracking finds the same candidate
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
 def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
     """The DP on one frame: for each stage and presence pattern, row[b, a] holds the free part's
     own terms and those it shares with a, col[c, a] those it shares with b; the message is
-    min_a row + col plus the (b, c) terms. The argmin is stored for backtracking."""
+    min_a row + col plus the (b, c) terms. Only the pattern of each stage's minimum is stored;
+    the backtracking recomputes the free part's argmin for the one (b, c) it needs (a message
+    slot a stage reads is never written after it, so it still holds what the stage saw)."""
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]
     msg = np.zeros((n_slots, k, k))
-    arg = np.full((n_st, k, k), -1, dtype=np.int64)
+    garg = np.full((n_st, k, k), -1, dtype=np.int64)
     row = np.empty((k, k))
     col = np.empty((k, k))
     best_cost = np.inf
-    best = np.full(3, -1, dtype=np.int64)
+    bg, bb, bc = -1, -1, -1
+    new = np.empty((k, k))
     for s in range(n_st):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         final = s == n_st - 1
         e0, e1, e2 = edge[s, 0], edge[s, 1], edge[s, 2]
         out_slot = -1 if final else e2
-        new = np.full((k, k), np.inf)
+        new[:, :] = np.inf
         for g in range(8):
             cst = const[s, g]
             if not np.isfinite(cst):
@@ -333,6 +339,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
                     ub += u[u1, b]
                 if final:
                     ub += pen[j, b]
+                if not ub < np.inf:
+                    continue
                 for c in range(c_lo, c_hi):
                     t = ub
                     if u2 >= 0:
@@ -346,22 +354,18 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
                     if not t < np.inf:
                         continue
                     lo = np.inf
-                    la = -1
                     for a in range(a_lo, a_hi):
-                        v = row[b, a] + col[c, a]
-                        if v < lo:
-                            lo = v
-                            la = a
-                    if la < 0:
+                        lo = min(row[b, a] + col[c, a], lo)
+                    if not lo < np.inf:
                         continue
                     lo += t
                     if final:
                         if lo < best_cost:
                             best_cost = lo
-                            best[0], best[1], best[2] = la, b, c
+                            bg, bb, bc = g, b, c
                     elif lo < new[b, c]:
                         new[b, c] = lo
-                        arg[s, b, c] = la
+                        garg[s, b, c] = g
         if out_slot >= 0:
             if flip[s, 2]:
                 for b in range(k):
@@ -372,12 +376,39 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
                     for c in range(k):
                         msg[out_slot, b, c] += new[b, c]
     state = np.full(pen.shape[0], -1, dtype=np.int64)
-    if best[0] < 0:
+    if bg < 0:
         return np.inf, state
-    last = n_st - 1
-    state[parts[last, 0]], state[parts[last, 1]], state[parts[last, 2]] = best[0], best[1], best[2]
-    for s in range(n_st - 2, -1, -1):
-        state[parts[s, 0]] = arg[s, state[parts[s, 1]], state[parts[s, 2]]]
+    for s in range(n_st - 1, -1, -1):
+        i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
+        if s == n_st - 1:
+            g, b, c = bg, bb, bc
+            state[j], state[kk] = b, c
+        else:
+            b, c = state[j], state[kk]
+            g = garg[s, b, c]
+        e0, e1 = edge[s, 0], edge[s, 1]
+        a_lo, a_hi = (0, m) if g >= 4 else (m, m + 1)
+        u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
+        lo = np.inf
+        la = -1
+        for a in range(a_lo, a_hi):
+            v = pen[i, a]
+            if u0 >= 0:
+                v += u[u0, a]
+            if p01 >= 0:
+                v += p[p01, a, b]
+            if e0 >= 0:
+                v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
+            w = 0.0
+            if p02 >= 0:
+                w += p[p02, a, c]
+            if e1 >= 0:
+                w += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
+            v = v + w
+            if v < lo:
+                lo = v
+                la = a
+        state[i] = la
     return best_cost, state
 
 

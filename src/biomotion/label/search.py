@@ -2,17 +2,20 @@
 
 The DP (`biomotion.label.kernels`) enforces distinct candidates only inside each triangle, so
 its optimum is a lower bound on the best labelling that gives each candidate to at most one
-part. When parts p_1..p_r share a candidate c, a best-first branch and bound makes r + 1
-disjoint children — "p_k takes c and no other part does" for each k (the DP with p_k forced to
-c and c forbidden to every other part), and "none of p_1..p_r takes c" — and re-runs the DP in
-each; the first distinct solution popped is the global optimum (exact, like the brute force it
-is tested against). Each node's DP runs in compiled code on the one frame (`kernels.dp_single`).
+part. When parts p_1..p_r share a candidate c, a best-first branch and bound splits the labellings
+into r + 1 disjoint children — "p_k takes c and no other part does" for each k (the DP with p_k
+forced to c and c forbidden to every other part), and "none of p_1..p_r takes c". Each node is
+bounded by Lagrangian relaxation of distinctness (multipliers on the candidates, raised by
+subgradient steps where several candidates are shared; `_lagrangian_search`), and the search
+stops when no open node's bound is below the best distinct labelling found: that labelling is
+the global optimum (exact, like the brute force it is tested against). Each node's DP runs in
+compiled code on the one frame (`kernels.dp_single`).
 
-The search has a budget per frame: ``max_nodes`` DP runs and ``time_budget`` seconds. Past
-three quarters of it, the search dives from its best open node (always the cheapest child) to a
-distinct labelling; past all of it, each contested candidate stays with one part and the others
-are labelled missing (with the missing state) or moved to the nearest free candidates (without). Such a frame is reported ``exact=False``; no
-labelling ever gives one candidate to two parts.
+The search has a budget per frame: ``max_nodes`` DP runs and ``time_budget`` seconds. Out of
+it, the frame gets the best distinct labelling the search met or, when it met none, the root's
+optimum with each contested candidate kept by one part and the others labelled missing (with
+the missing state) or moved to the nearest free candidates (without). Such a frame is reported
+``exact=False``; no labelling ever gives one candidate to two parts.
 
 Person present? (Song, Feng & Perona 2000.) With the missing state, the labelling "every part
 missing" explains every candidate as clutter: its cost C_none is the model's density of the
@@ -122,12 +125,15 @@ class _Frame:
         self.base = np.zeros((len(cm.parts), k)) if base is None else base
         self.index = {p: i for i, p in enumerate(cm.parts)}
 
-    def solve(self, forbid: dict, force: dict | None = None) -> FrameResult | None:
-        """The relaxed optimum with ``forbid`` (part -> candidates it may not take) and ``force``
-        (part -> the candidate it must take); None when infeasible."""
+    def solve(self, forbid: dict, force: dict | None = None, lam: np.ndarray | None = None) -> FrameResult | None:
+        """The relaxed optimum with ``forbid`` (part -> candidates it may not take), ``force``
+        (part -> the candidate it must take) and ``lam`` ((m,) nats added to every part that
+        takes each candidate: the multipliers of `_lagrangian_search`); None when infeasible."""
         pen = self.base
-        if forbid or force:
+        if forbid or force or lam is not None:
             pen = pen.copy()
+            if lam is not None:
+                pen[:, :self.m] += lam
             for part, cs in forbid.items():
                 pen[self.index[part], list(cs)] = _INF
             for part, c in (force or {}).items():
@@ -203,77 +209,182 @@ def _assignment_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameRe
     return FrameResult(assign, cost, nodes + 1, False, True)
 
 
-def _branch_and_bound(frame: _Frame, root: FrameResult, *, max_nodes: int, time_budget: float | None,
-                      start: float) -> FrameResult:
-    """Best-first search until the labelling gives each candidate to at most one part.
+#: Subgradient steps per node at most (DP runs), the first step's fraction of Polyak's step, and
+#: how many steps without a better bound end a node's steps (each halves the step).
+_LAG_STEPS, _LAG_THETA, _LAG_STALL = 8, 1.0, 3
+#: A node takes subgradient steps when its relaxed optimum shares at least this many candidates
+#: (or it inherited multipliers); one shared candidate is split at once.
+_LAG_MIN_SHARED = 2
 
-    A node whose relaxed optimum gives candidate c to parts p_1..p_r has r + 1 disjoint children
-    (`children`). Every feasible labelling lies in one child, and a child's DP optimum is a lower
-    bound on its labellings, so the first distinct optimum popped is the global one.
+
+def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time_budget: float | None,
+                       start: float) -> FrameResult:
+    """Best-first branch and bound over the relaxation, its nodes bounded by Lagrangian duality.
+
+    A node is a set of constraints (parts forced onto candidates, candidates forbidden to parts).
+    For multipliers λ ≥ 0, one per candidate, every distinct labelling L of the node has
+
+        cost(L) ≥ cost(L) + Σ_c λ_c (n_c(L) − 1) ≥ min_L' [relaxed cost of L' with λ_c added for
+        every part that takes c] − Σ_c λ_c  =:  D(λ),
+
+    n_c(L) the number of parts given candidate c (at most 1 when L is distinct); the min is one
+    DP run with λ added to the candidates' columns. A node whose relaxed optimum shares two or
+    more candidates raises D(λ) by projected subgradient steps, g_c = n_c − 1 (0 where λ_c = 0
+    and n_c ≤ 1), step θ (U − D(λ)) / |g|² toward the best distinct labelling U known (Polyak;
+    θ halves when the bound does not rise). A distinct optimum of the λ-relaxation is a labelling
+    whose own cost is D(λ) + Σ_c λ_c (1 − n_c): it is optimal in its node when no multiplier
+    sits on an unused candidate. A node still open is split on its most-shared candidate c of
+    parts p_1..p_r into disjoint children — "p_k takes c and no other part does" for each k,
+    and "none of them takes c" — each bounded at once by one DP run under its parent's
+    multipliers, from which its own steps start when it is expanded (best first). The search
+    ends when no open node's bound is below the best distinct labelling found, which is then
+    optimal (exact; tested against brute force and against the search without steps). The
+    budget counts DP runs (``max_nodes``) and wall time; out of it, the best distinct
+    labelling found (or the root's repair) is returned with ``exact=False`` and the cheapest
+    open bound.
+
+    Measured against the search before 2026-12-17 (plain splitting, every node bounded by its
+    relaxed optimum alone, a greedy dive past three quarters of the budget, and the DP kernel
+    before its fastmath inner loop), on frames recorded from the labeller: side views of real
+    walkers at 0° (474 frames, m ≈ 20–30) solved exactly at 14 → 36 frames/s, and 70% → 43% of
+    them over the default budget (mean excess of their cost over the optimum 7.0 → 4.7 nats);
+    the default model's components on their own views at m = 32 (240 frames) 149 → 194
+    frames/s, 10% → 4.6% over the budget; front views (4 DP runs a frame, median) unchanged.
+    In `benchmarks/bench_label.py` at m = 64, where a DP run takes 4–8 ms, more frames end over
+    the budget (24% → 48% with K = 8): the old dive ran past it (slowest frame 50 → 21 ms).
     """
-    parts_all = frame.cm.parts
+    m, parts_all = frame.m, frame.cm.parts
+    nodes = 1
+    tol = 1e-9
 
-    def children(node, res):
-        """Split on the most-shared candidate c of parts p_1..p_r into disjoint children: "p_k
-        takes c (and no other part does)" for each k, and "none of p_1..p_r takes c"."""
-        forbid, force = node
-        parts, cand = _conflict(res.assignment)
+    def counts(res):
+        x = np.array([res.assignment[p] for p in parts_all])
+        return np.bincount(x[x >= 0], minlength=m)
+
+    def spent() -> bool:
+        return nodes >= max_nodes or (bool(time_budget) and time.perf_counter() >= start + time_budget)
+
+    best = FrameResult({}, _INF)  # the best distinct labelling met (its own cost)
+
+    def offer(assign: dict, cost: float) -> None:
+        nonlocal best
+        if cost < best.cost:
+            best = FrameResult(dict(assign), cost)
+
+    def done(lo: float) -> bool:
+        return lo >= best.cost - tol * max(1.0, abs(best.cost))
+
+    def bound_node(forbid, force, lam, key, res=None):
+        """One node: its relaxed optimum under the inherited multipliers, then, when it shares
+        at least `_LAG_MIN_SHARED` candidates, subgradient steps. Returns (bound, multipliers,
+        relaxed optimum, closed)."""
+        nonlocal nodes
+        theta, lo, keep, stall = _LAG_THETA, -_INF, None, 0
+        for step_no in range(_LAG_STEPS + 1):
+            if res is None:
+                if spent():
+                    break
+                res = frame.solve(forbid, force, lam)
+                nodes += 1
+                if res is None:
+                    return _INF, lam, None, True
+            n = counts(res)
+            d = res.cost - float(lam.sum())
+            if d > lo + 1e-12:
+                lo, keep, stall = d, (lam.copy(), res), 0
+            else:
+                stall += 1
+                theta *= 0.5
+            g = np.where((lam > 0) | (n > 1), n - 1.0, 0.0)
+            if not (n > 1).any():
+                own = res.cost - float(lam @ n)
+                offer(res.assignment, own)
+                if not g.any():  # complementary slackness: optimal in this node
+                    return own, lam, res, True
+            if step_no == 0 and (n > 1).sum() < _LAG_MIN_SHARED and not (lam > 0).any():
+                break  # few shared candidates: branching resolves them
+            if done(lo) or stall >= _LAG_STALL or step_no == _LAG_STEPS:
+                break
+            if not np.isfinite(best.cost):  # Polyak's step needs a target: the repaired optimum
+                first = _distinct_repair(frame, res, 0) if frame.allow_missing else _assignment_repair(frame, res, 0)
+                nodes += 1
+                offer(first.assignment, first.cost)
+            step = theta * (best.cost - d) / float(g @ g)
+            lam = np.maximum(0.0, lam + step * g)
+            res = None
+        if keep is None:
+            return key, lam, None, False
+        return lo, keep[0], keep[1], False
+
+    def children(forbid, force, res):
+        """The constraints of the children split on the most-shared candidate (docstring above)."""
+        ps, cand = _conflict(res.assignment)
         out = []
-        for keep in parts:
-            if keep in force:  # already forced elsewhere: it cannot take c
+        for keep_p in ps:
+            if keep_p in force or cand in forbid.get(keep_p, ()):
                 continue
             f = {q: set(v) for q, v in forbid.items()}
             for p in parts_all:
-                if p != keep:
+                if p != keep_p:
                     f.setdefault(p, set()).add(cand)
-            if cand in f.get(keep, ()):
-                continue
             fo = dict(force)
-            fo[keep] = cand
-            child = frame.solve(f, fo)
-            if child is not None:
-                out.append(((f, fo), child))
+            fo[keep_p] = cand
+            out.append((f, fo))
         f = {q: set(v) for q, v in forbid.items()}
-        for p in parts:
+        for p in ps:
             f.setdefault(p, set()).add(cand)
-        child = frame.solve(f, force)
-        if child is not None:
-            out.append(((f, dict(force)), child))
+        out.append((f, dict(force)))
         return out
 
-    def spent(frac: float, n_limit: int) -> bool:
-        return nodes >= n_limit or (bool(time_budget) and time.perf_counter() >= start + frac * time_budget)
-
-    heap = [(root.cost, 0, ({}, {}), root)]
-    counter, nodes = 1, 1
+    heap = [(root.cost, 0, {}, {}, np.zeros(m), root)]
+    counter = 1
+    lower = root.cost
     while heap:
-        cost, _, node, res = heapq.heappop(heap)
-        if _conflict(res.assignment) is None:
-            res.nodes = nodes
-            return res
-        if spent(0.75, max_nodes):
-            lower = cost  # the cheapest open node: no distinct labelling costs less
-            # Out of budget: dive greedily from the best open node to a distinct labelling (feasible,
-            # not proven optimal), within the rest of the budget; then repair what is left.
-            while _conflict(res.assignment) is not None and not spent(1.0, 2 * max_nodes):
-                kids = children(node, res)
-                nodes += len(kids)
-                if not kids:
-                    break
-                node, res = min(kids, key=lambda fr: fr[1].cost)
-            if _conflict(res.assignment) is not None:
-                res = _distinct_repair(frame, res, nodes) if frame.allow_missing else \
-                    _assignment_repair(frame, res, nodes)
-            else:
-                res.nodes = nodes
-            res.exact, res.bound = False, lower
-            return res
-        for f, child in children(node, res):
-            nodes += 1
-            heapq.heappush(heap, (child.cost, counter, f, child))
+        key, _, forbid, force, lam, known = heap[0]
+        lower = key
+        if done(key):
+            heap.clear()
+            break
+        if spent():
+            break
+        heapq.heappop(heap)
+        lo, lam, res, closed = bound_node(forbid, force, lam, key, known)
+        lo = max(lo, key)
+        if closed or done(lo):
+            continue
+        if res is None:  # out of budget before its first DP run: it stays open
+            heapq.heappush(heap, (lo, counter, forbid, force, lam, None))
             counter += 1
-    root.exact, root.nodes, root.bound = False, nodes, root.cost
-    return root
+            break
+        if _conflict(res.assignment) is None:
+            # distinct but a multiplier sits on an unused candidate: without multipliers a
+            # distinct relaxed optimum is the node's optimum, else its conflict is split
+            res = frame.solve(forbid, force)
+            nodes += 1
+            if res is None:
+                continue
+            if _conflict(res.assignment) is None:
+                offer(res.assignment, res.cost)
+                continue
+        for f, fo in children(forbid, force, res):
+            kid = None
+            if not spent():  # its relaxed optimum now: the bound an unsolved frame reports is tighter
+                kid = frame.solve(f, fo, lam)
+                nodes += 1
+                if kid is None:
+                    continue
+            klo = lo if kid is None else max(lo, kid.cost - float(lam.sum()))
+            if not done(klo):
+                heapq.heappush(heap, (klo, counter, f, fo, lam.copy(), kid))
+                counter += 1
+    if heap and not np.isfinite(best.cost):  # out of budget before any distinct labelling
+        first = _distinct_repair(frame, root, nodes) if frame.allow_missing else _assignment_repair(frame, root, nodes)
+        nodes += 1
+        offer(first.assignment, first.cost)
+    out = FrameResult(best.assignment, best.cost, nodes)
+    if heap:
+        out.exact, out.bound = False, min(lower, best.cost)
+    return out
 
 
 def nobody(cm: CompiledModel, score: float) -> FrameResult:
@@ -329,7 +440,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
             res = nobody(cm, bound)
         else:
             if _conflict(res.assignment) is not None:
-                res = _branch_and_bound(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start)
+                res = _lagrangian_search(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start)
             res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
             if person_threshold is not None and res.score < person_threshold:
                 res = nobody(cm, res.score)
