@@ -18,7 +18,8 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   compiled kernel to.
 * `frame_tables` and `dp_single` do the same for one frame in compiled code (numba): what the
   labeller runs (at m = 32 candidates with the missing state, about 0.2 ms for the tables and
-  0.8 ms for the DP, against 3.7 ms a frame for the batched numpy path).
+  0.6 ms for the DP (0.8 ms before its inner min was vectorised), against 3.7 ms a frame for
+  the batched numpy path).
 
 Both take ``pen``: per-part added costs over the candidates (+inf forbids), the last column for
 "missing".
