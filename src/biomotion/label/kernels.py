@@ -19,7 +19,8 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
 * `frame_tables` and `dp_single` do the same for one frame in compiled code (numba): what the
   labeller runs (at m = 32 candidates with the missing state, about 0.2 ms for the tables and
   0.6 ms for the DP (0.8 ms before its inner min was vectorised), against 3.7 ms a frame for
-  the batched numpy path).
+  the batched numpy path). A stage skips the free part's states its penalty forbids, so a part
+  the search forces onto one candidate costs O(m²) there instead of O(m³).
 
 Both take ``pen``: per-part added costs over the candidates (+inf forbids), the last column for
 "missing".
@@ -314,6 +315,16 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
             c_lo, c_hi = (0, m) if pc else (m, m + 1)
             if a_hi > k or b_hi > k or c_hi > k or a_lo >= a_hi or b_lo >= b_hi or c_lo >= c_hi:
                 continue
+            # the free part's states its penalty allows (+inf forbids): a forced part has one
+            first, last = a_hi, a_lo - 1
+            for a in range(a_lo, a_hi):
+                if pen[i, a] < np.inf:
+                    if first == a_hi:
+                        first = a
+                    last = a
+            if first > last:
+                continue
+            a_lo, a_hi = first, last + 1
             u0, u1, u2 = ucol[s, g, 0], ucol[s, g, 1], ucol[s, g, 2]
             p01, p02, p12 = pcol[s, g, 0], pcol[s, g, 1], pcol[s, g, 2]
             for b in range(b_lo, b_hi):
