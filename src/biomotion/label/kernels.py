@@ -279,6 +279,35 @@ def _tables(c, qu, gu, qp):  # pragma: no cover - compiled
     return u, p
 
 
+@njit(cache=True, nogil=True)
+def _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo, a_hi, b_lo, b_hi, c_lo,
+                c_hi):  # pragma: no cover - compiled
+    """Stage s, pattern g: row[b, a] = the free part i's own terms at a and those it shares
+    with the neighbour b (penalty, unary table, pair table, message), col[c, a] those it shares
+    with c; for a, b, c in the given ranges. The forward pass and the backtracking both read
+    these, so the backtracking's argmin sees exactly the sums the minimum was taken over."""
+    u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
+    e0, e1 = edge[s, 0], edge[s, 1]
+    for b in range(b_lo, b_hi):
+        for a in range(a_lo, a_hi):
+            v = pen[i, a]
+            if u0 >= 0:
+                v += u[u0, a]
+            if p01 >= 0:
+                v += p[p01, a, b]
+            if e0 >= 0:
+                v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
+            row[b, a] = v
+    for c in range(c_lo, c_hi):
+        for a in range(a_lo, a_hi):
+            v = 0.0
+            if p02 >= 0:
+                v += p[p02, a, c]
+            if e1 >= 0:
+                v += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
+            col[c, a] = v
+
+
 # fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros,
 # so that the inner min over the free part vectorises; no reassociation, so every sum is the
 # same as without it and the argmin recomputed in the backtracking finds the same candidate
@@ -302,7 +331,7 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     for s in range(n_st):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         final = s == n_st - 1
-        e0, e1, e2 = edge[s, 0], edge[s, 1], edge[s, 2]
+        e2 = edge[s, 2]
         out_slot = -1 if final else e2
         new[:, :] = np.inf
         for g in range(8):
@@ -325,26 +354,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
             if first > last:
                 continue
             a_lo, a_hi = first, last + 1
-            u0, u1, u2 = ucol[s, g, 0], ucol[s, g, 1], ucol[s, g, 2]
-            p01, p02, p12 = pcol[s, g, 0], pcol[s, g, 1], pcol[s, g, 2]
-            for b in range(b_lo, b_hi):
-                for a in range(a_lo, a_hi):
-                    v = pen[i, a]
-                    if u0 >= 0:
-                        v += u[u0, a]
-                    if p01 >= 0:
-                        v += p[p01, a, b]
-                    if e0 >= 0:
-                        v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
-                    row[b, a] = v
-            for c in range(c_lo, c_hi):
-                for a in range(a_lo, a_hi):
-                    v = 0.0
-                    if p02 >= 0:
-                        v += p[p02, a, c]
-                    if e1 >= 0:
-                        v += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
-                    col[c, a] = v
+            u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
+            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi)
             for b in range(b_lo, b_hi):
                 ub = cst
                 if u1 >= 0:
@@ -398,25 +409,12 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
         else:
             b, c = state[j], state[kk]
             g = garg[s, b, c]
-        e0, e1 = edge[s, 0], edge[s, 1]
         a_lo, a_hi = (0, m) if g >= 4 else (m, m + 1)
-        u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
+        _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo, a_hi, b, b + 1, c, c + 1)
         lo = np.inf
         la = -1
         for a in range(a_lo, a_hi):
-            v = pen[i, a]
-            if u0 >= 0:
-                v += u[u0, a]
-            if p01 >= 0:
-                v += p[p01, a, b]
-            if e0 >= 0:
-                v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
-            w = 0.0
-            if p02 >= 0:
-                w += p[p02, a, c]
-            if e1 >= 0:
-                w += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
-            v = v + w
+            v = row[b, a] + col[c, a]
             if v < lo:
                 lo = v
                 la = a

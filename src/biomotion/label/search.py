@@ -271,6 +271,13 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         if cost < best.cost:
             best = FrameResult(dict(assign), cost)
 
+    def offer_repair(res: FrameResult) -> None:
+        """Offer ``res`` made distinct (`_distinct_repair` / `_assignment_repair`: one DP run)."""
+        nonlocal nodes
+        first = (_distinct_repair if frame.allow_missing else _assignment_repair)(frame, res, 0)
+        nodes += 1
+        offer(first.assignment, first.cost)
+
     def done(lo: float) -> bool:
         return lo >= best.cost - tol * max(1.0, abs(best.cost))
 
@@ -306,9 +313,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
             if done(lo) or stall >= _LAG_STALL or step_no == _LAG_STEPS:
                 break
             if not np.isfinite(best.cost):  # Polyak's step needs a target: the repaired optimum
-                first = _distinct_repair(frame, res, 0) if frame.allow_missing else _assignment_repair(frame, res, 0)
-                nodes += 1
-                offer(first.assignment, first.cost)
+                offer_repair(res)
             step = theta * (best.cost - d) / float(g @ g)
             lam = np.maximum(0.0, lam + step * g)
             res = None
@@ -378,9 +383,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
                 heapq.heappush(heap, (klo, counter, f, fo, lam.copy(), kid))
                 counter += 1
     if heap and not np.isfinite(best.cost):  # out of budget before any distinct labelling
-        first = _distinct_repair(frame, root, nodes) if frame.allow_missing else _assignment_repair(frame, root, nodes)
-        nodes += 1
-        offer(first.assignment, first.cost)
+        offer_repair(root)
     out = FrameResult(best.assignment, best.cost, nodes)
     if heap:
         out.exact, out.bound = False, min(lower, best.cost)
