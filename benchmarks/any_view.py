@@ -7,7 +7,9 @@ Renders walk (seed 41) at subject-relative azimuths 0, step, ..., 360 − step, 
 (seed 42) and dance (seed 43) at 0, 90, 180 and 270 (following camera, 200 px/m, 640×480,
 noise 6, texture, 6 distractors); runs each through `biomotion run --allow-missing` with the
 default 360° model (``--model`` for another) and every other setting at its default; prints the
-label error, strict and modulo left/right, per video. None of these seeds is in the default
+label error per video: strict, modulo a left/right swap, modulo the mirror image (the swap with
+depth reversed, `biomotion.pipeline.evaluate`), and the last also counting hidden parts
+labelled where they are. None of these seeds is in the default
 model's training. ``--tune`` runs the tuning seeds instead (walk 61, walk-turns 62, dance 63),
 the ones to choose settings on, into ``any_view_tune.txt``.
 """
@@ -46,6 +48,8 @@ def one(work: Path, style: str, seed: int, azimuth: float, frames: int, model: s
     ev = json.loads((out / "eval.json").read_text())
     return {"style": style, "seed": seed, "azimuth": azimuth, "frames": ev["frames"],
             "label_error": ev["label_error"], "label_error_mod_swap": ev["label_error_mod_swap"],
+            "label_error_mirror": ev["label_error_mirror"],
+            "label_error_mirror_hidden_found": ev["label_error_mirror_hidden_found"],
             "frame_error": ev["frame_error"], "inexact": rec["label"]["inexact_frames"],
             "seconds": time.perf_counter() - t0}
 
@@ -74,13 +78,19 @@ def main(argv=None) -> int:
             for az in (0.0, 90.0, 180.0, 270.0):
                 rows.append(one(work, style, seed, az, args.frames, args.model))
                 print(rows[-1], flush=True)
-    lines = ["| motion | azimuth | label error | mod L/R | frame error | inexact frames |", "|---|---|---|---|---|---|"]
+    lines = ["| motion | azimuth | label error | mod L/R | mod mirror | mod mirror, hidden found | frame error "
+             "| inexact frames |", "|---|---|---|---|---|---|---|---|"]
     lines += [f"| {r['style']} {r['seed']} | {r['azimuth']:g} | {r['label_error']:.2%} | {r['label_error_mod_swap']:.2%} "
+              f"| {r['label_error_mirror']:.2%} | {r['label_error_mirror_hidden_found']:.2%} "
               f"| {r['frame_error']:.2%} | {r['inexact']} |" for r in rows]
     walk = [r for r in rows if r["style"] == "walk"]
-    lines.append(f"\nwalk: mod L/R at most {max(r['label_error_mod_swap'] for r in walk):.2%} "
-                 f"(target <= 2% at every azimuth: {'met' if all(r['label_error_mod_swap'] <= 0.02 for r in walk) else 'not met'}); "
-                 f"strict mean {np.mean([r['label_error'] for r in walk]):.2%}")
+    for key, name in (("label_error_mod_swap", "mod L/R"), ("label_error_mirror", "mod mirror image"),
+                      ("label_error_mirror_hidden_found", "mod mirror image, hidden found")):
+        worst = max(walk, key=lambda r: r[key])
+        lines.append(f"{'' if key != 'label_error_mod_swap' else chr(10)}walk: {name} at most {worst[key]:.2%} "
+                     f"({worst['azimuth']:g} deg; <= 2% at every azimuth: "
+                     f"{'yes' if all(r[key] <= 0.02 for r in walk) else 'no'})")
+    lines.append(f"walk: strict mean {np.mean([r['label_error'] for r in walk]):.2%}")
     text = "\n".join(lines)
     print(text)
     Path(out_file).write_text(text + "\n", encoding="utf-8")

@@ -287,3 +287,65 @@ def test_hidden_found_counts_a_hidden_part_labelled_where_it_is():
     assert r["label_error_hidden_found"] == pytest.approx(1 / (T * N))
     assert r["frame_error_hidden_found"] == pytest.approx(1 / T)
     assert "hidden found" in format_report(r)
+
+
+def _projected_with_hidden(azimuth, px_per_m, *, mirrored=False):
+    """A synthetic walk projected with the renderer's rule for hidden markers (0.03 m spheres);
+    ``mirrored``: the body's mirror image through the image plane (depth reversed, left and
+    right renamed), which projects onto the same dots."""
+    from biomotion.body import LEFT_RIGHT_SWAP
+    from biomotion.camera import hidden_markers, project_motion, subject_camera
+    from biomotion.motion import synthesize
+
+    m = synthesize("walk", seed=5, n_frames=150)
+    cam, _ = subject_camera(m, azimuth=azimuth, px_per_m=px_per_m, follow=True)
+    t = project_motion(m, cam)
+    _, depth = cam.project(m)
+    t.visible &= ~hidden_markers(t.xy, -depth if mirrored else depth, 0.03 * px_per_m)
+    if mirrored:
+        swap = np.array(LEFT_RIGHT_SWAP)
+        t.xy, t.v, t.visible = t.xy[:, swap], t.v[:, swap], t.visible[:, swap]
+    return t
+
+
+@pytest.mark.parametrize("azimuth", [0, 10, 45, 90, 170, 180])
+@pytest.mark.parametrize("px_per_m", [100, 200])
+def test_mirror_truth_is_the_projection_of_the_mirrored_body(azimuth, px_per_m):
+    from biomotion.body import LEFT_RIGHT_SWAP
+    from biomotion.pipeline.evaluate import mirror_truth
+
+    t = _projected_with_hidden(azimuth, px_per_m)
+    want = _projected_with_hidden(azimuth, px_per_m, mirrored=True)
+    xy, vis = mirror_truth(t.xy, t.visible, radius=3.0)
+    np.testing.assert_array_equal(xy, want.xy)
+    np.testing.assert_array_equal(vis, want.visible)
+    if azimuth in (0, 180):  # the plain swap is not the mirror image's truth there
+        assert (t.visible[:, np.array(LEFT_RIGHT_SWAP)] != want.visible).any(1).mean() > 0.5
+
+
+def test_labels_right_for_the_mirror_image_score_zero_mod_mirror_only():
+    """A side view labelled exactly as the mirror image's truth: wrong strictly, wrong at the
+    overlapping hips and shoulders modulo the plain swap, right modulo the mirror image; and a
+    labelling with the limbs mirrored but not the shoulders is still wrong there."""
+    from biomotion.body import PART_INDEX
+    from biomotion.tracks import Labels
+
+    t = _projected_with_hidden(0, 200)
+    m = _projected_with_hidden(0, 200, mirrored=True)
+    T, N = m.visible.shape
+    cand = np.where(m.visible, np.arange(N)[None], -1)
+    values = np.where(m.visible[..., None], np.concatenate([m.xy, m.v], -1), np.nan)
+    r = evaluate_labels(Labels(cand, values), t)
+    assert r["label_error_mirror"] == 0 and r["frame_error_mirror"] == 0
+    assert r["label_error_mirror_hidden_found"] == 0
+    assert r["label_error"] > 0.3 and r["frame_error_mod_swap"] > 0.5
+    assert r["per_part_error_mod_swap"]["left_hip"] + r["per_part_error_mod_swap"]["right_hip"] > 0.5
+    sh = [PART_INDEX["left_shoulder"], PART_INDEX["right_shoulder"]]
+    wrong = values.copy()
+    wrong[:, sh] = np.where(t.visible[:, sh, None], np.concatenate([t.xy, t.v], -1)[:, sh], np.nan)
+    cand2 = cand.copy()
+    cand2[:, sh] = np.where(t.visible[:, sh], np.array(sh)[None], -1)
+    apart = np.linalg.norm(t.xy[:, sh[0]] - t.xy[:, sh[1]], axis=-1) > 3.0   # farther apart than the radius
+    r2 = evaluate_labels(Labels(cand2, wrong), t)
+    assert r2["frame_error_mirror"] >= apart.mean() > 0.2
+    assert "mod mirror image" in format_report(r)

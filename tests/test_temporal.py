@@ -261,3 +261,40 @@ def test_track_votes_carried_across_windows_equal_one_pass():
     assert whole[0].shape == (len(tracks[0]), 16) and (whole[0] == 0).all()  # nothing before frame 0
     assert all((w >= 0).all() and (w.sum(1) < 1).all() for w in whole)     # shares, κ > 0 in the sum
     assert max(float(w.max()) for w in whole if w.size) > 0.5               # and tracks do carry votes
+
+
+def test_track_shares_match_the_faded_sums_by_their_definition():
+    """Each candidate's shares from the sums over the other frames' votes of its track, weighted
+    decay^|t − s| (online: earlier frames; offline: all others), computed term by term."""
+    from biomotion.body import PARTS
+
+    rng = np.random.default_rng(11)
+    T, labels, tracks = 40, np.full((40, 16), -1), []
+    for t in range(T):
+        m = int(rng.integers(0, 9))
+        tracks.append(rng.permutation(12)[:m].astype(np.int64) - (rng.random(m) < 0.1) * 100)  # some −1xx: none
+        tracks[-1][tracks[-1] < 0] = -1
+        for p, c in enumerate(rng.permutation(m)[:16]):
+            labels[t, p] = c if rng.random() < 0.8 else -1
+    ts = TemporalSettings(half_life=5.0, kappa=0.5)
+    lam = ts.decay
+
+    def vote(t, c):
+        v = np.zeros(17)
+        parts = np.flatnonzero(labels[t] == c)
+        v[parts if len(parts) else 16] = 1.0
+        return v
+
+    for mode in ("online", "offline"):
+        got = track_shares(labels, tracks, mode=mode, settings=ts)
+        for t in range(T):
+            for c, tr in enumerate(tracks[t]):
+                acc = np.zeros(17)
+                if tr >= 0:
+                    for s in range(T):
+                        if s == t or (mode == "online" and s > t):
+                            continue
+                        for c2 in np.flatnonzero(tracks[s] == tr):
+                            acc += lam ** abs(t - s) * vote(s, c2)
+                want = acc[:len(PARTS)] / (acc.sum() + ts.kappa)
+                np.testing.assert_allclose(got[t][c], want, rtol=1e-12, atol=1e-15)

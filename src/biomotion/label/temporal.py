@@ -44,6 +44,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..body import PARTS
 from ..errors import BiomotionError
@@ -84,18 +85,9 @@ class TemporalSettings:
         return float(2.0 ** (-1.0 / self.half_life))
 
 
-def _votes_of_frame(cand_row: np.ndarray, n_cands: int) -> np.ndarray:
-    """(m, 17) one-hot votes of a frame's candidates from its labels (16,) (−1 = missing)."""
-    v = np.zeros((n_cands, _N))
-    v[:, _CLUTTER] = 1.0
-    parts = np.flatnonzero((cand_row >= 0) & (cand_row < n_cands))
-    v[cand_row[parts], _CLUTTER] = 0.0
-    v[cand_row[parts], parts] = 1.0
-    return v
-
-
 class TrackVotes:
-    """Faded votes per track, updated frame by frame (the state of the online prior).
+    """Faded votes per track, carried from one window of frames to the next (the state of the
+    online prior; `track_shares` ``state``).
 
     Track ids index arrays that grow as new ids come: ``votes[τ]`` (17,) as of frame
     ``last[τ]`` (a track with no vote yet holds zeros). Ids are unique within a frame (as
@@ -113,40 +105,64 @@ class TrackVotes:
             self.votes = np.concatenate([self.votes, np.zeros((n - len(self.votes), _N))])
             self.last = np.concatenate([self.last, np.zeros(n - len(self.last))])
 
-    def get_many(self, tracks: np.ndarray, t: int) -> np.ndarray:
-        """(n, 17) faded votes of ``tracks`` (n,) at frame t; zeros for unknown (−1) or new ids."""
-        tracks = np.asarray(tracks, dtype=np.int64)
-        out = np.zeros((len(tracks), _N))
-        known = (tracks >= 0) & (tracks < len(self.last))
-        if known.any():
-            tr = tracks[known]
-            out[known] = self.votes[tr] * (self.decay ** (t - self.last[tr]))[:, None]
-        return out
 
-    def add(self, tracks: np.ndarray, votes: np.ndarray, t: int) -> None:
-        tracks = np.asarray(tracks, dtype=np.int64)
-        ok = tracks >= 0
-        if not ok.any():
-            return
-        tr = tracks[ok]
-        self._grow(int(tr.max()))
-        self.votes[tr] = self.get_many(tr, t) + votes[ok]
-        self.last[tr] = t
+@njit(cache=True, nogil=True)
+def _scan(order, tracks, now, votes, decay, init_votes, init_last, out):  # pragma: no cover - compiled
+    """The faded votes each candidate receives from the earlier candidates of its track.
+
+    ``order`` sorts the candidates (with a track) by track, then by time ``now``; ``out[i]`` is
+    Σ_j decay^(now_i − now_j) votes_j over the earlier j of the same track, plus the carried
+    ``init_votes[τ]`` faded from ``init_last[τ]`` (tracks below ``len(init_last)``)."""
+    n_known = len(init_last)
+    prev = -1
+    for k in range(len(order)):
+        i = order[k]
+        tr = tracks[i]
+        if prev >= 0 and tracks[prev] == tr:
+            f = decay ** (now[i] - now[prev])
+            for q in range(out.shape[1]):
+                out[i, q] = f * (out[prev, q] + votes[prev, q])
+        elif tr < n_known:
+            f = decay ** (now[i] - init_last[tr])
+            for q in range(out.shape[1]):
+                out[i, q] = f * init_votes[tr, q]
+        prev = i
 
 
-def _pass(labels: np.ndarray, frames_tracks: list, order, decay: float, state: TrackVotes | None = None,
-          start: int = 0) -> list:
-    """Votes (m_t, 17) each frame receives from the frames before it in ``order`` (frame t of
-    the list is frame ``start + t`` of the sequence; a backward pass counts time backwards)."""
-    state = state if state is not None else TrackVotes(decay)
-    sign = 1 if order.step > 0 else -1
-    out: list = [None] * len(frames_tracks)
-    for t in order:
-        now = sign * (start + t)
-        tracks = frames_tracks[t]
-        out[t] = state.get_many(tracks, now)
-        state.add(tracks, _votes_of_frame(labels[t], len(tracks)), now)
-    return out
+def _pass(labels: np.ndarray, frames_tracks: list, *, backward: bool, decay: float,
+          state: TrackVotes | None = None, start: int = 0) -> list:
+    """Votes (m_t, 17) each frame receives from the frames before it (after it, ``backward``,
+    time counted backwards), with ``state`` carried in from earlier frames and updated to the
+    end of these (frame t of the list is frame ``start + t`` of the sequence). All frames at
+    once: the candidates sorted by track and time, then one compiled scan (`_scan`)."""
+    if not len(frames_tracks):
+        return []
+    sizes = np.array([len(tr) for tr in frames_tracks], dtype=np.int64)
+    n = int(sizes.sum())
+    tracks = np.concatenate([np.asarray(tr, dtype=np.int64) for tr in frames_tracks]) if n else np.zeros(0, np.int64)
+    frame_of = np.repeat(np.arange(len(sizes)), sizes)
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    now = ((-1.0 if backward else 1.0) * (start + frame_of)).astype(np.float64)
+    votes = np.zeros((n, _N))
+    votes[:, _CLUTTER] = 1.0
+    t_idx, part = np.nonzero((labels >= 0) & (labels < sizes[:, None]))
+    rows = offsets[t_idx] + labels[t_idx, part]
+    votes[rows, _CLUTTER] = 0.0
+    votes[rows, part] = 1.0
+    ok = np.flatnonzero(tracks >= 0)
+    order = ok[np.lexsort((now[ok], tracks[ok]))]
+    out = np.zeros((n, _N))
+    if state is None:
+        init_votes, init_last = np.zeros((0, _N)), np.zeros(0)
+    else:
+        init_votes, init_last = state.votes, state.last
+    _scan(order, tracks, now, votes, float(decay), init_votes, init_last, out)
+    if state is not None and len(order):
+        ends = order[np.r_[tracks[order[1:]] != tracks[order[:-1]], True]]   # each track's last candidate
+        state._grow(int(tracks[ends].max()))
+        state.votes[tracks[ends]] = out[ends] + votes[ends]
+        state.last[tracks[ends]] = now[ends]
+    return np.split(out, offsets[1:])
 
 
 def track_shares(labels: np.ndarray, tracks: list, *, mode: str, settings: TemporalSettings,
@@ -163,11 +179,10 @@ def track_shares(labels: np.ndarray, tracks: list, *, mode: str, settings: Tempo
     """
     if mode not in ("online", "offline"):
         raise BiomotionError(f"temporal mode must be online or offline here, got {mode!r}", params=("mode",))
-    T = len(tracks)
-    fwd = _pass(labels, tracks, range(T), settings.decay, state, start)
+    fwd = _pass(labels, tracks, backward=False, decay=settings.decay, state=state, start=start)
     total = fwd
     if mode == "offline":
-        bwd = _pass(labels, tracks, range(T - 1, -1, -1), settings.decay)
+        bwd = _pass(labels, tracks, backward=True, decay=settings.decay)
         total = [f + b for f, b in zip(fwd, bwd)]
     return [v[:, :len(PARTS)] / (v.sum(1, keepdims=True) + settings.kappa) for v in total]
 

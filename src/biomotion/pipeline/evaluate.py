@@ -13,6 +13,20 @@ wrong part / all frames. "Modulo left/right swap" scores each frame against the 
 against the truth with every left part exchanged for its right twin, and keeps the better
 (a side view cannot tell left from right, paper §4.3).
 
+"Modulo the mirror image" is the same with the truth of the body's mirror image through the
+image plane, which projects onto exactly the same dots. Mirroring exchanges each left part's
+position with its right twin's, as the swap does, and it reverses depth, so a marker hidden
+behind a nearer one comes in front of it. The truth does not say which marker hides which: a
+marker it marks not visible and the nearest visible marker, when that lies within 2 · ``radius``
+(overlapping discs), exchange their visibility, and then the parts take their twins' positions
+and visibility. In a side view the hips (and the shoulders) overlap, the near one visible: the
+plain swap scores the labels against a body with left and right renamed but the same side in
+front, which no body projecting to those dots is, and a labelling exactly right for the mirror
+image is counted wrong at the hips or shoulders in every frame. Elsewhere the two agree. (On
+projected synthetic walks at 100 and 200 px/m, 0–180°, with the renderer's rule for hidden
+markers and 0.03 m spheres, this gives the projection of the mirrored body exactly; at 400
+px/m, whose spheres are 12 px, it needs ``radius`` scaled with the person, 6 px.)
+
 "Hidden found" (an extra figure; the paper's errors above are unchanged) also counts as correct
 a part that is not visible but that the labeller put within ``radius`` of its true position: a
 marker more than half behind a nearer sphere is not visible by the truth's rule, yet the
@@ -35,7 +49,7 @@ from ..body import LEFT_RIGHT_SWAP, PARTS
 from ..errors import BiomotionError
 from ..tracks import Labels, Truth, match_frames
 
-__all__ = ["evaluate_labels", "format_report", "evaluate_detections", "format_detection_report"]
+__all__ = ["evaluate_labels", "format_report", "evaluate_detections", "format_detection_report", "mirror_truth"]
 
 
 def _outcomes(chosen_xy: np.ndarray, labelled_missing: np.ndarray, truth_xy: np.ndarray,
@@ -48,6 +62,40 @@ def _outcomes(chosen_xy: np.ndarray, labelled_missing: np.ndarray, truth_xy: np.
     wrong_label = ~labelled_missing & visible & ~near
     return {"false_accept": false_accept, "false_reject": false_reject, "wrong_label": wrong_label,
             "wrong": false_accept | false_reject | wrong_label, "hidden_found": false_reject & near}
+
+
+def mirror_truth(xy: np.ndarray, visible: np.ndarray, *, radius: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """The truth of the mirror image (see the module docstring).
+
+    Parameters
+    ----------
+    xy : ndarray (T, 16, 2), true image positions (px; NaN where there is none)
+    visible : ndarray (T, 16) bool
+    radius : match radius, px: a hidden marker and its nearest visible one within 2 · radius
+        exchange their visibility
+
+    Returns
+    -------
+    (xy, visible) of the mirror image, same shapes.
+    """
+    swap = np.array(LEFT_RIGHT_SWAP)
+    placed = ~np.isnan(xy[..., 0])
+    with np.errstate(invalid="ignore"):
+        dist = np.linalg.norm(xy[:, :, None] - xy[:, None], axis=-1)        # (T, N, N)
+    dist = np.where((visible & placed)[:, None, :], dist, np.inf)          # to visible markers only
+    nearest = np.argmin(dist, axis=2)
+    near_d = np.take_along_axis(dist, nearest[..., None], 2)[..., 0]
+    hidden = placed & ~visible & (near_d <= 2 * radius)
+    flip = hidden.copy()
+    t, i = np.nonzero(hidden)
+    flip[t, nearest[t, i]] = True
+    return xy[:, swap], (visible ^ flip)[:, swap]
+
+
+def _best_of(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame the fewer wrong parts of two scorings (T, n) bool: (wrong per frame, per part)."""
+    use_b = b.sum(1) < a.sum(1)
+    return np.minimum(a.sum(1), b.sum(1)), np.where(use_b[:, None], b, a)
 
 
 def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dict:
@@ -67,13 +115,15 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
     swap = np.array(LEFT_RIGHT_SWAP)
     # Swapped truth: part n is compared with the truth of its twin.
     out_sw = _outcomes(chosen[:, cols], miss[:, cols], txy[:, swap][:, cols], vis[:, swap][:, cols], radius)
-    wrong, wrong_sw = out["wrong"], out_sw["wrong"]
+    mxy, mvis = mirror_truth(txy, vis, radius=radius)
+    out_mi = _outcomes(chosen[:, cols], miss[:, cols], mxy[:, cols], mvis[:, cols], radius)
+    wrong = out["wrong"]
     found_hidden = out["hidden_found"]
     wrong_found = wrong & ~found_hidden
     per_frame = wrong.sum(1)
-    per_frame_sw = np.minimum(per_frame, wrong_sw.sum(1))
-    use_sw = wrong_sw.sum(1) < per_frame
-    wrong_mod = np.where(use_sw[:, None], wrong_sw, wrong)
+    per_frame_sw, wrong_mod = _best_of(wrong, out_sw["wrong"])
+    per_frame_mi, wrong_mi = _best_of(wrong, out_mi["wrong"])
+    per_frame_mi_found, _ = _best_of(wrong_found, out_mi["wrong"] & ~out_mi["hidden_found"])
     n_parts = len(cols)
     total = n_frames * n_parts
     res = {
@@ -82,6 +132,10 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
         "label_error": float(per_frame.sum() / total), "frame_error": float((per_frame > 0).mean()),
         "label_error_mod_swap": float(per_frame_sw.sum() / total),
         "frame_error_mod_swap": float((per_frame_sw > 0).mean()),
+        "label_error_mirror": float(per_frame_mi.sum() / total),
+        "frame_error_mirror": float((per_frame_mi > 0).mean()),
+        "label_error_mirror_hidden_found": float(per_frame_mi_found.sum() / total),
+        "frame_error_mirror_hidden_found": float((per_frame_mi_found > 0).mean()),
         "hidden_found": int(found_hidden.sum()),
         "label_error_hidden_found": float(wrong_found.sum() / total),
         "frame_error_hidden_found": float(wrong_found.any(1).mean()),
@@ -93,6 +147,7 @@ def evaluate_labels(labels: Labels, truth: Truth, *, radius: float = 3.0) -> dic
         "visible_fraction": float(vis[:, cols].mean()),
         "per_part_error": {PARTS[c]: float(wrong[:, n].mean()) for n, c in enumerate(cols)},
         "per_part_error_mod_swap": {PARTS[c]: float(wrong_mod[:, n].mean()) for n, c in enumerate(cols)},
+        "per_part_error_mirror": {PARTS[c]: float(wrong_mi[:, n].mean()) for n, c in enumerate(cols)},
         **{f"per_part_{kind}": {PARTS[c]: float(out[kind][:, n].mean()) for n, c in enumerate(cols)}
            for kind in ("false_accept", "false_reject", "wrong_label")},
     }
@@ -135,15 +190,20 @@ def format_report(r: dict) -> str:
         f"{'':24s}{'label-by-label':>16s}{'frame-by-frame':>16s}",
         f"{'error':24s}{r['label_error']:>16.2%}{r['frame_error']:>16.2%}",
         f"{'error mod L/R swap':24s}{r['label_error_mod_swap']:>16.2%}{r['frame_error_mod_swap']:>16.2%}",
+        f"{'error mod mirror image':24s}{r['label_error_mirror']:>16.2%}{r['frame_error_mirror']:>16.2%}",
         f"{'error, hidden found ok':24s}{r['label_error_hidden_found']:>16.2%}{r['frame_error_hidden_found']:>16.2%}"
         f"   ({r['hidden_found']} hidden parts labelled where they are)",
+        f"{'  and mod mirror image':24s}{r['label_error_mirror_hidden_found']:>16.2%}"
+        f"{r['frame_error_mirror_hidden_found']:>16.2%}",
         f"false accept {r['false_accept']} ({r['false_accept_rate']:.2%})   "
         f"false reject {r['false_reject']} ({r['false_reject_rate']:.2%})   "
         f"wrong label {r['wrong_label']} ({r['wrong_label_rate']:.2%})",
-        f"{'part':16s}{'error':>10s}{'mod swap':>10s}",
+        f"{'part':16s}{'error':>10s}{'mod swap':>10s}{'mirror':>10s}",
     ]
+    mirror = r.get("per_part_error_mirror", {})  # absent from results saved before it existed
     for p, e in r["per_part_error"].items():
-        lines.append(f"{p:16s}{e:>10.2%}{r['per_part_error_mod_swap'][p]:>10.2%}")
+        lines.append(f"{p:16s}{e:>10.2%}{r['per_part_error_mod_swap'][p]:>10.2%}"
+                     + (f"{mirror[p]:>10.2%}" if p in mirror else ""))
     return "\n".join(lines)
 
 

@@ -274,5 +274,6 @@ def _evaluate(out_dir: Path, truth_path: Path) -> dict:
         fh.write(format_report(res) + "\n")
     plot_part_errors(res, out_dir / "errors.png")
     return {"truth": str(truth_path), **{k: res[k] for k in ("label_error", "frame_error", "label_error_mod_swap",
-                                                             "frame_error_mod_swap", "false_accept_rate",
+                                                             "frame_error_mod_swap", "label_error_mirror",
+                                                             "frame_error_mirror", "false_accept_rate",
                                                              "false_reject_rate", "wrong_label_rate")}}

@@ -10,7 +10,8 @@ NAME = "eval"
 def add_parser(sub):
     p = sub.add_parser(NAME, help="score labels against the truth",
                        description="Label-by-label and frame-by-frame error, false accept / false reject / "
-                                   "wrong label, per-part error, and the same modulo a left/right swap.")
+                                   "wrong label, per-part error, and the same modulo a left/right swap and modulo "
+                                   "the mirror image (the swap with depth reversed: docs/MODEL.md, \"Metrics\").")
     p.add_argument("--labels", required=True, metavar="L.csv", help="labels CSV")
     p.add_argument("--truth", required=True, metavar="T.csv", help="truth CSV")
     p.add_argument("--radius", type=float, default=3.0,
