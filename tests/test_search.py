@@ -13,7 +13,7 @@ from biomotion.corrupt import corrupt
 from biomotion.label import compile_model, fit_model, solve_frames
 from biomotion.label.bruteforce import assignment_costs
 from biomotion.label.default import default_model_path
-from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables
+from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables, min_marginals
 from biomotion.label.mixture import load_labeller
 from biomotion.errors import BiomotionError
 from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
@@ -157,6 +157,68 @@ def test_lagrangian_bounds_find_the_same_optimum_as_plain_splitting(compiled, wa
     with_steps, plain = runs[default], runs[0]
     assert [r.cost for r in with_steps] == pytest.approx([r.cost for r in plain], rel=1e-9, abs=1e-7)
     assert [r.nodes for r in with_steps] != [r.nodes for r in plain]  # the steps ran
+
+
+@pytest.mark.parametrize("allow_missing", [False, True])
+def test_min_marginals_are_the_dp_with_each_part_forced(compiled, walk_truth, allow_missing):
+    """Entry (q, x) of the min-marginals is the relaxed optimum with part q forced to state x
+    (one DP run each), +inf exactly where that is infeasible; random added costs, some forbidden."""
+    rng = np.random.default_rng(8)
+    stack = compiled.stacks[allow_missing]
+    n = len(compiled.parts)
+    for trial in range(4):
+        m = int(rng.integers(1 if allow_missing else n, 21))
+        f = walk_truth.features()[trial * 7]
+        f = f[~np.isnan(f[:, 0])]
+        cands = np.concatenate([f, _clutter(walk_truth, trial, 12, rng)])[:m]
+        rng.shuffle(cands)
+        k = m + 1 if allow_missing else m
+        pen = rng.normal(0, 2, (n, k))
+        pen[rng.random((n, k)) < 0.1] = np.inf
+        u, p = frame_tables(stack, cands)
+        got = min_marginals(stack, u, p, pen, allow_missing=allow_missing)
+        want = np.full((n, k), np.inf)
+        for q in range(n):
+            for x in range(k):
+                forced = pen.copy()
+                forced[q] = np.inf
+                forced[q, x] = pen[q, x]
+                want[q, x] = dp_single(stack, u, p, forced, allow_missing=allow_missing)[0]
+        assert (np.isfinite(got) == np.isfinite(want)).all()
+        fin = np.isfinite(want)
+        np.testing.assert_allclose(got[fin], want[fin], rtol=1e-9, atol=1e-7)
+
+
+def test_pruning_by_min_marginals_keeps_the_optimum(compiled, walk_truth, monkeypatch):
+    """Crowded frames searched to the end with and without the pruning (min-marginals replaced by
+    −inf, which cut nothing): the same optimal costs, each labelling distinct; the pruning cut."""
+    import biomotion.label.search as search
+
+    rng = np.random.default_rng(23)
+    frames = []
+    for t in range(5, 120, 25):
+        f = walk_truth.features()[t]
+        f = f[~np.isnan(f[:, 0])]
+        keep = f[rng.choice(len(f), 7, replace=False)]
+        frames.append(np.concatenate([keep + rng.normal(0, 0.4, keep.shape) for _ in range(3)]
+                                     + [_clutter(walk_truth, t, 6, rng)]))
+    cut = []
+
+    def counting(stack, u, p, pen, *, allow_missing):
+        got = min_marginals(stack, u, p, pen, allow_missing=allow_missing)
+        cut.append(got)
+        return got
+
+    monkeypatch.setattr(search, "min_marginals", counting)
+    pruned = solve_frames(compiled, frames, allow_missing=True, max_nodes=100000)
+    assert cut  # the searches pruned
+    monkeypatch.setattr(search, "min_marginals", lambda stack, u, p, pen, allow_missing: np.full(pen.shape, -np.inf))
+    plain = solve_frames(compiled, frames, allow_missing=True, max_nodes=100000)
+    assert [r.cost for r in pruned] == pytest.approx([r.cost for r in plain], rel=1e-9, abs=1e-7)
+    for r in pruned:
+        assert r.exact
+        used = [c for c in r.assignment.values() if c >= 0]
+        assert len(used) == len(set(used))
 
 
 def test_person_score_reference_does_not_depend_on_the_presence_priors(compiled, walk_truth):

@@ -19,8 +19,15 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
 * `frame_tables` and `dp_single` do the same for one frame in compiled code (numba): what the
   labeller runs (at m = 32 candidates with the missing state, about 0.2 ms for the tables and
   0.6 ms for the DP (0.8 ms before its inner min was vectorised), against 3.7 ms a frame for
-  the batched numpy path). A stage skips the free part's states its penalty forbids, so a part
-  the search forces onto one candidate costs O(m²) there instead of O(m³).
+  the batched numpy path). Every part runs over the states its penalty allows only (+inf
+  forbids), in every stage it is in, so a part the search forces onto one candidate costs
+  O(m²) at its stage instead of O(m³), and parts the search has pruned to a few candidates
+  cost a few.
+* `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
+  part that state (a forward pass that keeps each stage's message, then a backward pass that
+  gives each stage the cost of the rest of the graph: the least total cost of each state of
+  its edge, found by the stage that reads it, less its own message), about two DP runs; the
+  search prunes with it (`biomotion.label.search`).
 
 Both take ``pen``: per-part added costs over the candidates (+inf forbids), the last column for
 "missing".
@@ -36,7 +43,7 @@ from numba import njit
 from .compiled import _Stack
 from .features import PATTERNS
 
-__all__ = ["batch_tables", "frame_tables", "dp_batch", "dp_single"]
+__all__ = ["batch_tables", "frame_tables", "dp_batch", "dp_single", "min_marginals"]
 
 _INF = np.inf
 
@@ -280,16 +287,19 @@ def _tables(c, qu, gu, qp):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo, a_hi, b_lo, b_hi, c_lo,
-                c_hi):  # pragma: no cover - compiled
-    """Stage s, pattern g: row[b, a] = the free part i's own terms at a and those it shares
-    with the neighbour b (penalty, unary table, pair table, message), col[c, a] those it shares
-    with c; for a, b, c in the given ranges. The forward pass and the backtracking both read
-    these, so the backtracking's argmin sees exactly the sums the minimum was taken over."""
+def _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist,
+                nc):  # pragma: no cover - compiled
+    """Stage s, pattern g: row[b, n] = the free part i's own terms at its state a = alist[n]
+    and those it shares with the neighbour b (penalty, unary table, pair table, message),
+    col[c, n] those it shares with c; for the first na, nb, nc states of the lists. The forward
+    pass and the backtracking both read these, so the backtracking's argmin sees exactly the
+    sums the minimum was taken over."""
     u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
     e0, e1 = edge[s, 0], edge[s, 1]
-    for b in range(b_lo, b_hi):
-        for a in range(a_lo, a_hi):
+    for y in range(nb):
+        b = blist[y]
+        for n in range(na):
+            a = alist[n]
             v = pen[i, a]
             if u0 >= 0:
                 v += u[u0, a]
@@ -297,15 +307,55 @@ def _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo,
                 v += p[p01, a, b]
             if e0 >= 0:
                 v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
-            row[b, a] = v
-    for c in range(c_lo, c_hi):
-        for a in range(a_lo, a_hi):
+            row[b, n] = v
+    for z in range(nc):
+        c = clist[z]
+        for n in range(na):
+            a = alist[n]
             v = 0.0
             if p02 >= 0:
                 v += p[p02, a, c]
             if e1 >= 0:
                 v += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
-            col[c, a] = v
+            col[c, n] = v
+
+
+@njit(cache=True, nogil=True)
+def _allowed_states(pen, m, missing):  # pragma: no cover - compiled
+    """Each part's real states its penalty allows (+inf forbids), in order: (lists (n, m),
+    their lengths (n,), whether "missing" is allowed (n,))."""
+    n = pen.shape[0]
+    real = np.empty((n, max(m, 1)), dtype=np.int64)
+    n_real = np.zeros(n, dtype=np.int64)
+    miss_ok = np.zeros(n, dtype=np.bool_)
+    for q in range(n):
+        cnt = 0
+        for x in range(m):
+            if pen[q, x] < np.inf:
+                real[q, cnt] = x
+                cnt += 1
+        n_real[q] = cnt
+        miss_ok[q] = missing and pen[q, m] < np.inf
+    return real, n_real, miss_ok
+
+
+@njit(cache=True, nogil=True)
+def _states_of(q, present, real, n_real, miss_ok, mlist):  # pragma: no cover - compiled
+    """The states part q may take in a pattern where it is present (real ones) or not (missing)."""
+    if present:
+        return real[q], n_real[q]
+    return mlist, 1 if miss_ok[q] else 0
+
+
+@njit(cache=True, nogil=True)
+def _stage_ranges(g, m, k):  # pragma: no cover - compiled
+    """The state ranges of the free part and the edge parts in presence pattern g."""
+    pa, pb, pc = g >= 4, (g >> 1) & 1 == 1, g & 1 == 1
+    a_lo, a_hi = (0, m) if pa else (m, m + 1)
+    b_lo, b_hi = (0, m) if pb else (m, m + 1)
+    c_lo, c_hi = (0, m) if pc else (m, m + 1)
+    ok = not (a_hi > k or b_hi > k or c_hi > k or a_lo >= a_hi or b_lo >= b_hi or c_lo >= c_hi)
+    return ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi
 
 
 # fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros,
@@ -317,7 +367,12 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     own terms and those it shares with a, col[c, a] those it shares with b; the message is
     min_a row + col plus the (b, c) terms. Only the pattern of each stage's minimum is stored;
     the backtracking recomputes the free part's argmin for the one (b, c) it needs (a message
-    slot a stage reads is never written after it, so it still holds what the stage saw)."""
+    slot a stage reads is never written after it, so it still holds what the stage saw).
+
+    Each part runs over the states its penalty allows only (+inf forbids): a forced part has
+    one, and a part the search has pruned a few. Skipping an edge part's forbidden states in a
+    stage that does not add its penalty is exact too: the stage that eliminates that part, or
+    the final one, adds +inf to every labelling through them."""
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]
@@ -328,6 +383,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     best_cost = np.inf
     bg, bb, bc = -1, -1, -1
     new = np.empty((k, k))
+    real, n_real, miss_ok = _allowed_states(pen, m, missing)
+    mlist = np.full(1, m, dtype=np.int64)
     for s in range(n_st):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         final = s == n_st - 1
@@ -338,25 +395,18 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
             cst = const[s, g]
             if not np.isfinite(cst):
                 continue
-            pa, pb, pc = g >= 4, (g >> 1) & 1 == 1, g & 1 == 1
-            a_lo, a_hi = (0, m) if pa else (m, m + 1)
-            b_lo, b_hi = (0, m) if pb else (m, m + 1)
-            c_lo, c_hi = (0, m) if pc else (m, m + 1)
-            if a_hi > k or b_hi > k or c_hi > k or a_lo >= a_hi or b_lo >= b_hi or c_lo >= c_hi:
+            ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi = _stage_ranges(g, m, k)
+            if not ok:
                 continue
-            # the free part's states its penalty allows (+inf forbids): a forced part has one
-            first, last = a_hi, a_lo - 1
-            for a in range(a_lo, a_hi):
-                if pen[i, a] < np.inf:
-                    if first == a_hi:
-                        first = a
-                    last = a
-            if first > last:
+            alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
+            blist, nb = _states_of(j, (g >> 1) & 1 == 1, real, n_real, miss_ok, mlist)
+            clist, nc = _states_of(kk, g & 1 == 1, real, n_real, miss_ok, mlist)
+            if na == 0 or nb == 0 or nc == 0:
                 continue
-            a_lo, a_hi = first, last + 1
             u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
-            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi)
-            for b in range(b_lo, b_hi):
+            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc)
+            for y in range(nb):
+                b = blist[y]
                 ub = cst
                 if u1 >= 0:
                     ub += u[u1, b]
@@ -364,7 +414,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
                     ub += pen[j, b]
                 if not ub < np.inf:
                     continue
-                for c in range(c_lo, c_hi):
+                for z in range(nc):
+                    c = clist[z]
                     t = ub
                     if u2 >= 0:
                         t += u[u2, c]
@@ -377,8 +428,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
                     if not t < np.inf:
                         continue
                     lo = np.inf
-                    for a in range(a_lo, a_hi):
-                        lo = min(row[b, a] + col[c, a], lo)
+                    for n in range(na):
+                        lo = min(row[b, n] + col[c, n], lo)
                     if not lo < np.inf:
                         continue
                     lo += t
@@ -401,6 +452,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     state = np.full(pen.shape[0], -1, dtype=np.int64)
     if bg < 0:
         return np.inf, state
+    one_b = np.empty(1, dtype=np.int64)
+    one_c = np.empty(1, dtype=np.int64)
     for s in range(n_st - 1, -1, -1):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         if s == n_st - 1:
@@ -409,17 +462,171 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
         else:
             b, c = state[j], state[kk]
             g = garg[s, b, c]
-        a_lo, a_hi = (0, m) if g >= 4 else (m, m + 1)
-        _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, a_lo, a_hi, b, b + 1, c, c + 1)
+        alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
+        one_b[0], one_c[0] = b, c
+        _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1)
         lo = np.inf
         la = -1
-        for a in range(a_lo, a_hi):
-            v = row[b, a] + col[c, a]
+        for n in range(na):
+            v = row[b, n] + col[c, n]
             if v < lo:
                 lo = v
-                la = a
+                la = alist[n]
         state[i] = la
     return best_cost, state
+
+
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
+    """Min-marginals of the relaxed DP: out[q, x] = the least relaxed cost of a labelling that
+    gives part q the state x (+inf where none is feasible). A forward pass as `_single` keeps
+    every stage's message; a backward pass gives each stage the cost of everything outside
+    the part of the graph it eliminated ("outside" costs: the least total cost of each state of
+    the stage's edge, which its reader found, less the stage's own message), from which the
+    least total cost of each (free, edge) state triple follows, and so that of each state of the
+    free part, of the edge's states (for the stages that fed it) and, at the final stage, of
+    its three parts. (fastmath as `_single`: every value is finite or +inf, never NaN.)"""
+    m = u.shape[1]
+    k = m + 1 if missing else m
+    n_st = parts.shape[0]
+    n_parts = pen.shape[0]
+    msg = np.zeros((n_slots, k, k))
+    news = np.full((n_st, k, k), np.inf)
+    row = np.empty((k, k))
+    col = np.empty((k, k))
+    real, n_real, miss_ok = _allowed_states(pen, m, missing)
+    mlist = np.full(1, m, dtype=np.int64)
+    for s in range(n_st - 1):
+        i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
+        for g in range(8):
+            cst = const[s, g]
+            if not np.isfinite(cst):
+                continue
+            ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi = _stage_ranges(g, m, k)
+            if not ok:
+                continue
+            alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
+            blist, nb = _states_of(j, (g >> 1) & 1 == 1, real, n_real, miss_ok, mlist)
+            clist, nc = _states_of(kk, g & 1 == 1, real, n_real, miss_ok, mlist)
+            if na == 0 or nb == 0 or nc == 0:
+                continue
+            u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
+            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc)
+            for y in range(nb):
+                b = blist[y]
+                ub = cst
+                if u1 >= 0:
+                    ub += u[u1, b]
+                for z in range(nc):
+                    c = clist[z]
+                    t = ub
+                    if u2 >= 0:
+                        t += u[u2, c]
+                    if p12 >= 0:
+                        t += p[p12, b, c]
+                    lo = np.inf
+                    for n in range(na):
+                        lo = min(row[b, n] + col[c, n], lo)
+                    news[s, b, c] = min(news[s, b, c], lo + t)
+        e2 = edge[s, 2]
+        if e2 >= 0:
+            for b in range(k):
+                for c in range(k):
+                    if flip[s, 2]:
+                        msg[e2, c, b] += news[s, b, c]
+                    else:
+                        msg[e2, b, c] += news[s, b, c]
+    out = np.full((n_parts, k), np.inf)
+    em = np.full((n_slots, k, k), np.inf)   # least total cost of each state of each message slot's edge
+    outside = np.empty((k, k))
+    e_ab = np.empty((k, k))                 # [b, a]: least total cost with the free part at a, b-part at b
+    e_ac = np.empty((k, k))                 # [c, a]
+    e_bc = np.empty((k, k))                 # [b, c]
+    for s in range(n_st - 1, -1, -1):
+        i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
+        final = s == n_st - 1
+        e0, e1, e2 = edge[s, 0], edge[s, 1], edge[s, 2]
+        if not final:
+            for b in range(k):
+                for c in range(k):
+                    tot = em[e2, c, b] if flip[s, 2] else em[e2, b, c]
+                    outside[b, c] = tot - news[s, b, c] if (tot < np.inf and news[s, b, c] < np.inf) else np.inf
+        e_ab[:, :] = np.inf
+        e_ac[:, :] = np.inf
+        e_bc[:, :] = np.inf
+        for g in range(8):
+            cst = const[s, g]
+            if not np.isfinite(cst):
+                continue
+            ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi = _stage_ranges(g, m, k)
+            if not ok:
+                continue
+            alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
+            blist, nb = _states_of(j, (g >> 1) & 1 == 1, real, n_real, miss_ok, mlist)
+            clist, nc = _states_of(kk, g & 1 == 1, real, n_real, miss_ok, mlist)
+            if na == 0 or nb == 0 or nc == 0:
+                continue
+            u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
+            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc)
+            for y in range(nb):
+                b = blist[y]
+                for z in range(nc):
+                    c = clist[z]
+                    t = cst
+                    if u1 >= 0:
+                        t += u[u1, b]
+                    if u2 >= 0:
+                        t += u[u2, c]
+                    if p12 >= 0:
+                        t += p[p12, b, c]
+                    if final:
+                        t += pen[j, b] + pen[kk, c]
+                        if e2 >= 0:
+                            t += msg[e2, c, b] if flip[s, 2] else msg[e2, b, c]
+                    else:
+                        t += outside[b, c]
+                    if not t < np.inf:
+                        continue
+                    lo = np.inf
+                    for n in range(na):
+                        a = alist[n]
+                        v = row[b, n] + col[c, n] + t
+                        lo = min(lo, v)
+                        e_ab[b, a] = min(e_ab[b, a], v)
+                        e_ac[c, a] = min(e_ac[c, a], v)
+                    e_bc[b, c] = min(e_bc[b, c], lo)
+        for a in range(k):
+            lo = np.inf
+            for b in range(k):
+                lo = min(lo, e_ab[b, a])
+            out[i, a] = lo
+        if e0 >= 0:
+            for b in range(k):
+                for a in range(k):
+                    if flip[s, 0]:
+                        em[e0, b, a] = e_ab[b, a]
+                    else:
+                        em[e0, a, b] = e_ab[b, a]
+        if e1 >= 0:
+            for c in range(k):
+                for a in range(k):
+                    if flip[s, 1]:
+                        em[e1, c, a] = e_ac[c, a]
+                    else:
+                        em[e1, a, c] = e_ac[c, a]
+        if final:
+            for b in range(k):
+                for c in range(k):
+                    out[j, b] = min(out[j, b], e_bc[b, c])
+                    out[kk, c] = min(out[kk, c], e_bc[b, c])
+            if e2 >= 0:
+                for b in range(k):
+                    for c in range(k):
+                        if flip[s, 2]:
+                            em[e2, c, b] = e_bc[b, c]
+                        else:
+                            em[e2, b, c] = e_bc[b, c]
+    return out
 
 
 def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, allow_missing: bool,
@@ -448,6 +655,21 @@ def dp_single(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, a
     const = lay.const if log_scale == 0.0 else lay.const + lay.dims * float(log_scale)
     return _single(np.ascontiguousarray(u), np.ascontiguousarray(p), np.ascontiguousarray(pen, dtype=np.float64),
                    lay.parts, lay.ucol, lay.pcol, const, lay.edge, lay.flip, lay.n_slots, bool(allow_missing))
+
+
+def min_marginals(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, *, allow_missing: bool) -> np.ndarray:
+    """The least relaxed cost of a labelling giving each part each state (`_min_marginals`).
+
+    Parameters as `dp_single` (no ``log_scale``).
+
+    Returns
+    -------
+    ndarray (n_parts, k): entry (q, x) the relaxed DP's optimum with part q forced to state x
+    (+inf where no labelling is feasible); the minimum of any row is the relaxed optimum.
+    """
+    lay = stack.layout
+    return _min_marginals(np.ascontiguousarray(u), np.ascontiguousarray(p), np.ascontiguousarray(pen, dtype=np.float64),
+                          lay.parts, lay.ucol, lay.pcol, lay.const, lay.edge, lay.flip, lay.n_slots, bool(allow_missing))
 
 
 def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

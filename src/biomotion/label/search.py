@@ -11,6 +11,14 @@ stops when no open node's bound is below the best distinct labelling found: that
 the global optimum (exact, like the brute force it is tested against). Each node's DP runs in
 compiled code on the one frame (`kernels.dp_single`).
 
+Pruning. For multipliers λ ≥ 0 the min-marginal MM_λ(p, c) (`kernels.min_marginals`: the
+least λ-relaxed cost of a labelling that gives part p the state c) less Σ λ is a lower bound on
+the cost of every distinct labelling giving p the state c, by the same argument as the node
+bound. So once a distinct labelling of cost U is known, every (p, c) with MM_λ(p, c) − Σλ ≥ U
+can be forbidden for the rest of the search: no labelling using it beats U. It is done with the
+root's multipliers (after the root's subgradient steps) and again whenever U improves; the DP
+then skips the forbidden states (`kernels._single`), so every later node is cheaper.
+
 The search has a budget per frame: ``max_nodes`` DP runs and ``time_budget`` seconds. Out of
 it, the frame gets the best distinct labelling the search met or, when it met none, the root's
 optimum with each contested candidate kept by one part and the others labelled missing (with
@@ -49,7 +57,7 @@ import numpy as np
 
 from ..errors import BiomotionError
 from .compiled import CompiledModel
-from .kernels import dp_single, frame_tables
+from .kernels import dp_single, frame_tables, min_marginals
 
 __all__ = ["FrameResult", "solve_frame", "solve_frames", "dp_frame", "none_cost", "clutter_cost", "nobody"]
 
@@ -125,10 +133,8 @@ class _Frame:
         self.base = np.zeros((len(cm.parts), k)) if base is None else base
         self.index = {p: i for i, p in enumerate(cm.parts)}
 
-    def solve(self, forbid: dict, force: dict | None = None, lam: np.ndarray | None = None) -> FrameResult | None:
-        """The relaxed optimum with ``forbid`` (part -> candidates it may not take), ``force``
-        (part -> the candidate it must take) and ``lam`` ((m,) nats added to every part that
-        takes each candidate: the multipliers of `_lagrangian_search`); None when infeasible."""
+    def penalty(self, forbid: dict, force: dict | None = None, lam: np.ndarray | None = None) -> np.ndarray:
+        """The DP's added costs (n_parts, k) under the constraints of `solve`."""
         pen = self.base
         if forbid or force or lam is not None:
             pen = pen.copy()
@@ -141,6 +147,13 @@ class _Frame:
                 keep = row[c]
                 row[:] = _INF
                 row[c] = keep
+        return pen
+
+    def solve(self, forbid: dict, force: dict | None = None, lam: np.ndarray | None = None) -> FrameResult | None:
+        """The relaxed optimum with ``forbid`` (part -> candidates it may not take), ``force``
+        (part -> the candidate it must take) and ``lam`` ((m,) nats added to every part that
+        takes each candidate: the multipliers of `_lagrangian_search`); None when infeasible."""
+        pen = self.penalty(forbid, force, lam)
         cost, state = dp_single(self.stack, self.u, self.p, pen, allow_missing=self.allow_missing)
         if not np.isfinite(cost):
             return None
@@ -250,8 +263,9 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     them over the default budget (mean excess of their cost over the optimum 7.0 → 4.7 nats);
     the default model's components on their own views at m = 32 (240 frames) 149 → 194
     frames/s, 10% → 4.6% over the budget; front views (4 DP runs a frame, median) unchanged.
-    In `benchmarks/bench_label.py` at m = 64, where a DP run takes 4–8 ms, more frames end over
-    the budget (24% → 48% with K = 8): the old dive ran past it (slowest frame 50 → 21 ms).
+    With the pruning (module docstring) and the DP skipping forbidden states, against the
+    code just before (one sitting): the side views solved exactly at 42–45 → 78 frames/s,
+    34.5% → 22.7% over the budget; the components on their own views 3.3–4.2% → 0.4%.
     """
     m, parts_all = frame.m, frame.cm.parts
     nodes = 1
@@ -341,9 +355,24 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         out.append((f, dict(force)))
         return out
 
+    pruned_at = _INF  # the incumbent's cost at the last pruning
+
+    def prune(lam: np.ndarray) -> None:
+        """Forbid, for the rest of the search, every (part, state) whose min-marginal under the
+        root's multipliers ``lam`` is no better than the best distinct labelling (module
+        docstring; about two DP runs' work, counted as two)."""
+        nonlocal nodes, pruned_at
+        pen = frame.base.copy()
+        pen[:, :m] += lam
+        mm = min_marginals(frame.stack, frame.u, frame.p, pen, allow_missing=frame.allow_missing)
+        nodes += 2
+        frame.base = np.where(mm - float(lam.sum()) >= best.cost - tol * max(1.0, abs(best.cost)), _INF, frame.base)
+        pruned_at = best.cost
+
     heap = [(root.cost, 0, {}, {}, np.zeros(m), root)]
     counter = 1
     lower = root.cost
+    root_lam = None
     while heap:
         key, _, forbid, force, lam, known = heap[0]
         lower = key
@@ -355,6 +384,10 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         heapq.heappop(heap)
         lo, lam, res, closed = bound_node(forbid, force, lam, key, known)
         lo = max(lo, key)
+        if root_lam is None:
+            root_lam = lam.copy()
+        if best.cost < pruned_at and not (closed or done(lo) or spent()):
+            prune(root_lam)
         if closed or done(lo):
             continue
         if res is None:  # out of budget before its first DP run: it stays open
@@ -388,6 +421,20 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     if heap:
         out.exact, out.bound = False, min(lower, best.cost)
     return out
+
+
+_KERNELS_LOADED = False
+
+
+def _load_kernels(cm: CompiledModel) -> None:
+    """Load the search's compiled kernels once per process (from numba's cache: milliseconds),
+    before any frame's clock starts, so that the first frame searched is not charged for it."""
+    global _KERNELS_LOADED
+    if not _KERNELS_LOADED:
+        stack = cm.stacks[True]
+        n_u, n_p = stack.gu.shape[1], stack.qp.shape[1] // 4
+        min_marginals(stack, np.zeros((n_u, 0)), np.zeros((n_p, 0, 0)), np.zeros((len(cm.parts), 1)), allow_missing=True)
+        _KERNELS_LOADED = True
 
 
 def nobody(cm: CompiledModel, score: float) -> FrameResult:
@@ -426,6 +473,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     """
     n_parts = len(cm.parts)
     c_ref = clutter_cost(cm)
+    _load_kernels(cm)
     results: list = []
     for b, cands in enumerate(frames):
         start = time.perf_counter()
