@@ -248,8 +248,13 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     whose own cost is D(λ) + Σ_c λ_c (1 − n_c): it is optimal in its node when no multiplier
     sits on an unused candidate. A node still open is split on its most-shared candidate c of
     parts p_1..p_r into disjoint children — "p_k takes c and no other part does" for each k,
-    and "none of them takes c" — each bounded at once by one DP run under its parent's
-    multipliers, from which its own steps start when it is expanded (best first). The search
+    and "none of them takes c" — each kept with its parent's bound and multipliers until it is
+    expanded (best first), when its own DP run and steps start from them. (Solving every child
+    at once, as before 2026-12-18, gave tighter bounds to the open nodes of a frame that runs
+    out of budget but spent DP runs on children the incumbent closes unexpanded: with it the
+    default model's components on their own views at m = 32 left 0.4% of recorded frames, and
+    `bench_label.py`'s mixture at m = 32, K = 8, 0.8% over the budget, without it 0.0%; the
+    heavier searches, one component for every view or m = 64, 1–4 points more.) The search
     ends when no open node's bound is below the best distinct labelling found, which is then
     optimal (exact; tested against brute force and against the search without steps). The
     budget counts DP runs (``max_nodes``) and wall time; out of it, the best distinct
@@ -265,7 +270,8 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     frames/s, 10% → 4.6% over the budget; front views (4 DP runs a frame, median) unchanged.
     With the pruning (module docstring) and the DP skipping forbidden states, against the
     code just before (one sitting): the side views solved exactly at 42–45 → 78 frames/s,
-    34.5% → 22.7% over the budget; the components on their own views 3.3–4.2% → 0.4%.
+    34.5% → 22.7% over the budget; the components on their own views 3.3–4.2% → 0.4%, and
+    0.0% with the children solved when expanded.
     """
     m, parts_all = frame.m, frame.cm.parts
     nodes = 1
@@ -404,17 +410,9 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
             if _conflict(res.assignment) is None:
                 offer(res.assignment, res.cost)
                 continue
-        for f, fo in children(forbid, force, res):
-            kid = None
-            if not spent():  # its relaxed optimum now: the bound an unsolved frame reports is tighter
-                kid = frame.solve(f, fo, lam)
-                nodes += 1
-                if kid is None:
-                    continue
-            klo = lo if kid is None else max(lo, kid.cost - float(lam.sum()))
-            if not done(klo):
-                heapq.heappush(heap, (klo, counter, f, fo, lam.copy(), kid))
-                counter += 1
+        for f, fo in children(forbid, force, res):  # each solved when it is expanded
+            heapq.heappush(heap, (lo, counter, f, fo, lam.copy(), None))
+            counter += 1
     if heap and not np.isfinite(best.cost):  # out of budget before any distinct labelling
         offer_repair(root)
     out = FrameResult(best.assignment, best.cost, nodes)
