@@ -54,6 +54,18 @@ def _clutter(truth, t, n, rng):
     return np.concatenate([pos, vel], 1)
 
 
+def _crowded(truth, times, rng, *, keep: int, copies: int, jitter: float) -> list:
+    """Frames of ``keep`` of a walker's points, each with ``copies`` jittered copies (σ
+    ``jitter`` px): many parts want the same few candidates."""
+    frames = []
+    for t in times:
+        f = truth.features()[t]
+        f = f[~np.isnan(f[:, 0])]
+        kept = f[rng.choice(len(f), keep, replace=False)]
+        frames.append(np.concatenate([kept + rng.normal(0, jitter, kept.shape) for _ in range(copies)]))
+    return frames
+
+
 @pytest.mark.parametrize("allow_missing", [False, True])
 def test_compiled_kernel_equals_the_numpy_dp(compiled, walk_truth, allow_missing):
     """Same relaxed optimum (cost and a labelling of that cost) as the batched numpy DP, with
@@ -99,12 +111,7 @@ def test_never_a_candidate_twice_whatever_the_budget(compiled, walk_truth):
     DP run or a microsecond: each candidate goes to one part at most, the frames that ran out are
     marked inexact, and with no budget at all the same frames are solved exactly."""
     rng = np.random.default_rng(5)
-    frames = []
-    for t in range(0, 120, 12):
-        f = walk_truth.features()[t]
-        f = f[~np.isnan(f[:, 0])]
-        keep = f[rng.choice(len(f), 4, replace=False)]
-        frames.append(np.concatenate([keep + rng.normal(0, 0.05, keep.shape) for _ in range(8)]))
+    frames = _crowded(walk_truth, range(0, 120, 12), rng, keep=4, copies=8, jitter=0.05)
     for kw in ({"max_nodes": 1}, {"time_budget": 1e-6}):
         for am in (False, True):
             res = solve_frames(compiled, frames, allow_missing=am, **kw)
@@ -137,12 +144,7 @@ def test_lagrangian_bounds_find_the_same_optimum_as_plain_splitting(compiled, wa
     import biomotion.label.search as search
 
     rng = np.random.default_rng(17)
-    frames = []
-    for t in range(0, 120, 30):  # 6 of a walker's points, each with two near copies: 18 candidates
-        f = walk_truth.features()[t]
-        f = f[~np.isnan(f[:, 0])]
-        keep = f[rng.choice(len(f), 6, replace=False)]
-        frames.append(np.concatenate([keep + rng.normal(0, 0.3, keep.shape) for _ in range(3)]))
+    frames = _crowded(walk_truth, range(0, 120, 30), rng, keep=6, copies=3, jitter=0.3)  # 18 candidates
     runs, default = {}, search._LAG_STEPS
     for steps in (default, 0):
         monkeypatch.setattr(search, "_LAG_STEPS", steps)
@@ -195,13 +197,9 @@ def test_pruning_by_min_marginals_keeps_the_optimum(compiled, walk_truth, monkey
     import biomotion.label.search as search
 
     rng = np.random.default_rng(23)
-    frames = []
-    for t in range(5, 120, 25):
-        f = walk_truth.features()[t]
-        f = f[~np.isnan(f[:, 0])]
-        keep = f[rng.choice(len(f), 7, replace=False)]
-        frames.append(np.concatenate([keep + rng.normal(0, 0.4, keep.shape) for _ in range(3)]
-                                     + [_clutter(walk_truth, t, 6, rng)]))
+    times = range(5, 120, 25)
+    frames = [np.concatenate([f, _clutter(walk_truth, t, 6, rng)])
+              for t, f in zip(times, _crowded(walk_truth, times, rng, keep=7, copies=3, jitter=0.4))]
     cut = []
 
     def counting(stack, u, p, pen, *, allow_missing):

@@ -362,34 +362,28 @@ def _stage_ranges(g, m, k):  # pragma: no cover - compiled
 # so that the inner min over the free part vectorises; no reassociation, so every sum is the
 # same as without it and the argmin recomputed in the backtracking finds the same candidate
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
-def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
-    """The DP on one frame: for each stage and presence pattern, row[b, a] holds the free part's
-    own terms and those it shares with a, col[c, a] those it shares with b; the message is
-    min_a row + col plus the (b, c) terms. Only the pattern of each stage's minimum is stored;
-    the backtracking recomputes the free part's argmin for the one (b, c) it needs (a message
-    slot a stage reads is never written after it, so it still holds what the stage saw).
-
-    Each part runs over the states its penalty allows only (+inf forbids): a forced part has
-    one, and a part the search has pruned a few. Skipping an edge part's forbidden states in a
-    stage that does not add its penalty is exact too: the stage that eliminates that part, or
-    the final one, adds +inf to every labelling through them."""
+def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
+             news, garg, row, col):  # pragma: no cover - compiled
+    """The DP's forward pass: for each stage and presence pattern, row[b, a] holds the free
+    part's own terms and those it shares with a, col[c, a] those it shares with b; the stage's
+    message is min_a row + col plus the (b, c) terms, garg[s] the pattern of each of its
+    minima, and it is added to the stage's output slot (and kept in news[s] when ``news`` has a
+    row per stage; with one row it is a scratch); the final stage's minimum is returned
+    as (cost, pattern, b, c), with the message slots. Each part runs over the states its penalty
+    allows only (``real``, ``n_real``, ``miss_ok``, `_allowed_states`)."""
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]
     msg = np.zeros((n_slots, k, k))
-    garg = np.full((n_st, k, k), -1, dtype=np.int64)
-    row = np.empty((k, k))
-    col = np.empty((k, k))
     best_cost = np.inf
     bg, bb, bc = -1, -1, -1
-    new = np.empty((k, k))
-    real, n_real, miss_ok = _allowed_states(pen, m, missing)
     mlist = np.full(1, m, dtype=np.int64)
     for s in range(n_st):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         final = s == n_st - 1
         e2 = edge[s, 2]
         out_slot = -1 if final else e2
+        new = news[s if len(news) > 1 else 0]
         new[:, :] = np.inf
         for g in range(8):
             cst = const[s, g]
@@ -449,9 +443,33 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
                 for b in range(k):
                     for c in range(k):
                         msg[out_slot, b, c] += new[b, c]
+    return msg, best_cost, bg, bb, bc
+
+
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
+    """The DP on one frame: the forward pass (`_forward`), then the backtracking, which
+    recomputes the free part's argmin for the one (b, c) it needs (a message slot a stage reads
+    is never written after it, so it still holds what the stage saw).
+
+    Each part runs over the states its penalty allows only (+inf forbids): a forced part has
+    one, and a part the search has pruned a few. Skipping an edge part's forbidden states in a
+    stage that does not add its penalty is exact too: the stage that eliminates that part, or
+    the final one, adds +inf to every labelling through them."""
+    m = u.shape[1]
+    k = m + 1 if missing else m
+    n_st = parts.shape[0]
+    garg = np.full((n_st, k, k), -1, dtype=np.int64)
+    news = np.empty((1, k, k))
+    row = np.empty((k, k))
+    col = np.empty((k, k))
+    real, n_real, miss_ok = _allowed_states(pen, m, missing)
+    msg, best_cost, bg, bb, bc = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing,
+                                          real, n_real, miss_ok, news, garg, row, col)
     state = np.full(pen.shape[0], -1, dtype=np.int64)
     if bg < 0:
         return np.inf, state
+    mlist = np.full(1, m, dtype=np.int64)
     one_b = np.empty(1, dtype=np.int64)
     one_c = np.empty(1, dtype=np.int64)
     for s in range(n_st - 1, -1, -1):
@@ -479,7 +497,7 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
 def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
     """Min-marginals of the relaxed DP: out[q, x] = the least relaxed cost of a labelling that
-    gives part q the state x (+inf where none is feasible). A forward pass as `_single` keeps
+    gives part q the state x (+inf where none is feasible). The forward pass (`_forward`) keeps
     every stage's message; a backward pass gives each stage the cost of everything outside
     the part of the graph it eliminated ("outside" costs: the least total cost of each state of
     the stage's edge, which its reader found, less the stage's own message), from which the
@@ -490,52 +508,14 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
     k = m + 1 if missing else m
     n_st = parts.shape[0]
     n_parts = pen.shape[0]
-    msg = np.zeros((n_slots, k, k))
-    news = np.full((n_st, k, k), np.inf)
+    news = np.empty((n_st, k, k))
+    garg = np.empty((n_st, k, k), dtype=np.int64)
     row = np.empty((k, k))
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
     mlist = np.full(1, m, dtype=np.int64)
-    for s in range(n_st - 1):
-        i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
-        for g in range(8):
-            cst = const[s, g]
-            if not np.isfinite(cst):
-                continue
-            ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi = _stage_ranges(g, m, k)
-            if not ok:
-                continue
-            alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
-            blist, nb = _states_of(j, (g >> 1) & 1 == 1, real, n_real, miss_ok, mlist)
-            clist, nc = _states_of(kk, g & 1 == 1, real, n_real, miss_ok, mlist)
-            if na == 0 or nb == 0 or nc == 0:
-                continue
-            u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
-            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc)
-            for y in range(nb):
-                b = blist[y]
-                ub = cst
-                if u1 >= 0:
-                    ub += u[u1, b]
-                for z in range(nc):
-                    c = clist[z]
-                    t = ub
-                    if u2 >= 0:
-                        t += u[u2, c]
-                    if p12 >= 0:
-                        t += p[p12, b, c]
-                    lo = np.inf
-                    for n in range(na):
-                        lo = min(row[b, n] + col[c, n], lo)
-                    news[s, b, c] = min(news[s, b, c], lo + t)
-        e2 = edge[s, 2]
-        if e2 >= 0:
-            for b in range(k):
-                for c in range(k):
-                    if flip[s, 2]:
-                        msg[e2, c, b] += news[s, b, c]
-                    else:
-                        msg[e2, b, c] += news[s, b, c]
+    msg = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
+                   news, garg, row, col)[0]
     out = np.full((n_parts, k), np.inf)
     em = np.full((n_slots, k, k), np.inf)   # least total cost of each state of each message slot's edge
     outside = np.empty((k, k))
