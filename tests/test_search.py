@@ -289,8 +289,11 @@ def test_a_lone_frame_takes_its_neighbours_person_decision(default_components, w
     dip = walker[:10] + [clutter[10]] + walker[11:]
     spike = clutter[:10] + [walker[10]] + clutter[11:]
     for smooth, want_dip, want_spike in ((0, False, True), (2, True, False)):
-        # the walker's own view (one component): each window's view does not hang on its clutter
-        seq = SequenceLabeller(cms[azimuths.index(60.0)], allow_missing=True, scale=None, person_smooth=smooth)
+        # the walker's own view (one component): each window's view does not hang on its clutter;
+        # the search bounded by DP runs only, as above (a clutter frame over a time budget is
+        # scored from a bound, which would follow the machine's load)
+        seq = SequenceLabeller(cms[azimuths.index(60.0)], allow_missing=True, scale=None, person_smooth=smooth,
+                               time_budget=None)
         a, b = seq.label_window(dip), seq.label_window(spike)
         assert a.person[10] == want_dip and b.person[10] == want_spike, smooth
         assert (a.candidate[10] >= 0).any() == want_dip and (b.candidate[10] >= 0).any() == want_spike
