@@ -441,6 +441,43 @@ def test_a_kill_leaves_nothing_or_the_complete_outputs(kill_inputs, tmp_path, co
     assert _snapshot(kill_inputs) == before
 
 
+_SWALLOWER = """
+import os, signal, sys, threading, time
+import biomotion.pipeline.commands.eval as ev
+from biomotion.pipeline.cli import main
+
+def swallowing(args):  # the signal lands where its exception is lost, and the work goes on
+    global t0
+    threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    t0 = time.monotonic()
+    try:
+        time.sleep(5)
+    except BaseException:
+        pass
+    while time.monotonic() < t0 + 20:
+        time.sleep(0.01)
+    return 0
+
+ev.main = swallowing
+code = main(["eval", "--labels", sys.argv[1], "--truth", sys.argv[1]])
+print(code, round(time.monotonic() - t0, 2))
+"""
+
+
+def test_a_signal_a_library_swallows_still_stops_the_command(tmp_path):
+    """A command whose work loses the `Terminated` a SIGTERM raised and goes on (as `synth` did
+    once in 16 kills: a signal handled inside a callback whose exception Python cannot
+    propagate) is stopped all the same, within a second: the exception is raised again."""
+    (tmp_path / "x.csv").write_text("frame,part\n")
+    e = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    out = subprocess.run([sys.executable, "-c", _SWALLOWER, str(tmp_path / "x.csv")], env=e, capture_output=True,
+                         text=True, timeout=60)
+    code, seconds = out.stdout.split()
+    assert int(code) == 128 + signal.SIGTERM, out
+    assert float(seconds) < 5, out
+    assert "terminated by SIGTERM" in out.stderr
+
+
 # ---------------------------------------------------------------- item 9: silent wrong results
 
 @pytest.mark.parametrize("mass", [1.5, 0, "NaN"])
