@@ -86,13 +86,17 @@ class FrameResult:
     bound: float = float("nan")  # a proven lower bound on the best distinct labelling's cost (inexact frames)
 
 
+def _empty_frame(cm: CompiledModel) -> tuple:
+    """The missing-state stack and the tables and added costs of a frame with no candidates."""
+    stack = cm.stacks[True]
+    n_u, n_p = stack.gu.shape[1], stack.qp.shape[1] // 4
+    return stack, np.zeros((n_u, 0)), np.zeros((n_p, 0, 0)), np.zeros((len(cm.parts), 1))
+
+
 def none_cost(cm: CompiledModel) -> float:
     """C_none: the cost (nats) of labelling every part missing (no person; module docstring)."""
     if cm.none is None:
-        stack = cm.stacks[True]
-        n_u, n_p = stack.gu.shape[1], stack.qp.shape[1] // 4
-        cm.none = float(dp_single(stack, np.zeros((n_u, 0)), np.zeros((n_p, 0, 0)), np.zeros((len(cm.parts), 1)),
-                                  allow_missing=True)[0])
+        cm.none = float(dp_single(*_empty_frame(cm), allow_missing=True)[0])
     return cm.none
 
 
@@ -298,7 +302,8 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         nodes += 1
         offer(first.assignment, first.cost)
 
-    def done(lo: float) -> bool:
+    def done(lo):
+        """Whether bound(s) ``lo`` (a float or an array) cannot beat the best distinct labelling."""
         return lo >= best.cost - tol * max(1.0, abs(best.cost))
 
     def bound_node(forbid, force, lam, key, res=None):
@@ -368,11 +373,10 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         root's multipliers ``lam`` is no better than the best distinct labelling (module
         docstring; about two DP runs' work, counted as two)."""
         nonlocal nodes, pruned_at
-        pen = frame.base.copy()
-        pen[:, :m] += lam
-        mm = min_marginals(frame.stack, frame.u, frame.p, pen, allow_missing=frame.allow_missing)
+        mm = min_marginals(frame.stack, frame.u, frame.p, frame.penalty({}, None, lam),
+                           allow_missing=frame.allow_missing)
         nodes += 2
-        frame.base = np.where(mm - float(lam.sum()) >= best.cost - tol * max(1.0, abs(best.cost)), _INF, frame.base)
+        frame.base = np.where(done(mm - float(lam.sum())), _INF, frame.base)
         pruned_at = best.cost
 
     heap = [(root.cost, 0, {}, {}, np.zeros(m), root)]
@@ -429,9 +433,7 @@ def _load_kernels(cm: CompiledModel) -> None:
     before any frame's clock starts, so that the first frame searched is not charged for it."""
     global _KERNELS_LOADED
     if not _KERNELS_LOADED:
-        stack = cm.stacks[True]
-        n_u, n_p = stack.gu.shape[1], stack.qp.shape[1] // 4
-        min_marginals(stack, np.zeros((n_u, 0)), np.zeros((n_p, 0, 0)), np.zeros((len(cm.parts), 1)), allow_missing=True)
+        min_marginals(*_empty_frame(cm), allow_missing=True)
         _KERNELS_LOADED = True
 
 
