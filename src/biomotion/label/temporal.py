@@ -139,7 +139,7 @@ def _pass(labels: np.ndarray, frames_tracks: list, *, backward: bool, decay: flo
         return []
     sizes = np.array([len(tr) for tr in frames_tracks], dtype=np.int64)
     n = int(sizes.sum())
-    tracks = np.concatenate([np.asarray(tr, dtype=np.int64) for tr in frames_tracks]) if n else np.zeros(0, np.int64)
+    tracks = np.concatenate([np.asarray(tr, dtype=np.int64) for tr in frames_tracks])
     frame_of = np.repeat(np.arange(len(sizes)), sizes)
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     now = ((-1.0 if backward else 1.0) * (start + frame_of)).astype(np.float64)

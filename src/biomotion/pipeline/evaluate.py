@@ -200,10 +200,8 @@ def format_report(r: dict) -> str:
         f"wrong label {r['wrong_label']} ({r['wrong_label_rate']:.2%})",
         f"{'part':16s}{'error':>10s}{'mod swap':>10s}{'mirror':>10s}",
     ]
-    mirror = r.get("per_part_error_mirror", {})  # absent from results saved before it existed
     for p, e in r["per_part_error"].items():
-        lines.append(f"{p:16s}{e:>10.2%}{r['per_part_error_mod_swap'][p]:>10.2%}"
-                     + (f"{mirror[p]:>10.2%}" if p in mirror else ""))
+        lines.append(f"{p:16s}{e:>10.2%}{r['per_part_error_mod_swap'][p]:>10.2%}{r['per_part_error_mirror'][p]:>10.2%}")
     return "\n".join(lines)
 
 
