@@ -25,7 +25,7 @@ A ± 10) can label left and right from pixels. Both errors are written to the JS
 paper's setting (same person, same view, clean projections) and a scale sweep (a model at 200
 px/m labelling 80 and 500 px/m videos).
 
-Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR]
+Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR] [--extras-only]
 """
 
 from __future__ import annotations
@@ -231,6 +231,7 @@ def main():
                     help="temporal labelling (default online, as `run`)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
     ap.add_argument("--no-extras", action="store_true", help="skip the same-person and scale sections")
+    ap.add_argument("--extras-only", action="store_true", help="only the same-person and scale sections")
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="only print the tables of earlier runs' JSON files, merged")
     ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
@@ -274,63 +275,65 @@ def main():
     print(f"{len(motions)} subjects ({', '.join(motions)}); loaded and augmented in {time.perf_counter() - t0:.0f} s; "
           f"clips of {frames} frames at 60 Hz; azimuths {azimuths}", flush=True)
 
-    # ---- test videos, rendered and detected in worker processes
-    settings = SETTINGS
-    jobs = []
-    held_out = [n for n in motions if chosen is None or n in chosen]
-    for name in held_out:
-        c = clip(motions[name][0], frames)
-        for az in azimuths:
-            for cam_name, follow, ppm, size in settings:
-                jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
-    videos = {}
-    cache = Path(args.out) / f"videos-{frames}-v4.pkl"  # v2: seeds from crc32 of the clip key; v3: with tracks; v4: cluster fit
-    if cache.exists():  # rendered and detected videos of an earlier run with the same clips
-        import pickle
-
-        with open(cache, "rb") as fh:
-            videos = {k: (Candidates(*fr), Truth(*tr)) for k, (fr, tr) in pickle.load(fh).items()}
-    todo = [j for j in jobs if j[0] not in videos]
-    t0 = time.perf_counter()
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        for i, (key, fr, tr) in enumerate(pool.imap_unordered(render_and_detect, todo, chunksize=2)):
-            videos[key] = (Candidates(*fr), Truth(*tr))
-            if (i + 1) % 50 == 0:
-                print(f"  rendered and detected {i + 1}/{len(jobs)} videos ({time.perf_counter() - t0:.0f} s)",
-                      flush=True)
-    print(f"rendered and detected {len(todo)} videos in {time.perf_counter() - t0:.0f} s "
-          f"({len(jobs) - len(todo)} from {cache})", flush=True)
-    if todo:
-        import pickle
-
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        with open(cache, "wb") as fh:
-            pickle.dump({k: ((c.frames, c.tracks), (t.xy, t.v, t.visible)) for k, (c, t) in videos.items()}, fh)
-
     def save(rows):
         out_dir = Path(args.out)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / (args.name or ("generalize-quick.json" if args.quick else "generalize.json"))).write_text(
             json.dumps(rows, indent=1, default=float))
 
-    # ---- leave one subject out: one held-out subject per task, in worker processes
     results = []
-    t0 = time.perf_counter()
-    tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-    init = (aug, synth_aug, azimuths, args.max_nodes, args.temporal)
-    with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
-        for name, rows in pool.imap_unordered(_loso_subject, tasks):
-            results += rows
-            mine = [r for r in rows if r["model"] == "loso"]
-            print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
-                  f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
-    order = {n: i for i, n in enumerate(held_out)}
-    results.sort(key=lambda r: (order[r["subject"]], r["azimuth"], r["camera"], r["px_per_m"], r["model"]))
+    if not args.extras_only:
+        # ---- test videos, rendered and detected in worker processes
+        settings = SETTINGS
+        jobs = []
+        held_out = [n for n in motions if chosen is None or n in chosen]
+        for name in held_out:
+            c = clip(motions[name][0], frames)
+            for az in azimuths:
+                for cam_name, follow, ppm, size in settings:
+                    jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
+        videos = {}
+        # v2: seeds from crc32 of the clip key; v3: with tracks; v4: cluster fit
+        cache = Path(args.out) / f"videos-{frames}-v4.pkl"
+        if cache.exists():  # rendered and detected videos of an earlier run with the same clips
+            import pickle
 
-    for mod_all in (False, True):
-        table(results, "loso", azimuths, settings, args.max_nodes, mod_all=mod_all)
-        table(results, "default", azimuths, settings, args.max_nodes, mod_all=mod_all)
-    save(results)
+            with open(cache, "rb") as fh:
+                videos = {k: (Candidates(*fr), Truth(*tr)) for k, (fr, tr) in pickle.load(fh).items()}
+        todo = [j for j in jobs if j[0] not in videos]
+        t0 = time.perf_counter()
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            for i, (key, fr, tr) in enumerate(pool.imap_unordered(render_and_detect, todo, chunksize=2)):
+                videos[key] = (Candidates(*fr), Truth(*tr))
+                if (i + 1) % 50 == 0:
+                    print(f"  rendered and detected {i + 1}/{len(jobs)} videos ({time.perf_counter() - t0:.0f} s)",
+                          flush=True)
+        print(f"rendered and detected {len(todo)} videos in {time.perf_counter() - t0:.0f} s "
+              f"({len(jobs) - len(todo)} from {cache})", flush=True)
+        if todo:
+            import pickle
+
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            with open(cache, "wb") as fh:
+                pickle.dump({k: ((c.frames, c.tracks), (t.xy, t.v, t.visible)) for k, (c, t) in videos.items()}, fh)
+
+        # ---- leave one subject out: one held-out subject per task, in worker processes
+        t0 = time.perf_counter()
+        tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
+        init = (aug, synth_aug, azimuths, args.max_nodes, args.temporal)
+        with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
+            for name, rows in pool.imap_unordered(_loso_subject, tasks):
+                results += rows
+                mine = [r for r in rows if r["model"] == "loso"]
+                print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
+                      f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
+        order = {n: i for i, n in enumerate(held_out)}
+        results.sort(key=lambda r: (order[r["subject"]], r["azimuth"], r["camera"], r["px_per_m"], r["model"]))
+
+        for mod_all in (False, True):
+            table(results, "loso", azimuths, settings, args.max_nodes, mod_all=mod_all)
+            table(results, "default", azimuths, settings, args.max_nodes, mod_all=mod_all)
+        save(results)
 
     # ---- the paper's setting: same person (Bandai actor), same view, clean projections
     graph = get_graph("a")
@@ -362,6 +365,8 @@ def main():
     # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walker, from pixels)
     if args.no_extras:
         out = []
+    from biomotion.pipeline.evaluate import evaluate_labels
+
     train = synth_aug + [m for name, ms in aug.items() if name != "synthetic" for m in ms]
     cm = compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=200, dropout=0.02), graph,
                                  features="relative"))
@@ -377,11 +382,14 @@ def main():
         lab, st = label_candidates(cm, Candidates(*fr), allow_missing=True, scale="auto", max_nodes=args.max_nodes,
                                    temporal=args.temporal)
         r = evaluate(lab, Truth(*tr))
+        # the radius of a correct label as large, relative to the person, as 3 px at 200 px/m
+        rs = evaluate_labels(lab, Truth(*tr), radius=3.0 * key[0] / 200)
         print(f"  {key[0]} px/m, {'following' if key[1] else 'static'} camera: label error {r['label_error']:.2%}, "
-              f"frame error {r['frame_error']:.2%}, scale estimated x{st.scale_median:.3f} "
-              f"(true x{key[0] / 200:.3f})")
+              f"frame error {r['frame_error']:.2%}; within {3.0 * key[0] / 200:g} px: {rs['label_error']:.2%}, "
+              f"{rs['frame_error']:.2%}; scale estimated x{st.scale_median:.3f} (true x{key[0] / 200:.3f})")
         results.append({"model": "scale", "px_per_m": key[0], "camera": "follow" if key[1] else "static",
-                        "label_error": r["label_error"], "scale": st.scale_median})
+                        "label_error": r["label_error"], "label_error_scaled_radius": rs["label_error"],
+                        "scale": st.scale_median})
 
     save(results)
 

@@ -92,6 +92,14 @@ def test_detect_options_change_what_they_say(clip, tmp_path):
     assert c["Lucas-Kanade"] == 0 and c["nearest"] > 0
     _, c = _detect(clip, tmp_path, "--predict-gate", "0", "--no-lk", "--nn-max", "0")
     assert c["nearest"] == 0 and c["untracked"] == n0
+    _, c = _detect(clip, tmp_path, "--marker-px", "0")  # markers of 120 px/m are smaller than 13 px: no change
+    assert c == c0
+    code, out, err = run_cli("detect", clip, "--out", tmp_path / "c.csv", "--marker-px", "2")
+    m = re.search(r"markers ([0-9.]+) px across .* x([0-9.]+) \(([0-9.]+) and ([0-9.]+) px", out)
+    assert code == 0 and m, out + err  # every marker "larger" than 2 px: both gates grown by d / 2
+    assert float(m.group(2)) == pytest.approx(float(m.group(1)) / 2, abs=0.03)  # printed to 0.1 px, 0.01
+    assert float(m.group(3)) == pytest.approx(5 * float(m.group(2)), rel=0.005)
+    assert "px across" not in run_cli("detect", clip, "--out", tmp_path / "c.csv")[1]
     _, c = _detect(clip, tmp_path, "--predict-gate", "0", "--fb-max", "0")
     assert c["Lucas-Kanade"] < c0["Lucas-Kanade"] + c0["predicted"]
     code, _, err = run_cli("detect", clip, "--out", tmp_path / "x.csv", "--background-px", "2")
@@ -107,13 +115,13 @@ def test_run_and_batch_pass_detection_options_through(clip, tmp_path):
     rec = json.loads((tmp_path / "r" / "run.json").read_text())
     assert rec["settings"]["blob"]["min_area"] == 100000 and rec["detect"]["detections"] == 0
     code, _, err = run_cli("batch", clip, "--out", tmp_path / "b", "--no-overlay", "--no-lk", "--nn-max", "5",
-                           "--predict-gate", "2.5", "--coast-frames", "5",
+                           "--predict-gate", "2.5", "--coast-frames", "5", "--marker-px", "20",
                            "--fb-max", "0.25", "--noise-sigma", "4", "--background-px", "21", "--no-fit-clusters",
                            "--workers", "1", "--allow-missing")
     assert code == 0, err
     rec = json.loads((tmp_path / "b" / "w" / "run.json").read_text())
     assert rec["settings"]["track"] == {**rec["settings"]["track"], "use_lk": False, "nn_max": 5.0, "fb_max": 0.25,
-                                           "predict_gate_px": 2.5, "coast_frames": 5}
+                                           "predict_gate_px": 2.5, "coast_frames": 5, "marker_px": 20.0}
     assert rec["settings"]["blob"]["noise_sigma"] == 4.0 and rec["settings"]["blob"]["background_px"] == 21
     assert rec["settings"]["blob"]["cluster_fit"] is False and rec["detect"]["lk_tracked"] == 0
 

@@ -256,6 +256,27 @@ def test_lost_tracks_are_resumed_after_a_merge_or_a_gap():
             assert len(b_lane) == 2 and st_gap.resumed == 0 and min(vb) == 0.0
 
 
+def test_motion_distances_grow_with_the_markers():
+    # A large marker (30 px across, a person at ~500 px/m) swinging fast: its constant-velocity
+    # prediction misses by up to 9 px, inside the gate scaled to its size (5 px x 30/13) but
+    # outside the 5 px the defaults were chosen for at 13 px markers.
+    lanes = (20.0, 60.0, 100.0)  # three markers (the size is measured on a frame of three or more)
+    xs = [100 + 40 * np.sin(0.5 * t) for t in range(30)]
+    big = [_disc_image([(x, y) for y in lanes], r=15.0, size=(120, 200), ss=2) for x in xs]
+    cands, st = detect_video(big, blob=BlobParams(noise_sigma=1.0))
+    assert st.marker_px == pytest.approx(30.0, abs=1.0)
+    assert st.motion_scale == pytest.approx(st.marker_px / 13.0)
+    assert st.predicted >= 0.9 * (st.detections - 2)  # every frame after the first two
+    truth_v = np.diff(xs)
+    assert all(len(c) == 3 and np.abs(c[:, 2] - truth_v[t - 1]).max() < 0.1 for t, c in enumerate(cands.frames) if t)
+    fixed, st_fixed = detect_video(big, blob=BlobParams(noise_sigma=1.0), track=TrackParams(marker_px=0))
+    assert st_fixed.motion_scale == 1.0 and st_fixed.predicted < 0.7 * st.predicted
+    # markers no larger than the reference keep the settings as given
+    small = [_disc_image([(x, y) for y in lanes], r=5.0, size=(120, 200)) for x in xs]
+    _, st_small = detect_video(small, blob=BlobParams(noise_sigma=1.0))
+    assert st_small.marker_px == pytest.approx(10.0, abs=1.0) and st_small.motion_scale == 1.0
+
+
 def test_predicted_links_are_the_least_total_distance_matching():
     from biomotion.detect.tracking import _predicted_links
 

@@ -52,6 +52,29 @@ def test_features_linear_in_candidates():
     np.testing.assert_allclose(triangle_features(c[0] + shift, c[1] + shift, c[2] + shift), x, atol=1e-12)
 
 
+def test_missing_part_ellipsoid_holds_its_mass():
+    """The missing-part density's ellipsoid (paper §5): its χ² radius is scipy's quantile to the
+    last bit, and a Gaussian sample falls inside it with the stated probability."""
+    from scipy import special, stats
+
+    from biomotion.label.gaussian import log_ellipsoid_volume
+
+    for d in (1, 2, 4, 7, 10):
+        for mass in (0.9, 0.99):
+            r2 = stats.chi2.ppf(mass, d)
+            unit = d / 2 * np.log(np.pi) - special.gammaln(d / 2 + 1) + d / 2 * np.log(r2)
+            assert log_ellipsoid_volume(np.eye(d), mass=mass) == unit
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6))
+    cov = a @ a.T + np.eye(6)
+    x = rng.multivariate_normal(np.zeros(6), cov, size=100_000)
+    r2 = np.einsum("ni,ij,nj->n", x, np.linalg.inv(cov), x)
+    # the volume is π^{d/2}/Γ(d/2+1) r^d √det Σ: recover r² from it and count the sample inside
+    logv = log_ellipsoid_volume(cov, mass=0.99)
+    radius2 = np.exp(2 / 6 * (logv - 3 * np.log(np.pi) + special.gammaln(4) - 0.5 * np.linalg.slogdet(cov)[1]))
+    assert np.mean(r2 <= radius2) == pytest.approx(0.99, abs=0.002)
+
+
 def test_gaussian_recovers_parameters():
     rng = np.random.default_rng(1)
     d = 10

@@ -3,6 +3,8 @@
 import csv
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -349,3 +351,14 @@ def test_labels_right_for_the_mirror_image_score_zero_mod_mirror_only():
     r2 = evaluate_labels(Labels(cand2, wrong), t)
     assert r2["frame_error_mirror"] >= apart.mean() > 0.2
     assert "mod mirror image" in format_report(r)
+
+
+def test_plotting_imports_can_be_loaded_ahead():
+    """`plots.preload` imports matplotlib's figure and Agg canvas on a thread (`run` starts it
+    when it will plot), in a fresh interpreter, so that the first plot need not."""
+    code = ("import sys; from biomotion.pipeline.plots import preload; "
+            "assert 'matplotlib.figure' not in sys.modules; t = preload(); t.join(60); "
+            "print(t.is_alive(), 'matplotlib.figure' in sys.modules, 'matplotlib.backends.backend_agg' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True", "True"]

@@ -51,7 +51,7 @@ from ..threads import prefetch
 from ..tracks import Candidates
 from .blobs import BlobParams, detect_blobs, estimate_noise
 
-__all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "DetectStats"]
+__all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "DetectStats", "marker_scale"]
 
 
 @dataclass
@@ -59,7 +59,15 @@ class TrackParams:
     """Linking settings (pixels): the constant-velocity prediction's gate ``predict_gate_px``
     (0: off) and how many frames a track that found no detection is still predicted
     (``coast_frames``; 0: none), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and
-    ``snap_px``, then the nearest-neighbour fallback's ``nn_max``."""
+    ``snap_px``, then the nearest-neighbour fallback's ``nn_max``.
+
+    ``predict_gate_px`` and ``nn_max`` are distances a marker moves from frame to frame, which
+    grow with the person's size in pixels: they are given for markers up to ``marker_px``
+    across (the defaults were chosen on 200 px/m walks, whose markers are 12.6–12.8 px
+    across), and `iter_candidates` multiplies both by d / ``marker_px`` for larger markers, d
+    being the median blob diameter 2√(area/π) of the first frame with three or more blobs
+    (``marker_px = 0``: never).
+    """
 
     predict_gate_px: float = 5.0
     coast_frames: int = 3
@@ -69,6 +77,7 @@ class TrackParams:
     snap_px: float = 1.5
     nn_max: float = 12.0
     use_lk: bool = True
+    marker_px: float = 13.0
 
 
 @dataclass
@@ -83,6 +92,19 @@ class DetectStats:
     seconds_detect: float = 0.0
     seconds_track: float = 0.0
     noise_sigma: float = 0.0
+    marker_px: float | None = None  # the first frame's median blob diameter (None: not measured)
+    motion_scale: float = 1.0  # the factor applied to predict_gate_px and nn_max (TrackParams)
+
+
+def marker_scale(area: np.ndarray, tp: TrackParams) -> tuple[float | None, float]:
+    """The median blob diameter 2√(area/π) (px) of one frame's blobs, None for fewer than three,
+    and the factor max(1, d / ``tp.marker_px``) by which the tracker's motion distances
+    (``predict_gate_px``, ``nn_max``) grow for markers larger than those they were chosen for
+    (1 when ``tp.marker_px`` is 0 or d is unknown)."""
+    if len(area) < 3:
+        return None, 1.0
+    d = float(2 * np.sqrt(np.median(area) / np.pi))
+    return d, (max(1.0, d / tp.marker_px) if tp.marker_px > 0 else 1.0)
 
 
 def _lk(half_a: np.ndarray, half_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
@@ -249,18 +271,25 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
             stats.noise_sigma = blob.noise_sigma
         t0 = time.perf_counter()
         half = cv2.pyrDown(frame)  # pyramid level 1: for LK and for the background estimate
-        xy, _ = detect_blobs(frame, blob, half=half)
+        xy, area = detect_blobs(frame, blob, half=half)
         stats.seconds_detect += time.perf_counter() - t0
-        return half, xy
+        return half, xy, area
 
     prev_img = prev_pts = prev_v = None
     pending = None  # frame 0 waits for frame 1
     ids = _TrackIds()
     lost = _LostTracks(track.coast_frames)
     detected = prefetch(frames, detect, depth=8) if threaded else map(detect, frames)
-    for t, (img, xy) in enumerate(detected):
+    sized = False  # the markers' size measured (and the motion distances scaled to it)
+    for t, (img, xy, area) in enumerate(detected):
         pts = xy - 0.5  # OpenCV works in pixel-centre coordinates
         t1 = time.perf_counter()
+        if not sized:
+            stats.marker_px, stats.motion_scale = marker_scale(area, track)
+            sized = stats.marker_px is not None
+            if stats.motion_scale != 1.0:
+                track = replace(track, predict_gate_px=track.predict_gate_px * stats.motion_scale,
+                                nn_max=track.nn_max * stats.motion_scale)
         ready = []
         if t == 0:
             pending = (img, pts, xy)

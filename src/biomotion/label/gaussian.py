@@ -16,7 +16,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy import special, stats
+from scipy import special
 
 __all__ = ["fit_gaussian", "floor_covariance", "neg_log_density", "log_ellipsoid_volume"]
 
@@ -60,7 +60,9 @@ def log_ellipsoid_volume(cov: np.ndarray, *, mass: float = 0.99) -> float:
 @lru_cache(maxsize=64)
 def _log_unit_ellipsoid_volume(mass: float, d: int) -> float:
     """log volume of the ellipsoid holding ``mass`` of the standard normal in d dimensions.
-    Cached: scipy's χ² quantile costs about 0.1 ms a call, and loading a model asks for the same
-    few (mass, d) pairs a thousand times."""
-    r2 = stats.chi2.ppf(mass, d)
+    Cached: the χ² quantile costs about 0.1 ms a call, and loading a model asks for the same
+    few (mass, d) pairs a thousand times. The quantile is 2 · P⁻¹(d/2, mass), P the regularised
+    lower incomplete gamma function: what ``scipy.stats.chi2.ppf`` computes, to the last bit,
+    without importing ``scipy.stats`` (0.6 s, a third of a command's start-up)."""
+    r2 = 2.0 * special.gammaincinv(d / 2, mass)
     return float(d / 2 * np.log(np.pi) - special.gammaln(d / 2 + 1) + d / 2 * np.log(r2))

@@ -12,6 +12,7 @@ freed with its last reference) and pyplot's import is saved (0.5 s the first tim
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,27 @@ import numpy as np
 from ..errors import BiomotionError
 from ..fileio import atomic_path
 
-__all__ = ["plot_part_errors", "plot_view_errors", "plot_file_errors", "plot_experiment"]
+__all__ = ["plot_part_errors", "plot_view_errors", "plot_file_errors", "plot_experiment", "preload"]
+
+
+def preload() -> threading.Thread:
+    """Import matplotlib's figure and Agg canvas on a background thread, and return it.
+
+    The first plot of a process spends about 0.6 s importing them (`biomotion run` plots once,
+    at the end, when the video has a truth file): a caller that will plot starts this early,
+    so that the imports overlap its other work. A later import waits for this one to finish
+    (Python's import lock); an import error is left for that later import to raise.
+    """
+    def load() -> None:
+        try:
+            import matplotlib.backends.backend_agg  # noqa: F401
+            import matplotlib.figure  # noqa: F401
+        except Exception:  # noqa: BLE001 - the plot itself imports again and reports it
+            pass
+
+    thread = threading.Thread(target=load, daemon=True, name="biomotion-preload-matplotlib")
+    thread.start()
+    return thread
 
 
 def _figure(width: float, height: float):

@@ -153,6 +153,10 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     track = track or TrackParams()
     if any((out_dir / f).resolve() == video.resolve() for f in RUN_FILES):
         raise BiomotionError(f"{video}: the outputs in {out_dir} would overwrite the input video")
+    if truth_path is not None:  # the evaluation's plot: its imports overlap the labelling
+        from .plots import preload
+
+        preload()
     created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)

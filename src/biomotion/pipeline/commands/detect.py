@@ -48,6 +48,11 @@ def add_detect_args(p) -> None:
                    help=f"forward-backward LK error allowed, px (default {t.fb_max:g})")
     g.add_argument("--nn-max", type=float, default=t.nn_max,
                    help=f"nearest-neighbour fallback gate, px (default {t.nn_max:g})")
+    g.add_argument("--marker-px", type=float, default=t.marker_px,
+                   help="--predict-gate and --nn-max are for markers up to this many px across; for larger ones "
+                        "(the median blob of the first frame) both grow in proportion, as a person's motion in "
+                        f"pixels grows with their size (default {t.marker_px:g}; the markers of a person at "
+                        "200 px/m; 0: never)")
 
 
 def params_from(args):
@@ -56,11 +61,12 @@ def params_from(args):
 
     from ...detect import BlobParams, TrackParams
 
-    for name in ("k_sigma", "min_contrast", "noise_sigma", "elongation", "fb_max", "nn_max", "predict_gate"):
+    for name in ("k_sigma", "min_contrast", "noise_sigma", "elongation", "fb_max", "nn_max", "predict_gate",
+                 "marker_px"):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
             raise BiomotionError(f"--{name.replace('_', '-')} must be a finite number, got {v}")
-    for name in ("k_sigma", "noise_sigma", "fb_max", "nn_max", "predict_gate"):
+    for name in ("k_sigma", "noise_sigma", "fb_max", "nn_max", "predict_gate", "marker_px"):
         v = getattr(args, name)
         if v is not None and v < 0:
             raise BiomotionError(f"--{name.replace('_', '-')} must be >= 0, got {v}")
@@ -74,7 +80,7 @@ def params_from(args):
     if args.coast_frames < 0:
         raise BiomotionError(f"--coast-frames must be >= 0, got {args.coast_frames}")
     track = TrackParams(use_lk=not args.no_lk, fb_max=args.fb_max, nn_max=args.nn_max,
-                        predict_gate_px=args.predict_gate, coast_frames=args.coast_frames)
+                        predict_gate_px=args.predict_gate, coast_frames=args.coast_frames, marker_px=args.marker_px)
     return blob, track
 
 
@@ -120,6 +126,10 @@ def main(args) -> int:
             raise BiomotionError(f"{args.video}: no frames could be decoded")
     wall = time.perf_counter() - t0
     n = max(st.frames, 1)
+    if st.motion_scale != 1.0:
+        say(f"markers {st.marker_px:.1f} px across (first frame's median blob): the prediction gate and the "
+            f"nearest-neighbour gate x{st.motion_scale:.2f} ({track.predict_gate_px * st.motion_scale:.1f} and "
+            f"{track.nn_max * st.motion_scale:.1f} px; --marker-px 0 keeps them as given)")
     say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
         f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.predicted} predicted, {st.resumed} resumed, {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
         f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
