@@ -15,7 +15,17 @@ nearest candidate (within 1.5 px) has a velocity more than 2 px/frame from the t
 
 The gate (5 px) was chosen on walks and happy walks of seeds 31 and 32.
 
+``--recovery``: the issue's two recovery checks, from pixels, instead. Each seed's walk
+(``--frames`` frames, the same model and video settings, and 5% of the markers dropped at random
+by the renderer) is rendered with its left elbow and wrist not drawn in frames 100–129 (a
+30-frame full occlusion of one arm); the frames until both are labelled right again, and stay
+right for a second frame, are counted after the arm reappears. Then the first 30 frames of the
+clean video's candidates get 30 spurious points each (the same 30 points throughout, started
+uniformly over the frame and moving at up to 4 px/frame, each on a track of its own), and the
+label error over the rest of the video is compared with the clean start's.
+
 Usage: python benchmarks/accuracy_temporal.py [--seeds 41,42] [--styles walk,happy-walk,dance] [--gates 5,0]
+       python benchmarks/accuracy_temporal.py --recovery [--seeds 41,42]
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,8 +55,11 @@ def main() -> None:
     ap.add_argument("--styles", default="walk,happy-walk")
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--gates", default="5,0", help="predict_gate_px values of the detectors compared")
+    ap.add_argument("--recovery", action="store_true", help="the arm-occlusion and bad-start checks instead")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
+    if args.recovery:
+        return recovery([int(s) for s in args.seeds.split(",")], args.frames, tmp)
     print(f"{'style':10s} {'seed':>4s} {'gate':>4s} {'vel>2':>6s} {'mode':8s} {'label':>7s} {'frame':>7s} "
           f"{'label L/R':>9s} {'frame L/R':>9s} {'label hf':>8s} {'frame hf':>8s} {'relabelled':>10s} {'seconds':>8s}")
     for style in args.styles.split(","):
@@ -69,6 +83,65 @@ def main() -> None:
                           f"{r['frame_error']:>7.2%} {r['label_error_mod_swap']:>9.2%} {r['frame_error_mod_swap']:>9.2%} "
                           f"{r['label_error_hidden_found']:>8.2%} {r['frame_error_hidden_found']:>8.2%} "
                           f"{st.temporal_resolved:>10d} {dt:>8.2f}", flush=True)
+
+
+def recovery(seeds: list, frames: int, tmp: Path) -> None:
+    """The arm-occlusion and bad-start checks from pixels (module docstring, ``--recovery``)."""
+    from biomotion.body import PART_INDEX
+    from biomotion.tracks import Candidates, Labels, Truth
+
+    train = [synthesize("walk", seed=s, n_frames=300) for s in range(11, 23)]
+    cm = compile_model(fit_model(training_truths(train, [40, 45, 50], px_per_m=200, dropout=0.02), GRAPH_A))
+    arm = [PART_INDEX[p] for p in ("left_elbow", "left_wrist")]
+    hide = slice(100, 130)
+    print(f"recovery checks, walks of {frames} frames from pixels (noise 10, texture, 10 distractors, 5% of the "
+          "markers dropped), azimuth 45, missing parts allowed")
+    for seed in seeds:
+        motion = synthesize("walk", seed=seed, n_frames=frames)
+        cam, _ = subject_camera(motion, azimuth=45, px_per_m=200, follow=True)
+        pos = motion.positions.copy()
+        pos[hide, arm] = np.nan  # the arm is not drawn: hidden in the truth too
+        hidden = replace(motion, positions=pos)
+        settings = SynthSettings(noise=10, texture=True, distractors=10, dropout=0.05, seed=seed)
+        for name, mot in (("clean", motion), ("arm hidden 100-129", hidden)):
+            video = SyntheticVideo(mot, cam, settings)
+            path = tmp / f"rec-{seed}-{len(name)}.mp4"
+            write_synthetic_video(video, path, progress=False)
+            cands, _ = detect_video(read_video_frames(path))
+            truth = video.truth
+            if name == "clean":
+                rng = np.random.default_rng(seed)  # 30 points moving at constant velocity, each its own track
+                p0 = rng.uniform(0, 1, (30, 2)) * [cam.width, cam.height]
+                v = rng.uniform(-4, 4, (30, 2))
+                noisy = [np.concatenate([c, np.column_stack([p0 + t * v, v])]) if t < 30 else c
+                         for t, c in enumerate(cands.frames)]
+                tracks = [np.concatenate([tr, 10 ** 6 + np.arange(30)]) if t < 30 else tr
+                          for t, tr in enumerate(cands.tracks)]
+                bad = Candidates(noisy, tracks)
+                rest = slice(30, None)
+                sub = Truth(truth.xy[rest], truth.v[rest], truth.visible[rest])
+                line = []
+                for mode in ("off", "online", "offline"):
+                    errs = []
+                    for c in (cands, bad):
+                        lab, _ = label_candidates(cm, c, allow_missing=True, temporal=mode)
+                        errs.append(evaluate_labels(Labels(lab.candidate[rest], lab.values[rest],
+                                                           labelled=lab.labelled), sub)["label_error"])
+                    line.append(f"{mode} {errs[0]:.2%} -> {errs[1]:.2%}")
+                print(f"  seed {seed}, bad start (30 spurious points in each of frames 0-29), label error over "
+                      f"frames 30-{frames - 1}, clean start -> bad start: " + ", ".join(line), flush=True)
+            else:
+                line = []
+                for mode in ("off", "online", "offline"):
+                    lab, _ = label_candidates(cm, cands, allow_missing=True, temporal=mode)
+                    back = []
+                    for n in arm:
+                        d = np.hypot(*(lab.values[hide.stop:, n, :2] - truth.xy[hide.stop:, n]).T)
+                        ok = (d <= 3) | (~truth.visible[hide.stop:, n] & (lab.candidate[hide.stop:, n] < 0))
+                        back.append(int(np.argmax(ok & np.r_[ok[1:], True])) if ok.any() else len(ok))
+                    line.append(f"{mode} {max(back)}")
+                print(f"  seed {seed}, left arm hidden in frames 100-129: frames after it reappears until both "
+                      "its parts are right (two frames running): " + ", ".join(line), flush=True)
 
 
 def _velocity_misses(cands, truth, *, near_px: float = 1.5, off_px: float = 2.0) -> float:

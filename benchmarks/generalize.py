@@ -293,8 +293,9 @@ def main():
                 for cam_name, follow, ppm, size in settings:
                     jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
         videos = {}
-        # v2: seeds from crc32 of the clip key; v3: with tracks; v4: cluster fit
-        cache = Path(args.out) / f"videos-{frames}-v4.pkl"
+        # v2: seeds from crc32 of the clip key; v3: with tracks; v4: cluster fit; v5: the tracker's
+        # gates grown with the markers' size
+        cache = Path(args.out) / f"videos-{frames}-v5.pkl"
         if cache.exists():  # rendered and detected videos of an earlier run with the same clips
             import pickle
 

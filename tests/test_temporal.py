@@ -98,8 +98,8 @@ def test_candidates_csv_keeps_tracks_and_reads_old_files(tmp_path):
         read_candidates(tmp_path / "bad.csv")
 
 
-def _candidates(truth, *, seed, spurious=8, jitter=0.4):
-    cands, _, kept = corrupt(truth, spurious=spurious, jitter=jitter, drop=0.02, seed=seed)
+def _candidates(truth, *, seed, spurious=8, jitter=0.4, drop=0.02):
+    cands, _, kept = corrupt(truth, spurious=spurious, jitter=jitter, drop=drop, seed=seed)
     return cands, kept
 
 
@@ -123,7 +123,7 @@ def test_a_hidden_arm_comes_back_within_five_frames(model):
     truth = _truth(42, 240)
     arm = [PART_INDEX[p] for p in ("left_elbow", "left_wrist")]
     truth.visible[100:130, arm] = False  # a 30-frame full occlusion of one arm
-    cands, kept = _candidates(truth, seed=6, spurious=6)
+    cands, kept = _candidates(truth, seed=6, spurious=6, drop=0.05)  # and 5% of the markers dropped at random
     for mode in ("online", "offline"):
         lab, _ = label_candidates(cm, cands, allow_missing=True, temporal=mode, person_threshold=None)
         for n in arm:
