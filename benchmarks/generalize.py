@@ -378,7 +378,8 @@ def main():
     if not args.no_extras:
         with mp.get_context("spawn").Pool(args.workers) as pool:
             out = list(pool.imap_unordered(render_and_detect, jobs))
-    print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
+    if out:
+        print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
     for key, fr, tr in sorted(out, key=lambda x: (x[0][0], x[0][1])):
         lab, st = label_candidates(cm, Candidates(*fr), allow_missing=True, scale="auto", max_nodes=args.max_nodes,
                                    temporal=args.temporal)
