@@ -20,9 +20,10 @@ The gate (5 px) was chosen on walks and happy walks of seeds 31 and 32.
 by the renderer) is rendered with its left elbow and wrist not drawn in frames 100–129 (a
 30-frame full occlusion of one arm); the frames until both are labelled right again, and stay
 right for a second frame, are counted after the arm reappears. Then the first 30 frames of the
-clean video's candidates get 30 spurious points each (the same 30 points throughout, started
-uniformly over the frame and moving at up to 4 px/frame, each on a track of its own), and the
-label error over the rest of the video is compared with the clean start's.
+clean video's candidates get 30 spurious points each (as `biomotion.corrupt` makes them: uniform
+over the body's bounding box enlarged by a quarter, moving with the velocities of body parts, new
+points on new tracks every frame), and the label error over the rest of the video is compared
+with the clean start's.
 
 Usage: python benchmarks/accuracy_temporal.py [--seeds 41,42] [--styles walk,happy-walk,dance] [--gates 5,0]
        python benchmarks/accuracy_temporal.py --recovery [--seeds 41,42]
@@ -88,6 +89,7 @@ def main() -> None:
 def recovery(seeds: list, frames: int, tmp: Path) -> None:
     """The arm-occlusion and bad-start checks from pixels (module docstring, ``--recovery``)."""
     from biomotion.body import PART_INDEX
+    from biomotion.corrupt import corrupt
     from biomotion.tracks import Candidates, Labels, Truth
 
     train = [synthesize("walk", seed=s, n_frames=300) for s in range(11, 23)]
@@ -110,24 +112,25 @@ def recovery(seeds: list, frames: int, tmp: Path) -> None:
             cands, _ = detect_video(read_video_frames(path))
             truth = video.truth
             if name == "clean":
-                rng = np.random.default_rng(seed)  # 30 points moving at constant velocity, each its own track
-                p0 = rng.uniform(0, 1, (30, 2)) * [cam.width, cam.height]
-                v = rng.uniform(-4, 4, (30, 2))
-                noisy = [np.concatenate([c, np.column_stack([p0 + t * v, v])]) if t < 30 else c
-                         for t, c in enumerate(cands.frames)]
-                tracks = [np.concatenate([tr, 10 ** 6 + np.arange(30)]) if t < 30 else tr
+                # clutter as `corrupt` makes it: uniform over the body's box enlarged by a quarter, with
+                # the velocities of body parts, new points (and tracks) every frame
+                fake, src, _ = corrupt(truth, spurious=30, jitter=0.5, seed=seed)
+                extra = [fake.frames[t][src[t, :len(fake.frames[t])] == -1] for t in range(30)]
+                noisy = [np.concatenate([c, extra[t]]) if t < 30 else c for t, c in enumerate(cands.frames)]
+                tracks = [np.concatenate([tr, 10 ** 6 + 30 * t + np.arange(len(extra[t]))]) if t < 30 else tr
                           for t, tr in enumerate(cands.tracks)]
                 bad = Candidates(noisy, tracks)
-                rest = slice(30, None)
-                sub = Truth(truth.xy[rest], truth.v[rest], truth.visible[rest])
                 line = []
                 for mode in ("off", "online", "offline"):
-                    errs = []
-                    for c in (cands, bad):
+                    errs = {}
+                    for which, c in (("clean", cands), ("bad", bad)):
                         lab, _ = label_candidates(cm, c, allow_missing=True, temporal=mode)
-                        errs.append(evaluate_labels(Labels(lab.candidate[rest], lab.values[rest],
-                                                           labelled=lab.labelled), sub)["label_error"])
-                    line.append(f"{mode} {errs[0]:.2%} -> {errs[1]:.2%}")
+                        for part in (slice(0, 30), slice(30, None)):
+                            sub = Truth(truth.xy[part], truth.v[part], truth.visible[part])
+                            errs[which, part.start] = evaluate_labels(
+                                Labels(lab.candidate[part], lab.values[part], labelled=lab.labelled), sub)["label_error"]
+                    line.append(f"{mode} {errs['clean', 30]:.2%} -> {errs['bad', 30]:.2%} (frames 0-29: "
+                                f"{errs['clean', 0]:.2%} -> {errs['bad', 0]:.2%})")
                 print(f"  seed {seed}, bad start (30 spurious points in each of frames 0-29), label error over "
                       f"frames 30-{frames - 1}, clean start -> bad start: " + ", ".join(line), flush=True)
             else:
