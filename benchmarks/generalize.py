@@ -21,7 +21,10 @@ then the same tables modulo left/right at every azimuth. That second table is th
 model (the default) can be held to: an orthographic image of a person seen from azimuth a is
 also the image of a person seen from −a with left and right swapped (the depth reflection), so
 only a model that knows the view in advance (the leave-one-out models here, each trained at
-A ± 10) can label left and right from pixels. Both errors are written to the JSON. Also: the
+A ± 10) can label left and right from pixels. Both errors are written to the JSON. The four
+tables are printed again with "modulo left/right" read as modulo the mirror image (docs/MODEL.md,
+"Metrics": the body that really projects onto the same dots, whose hidden and visible markers
+exchange where they overlap; the plain swap keeps the same side in front). Also: the
 paper's setting (same person, same view, clean projections) and a scale sweep (a model at 200
 px/m labelling 80 and 500 px/m videos).
 
@@ -89,23 +92,29 @@ def evaluate(labels, truth):
     return evaluate_labels(labels, truth)
 
 
-def score(r, az, *, mod_all=False):
+def score(r, az, *, mod_all=False, mirror=False):
     """The issue's measure (strict, modulo left/right at the side views), or modulo left/right
-    at every azimuth with ``mod_all``."""
-    return r["label_error_mod_swap"] if mod_all or az in SWAP_AZIMUTHS else r["label_error"]
+    at every azimuth with ``mod_all``; "modulo left/right" is the plain swap, or with ``mirror``
+    the mirror image (docs/MODEL.md, "Metrics": the body that really projects onto the same
+    dots, its hidden and visible markers exchanged where they overlap)."""
+    mod = r["label_error_mirror"] if mirror else r["label_error_mod_swap"]
+    return mod if mod_all or az in SWAP_AZIMUTHS else r["label_error"]
 
 
-def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False):
+def table(results, model_name, azimuths, settings, max_nodes, *, mod_all=False, mirror=False):
     """Print the error table of one model over the rows of ``results`` (``mod_all``: modulo
-    left/right at every azimuth, the measure a 360° model can be held to; see the module docstring)."""
+    left/right at every azimuth, the measure a 360° model can be held to; see the module
+    docstring; ``mirror``: modulo the mirror image rather than the plain swap, skipped for rows
+    of runs that did not record it)."""
 
     def err(r, az):
-        return score(r, az, mod_all=mod_all)
+        return score(r, az, mod_all=mod_all, mirror=mirror)
 
     rows = [r for r in results if r["model"] == model_name]
-    if not rows:
+    if not rows or (mirror and not all("label_error_mirror" in r for r in rows)):
         return
-    what = "modulo L/R at every azimuth" if mod_all else "strict 30-150 deg, mod L/R at 0/15/165/180"
+    mod = "the mirror image" if mirror else "L/R"
+    what = f"modulo {mod} at every azimuth" if mod_all else f"strict 30-150 deg, mod {mod} at 0/15/165/180"
     print(f"\n## {model_name} model: label error ({what}), mean over "
           f"{len({r['subject'] for r in rows})} subjects; FA / FR = false accept / reject rates")
     cols = [(c, p) for c, _, p, _ in settings]
@@ -172,7 +181,8 @@ def _loso_init(aug, synth_aug, azimuths, max_nodes, temporal):
     _LOSO.update(aug=aug, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
 
 
-_ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "false_accept_rate",
+_ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "label_error_mirror",
+             "frame_error_mirror", "false_accept_rate",
              "false_reject_rate", "wrong_label_rate")
 
 
@@ -239,9 +249,10 @@ def main():
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
         azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default")})
-        for mod_all in (False, True):
-            table(rows, "loso", azs, SETTINGS, args.max_nodes, mod_all=mod_all)
-            table(rows, "default", azs, SETTINGS, args.max_nodes, mod_all=mod_all)
+        for mirror in (False, True):
+            for mod_all in (False, True):
+                table(rows, "loso", azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
+                table(rows, "default", azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
         for r in rows:
             if r.get("model") in ("same-person", "scale"):
                 print(r)
@@ -331,9 +342,10 @@ def main():
         order = {n: i for i, n in enumerate(held_out)}
         results.sort(key=lambda r: (order[r["subject"]], r["azimuth"], r["camera"], r["px_per_m"], r["model"]))
 
-        for mod_all in (False, True):
-            table(results, "loso", azimuths, settings, args.max_nodes, mod_all=mod_all)
-            table(results, "default", azimuths, settings, args.max_nodes, mod_all=mod_all)
+        for mirror in (False, True):
+            for mod_all in (False, True):
+                table(results, "loso", azimuths, settings, args.max_nodes, mod_all=mod_all, mirror=mirror)
+                table(results, "default", azimuths, settings, args.max_nodes, mod_all=mod_all, mirror=mirror)
         save(results)
 
     # ---- the paper's setting: same person (Bandai actor), same view, clean projections
