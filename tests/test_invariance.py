@@ -141,19 +141,50 @@ def test_scale_tracking_searches_less_and_falls_back_when_the_size_jumped(relati
     real = scale_mod.relaxed_costs
     monkeypatch.setattr(scale_mod, "relaxed_costs", lambda cm, frames, **kw: (runs.append(len(frames)),
                                                                                real(cm, frames, **kw))[1])
-    _, full = scale_mod.choose_view_and_scale([cm], cands.frames)
+    every = scale_mod.ScaleSearch(screen=0)  # every coarse scale scored on every sampled frame
+    _, full = scale_mod.choose_view_and_scale([cm], cands.frames, search=every)
     n_full, runs[:] = sum(runs), []
-    _, tracked = scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous))
+    _, tracked = scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous), search=every)
     n_tracked = sum(runs)
     assert abs(np.log(full / 1.6)) < 0.03 and abs(np.log(tracked / full)) < 0.01
     runs[:] = []
     scale_mod.choose_view_and_scale([cm], cands.frames, previous=(0, 1.6 * previous),
-                                    search=scale_mod.ScaleSearch(track=False))
+                                    search=scale_mod.ScaleSearch(track=False, screen=0))
     assert sum(runs) == n_full  # tracking off: every window searched in full
     if abs(np.log(previous)) < 0.2:
         assert n_tracked < 0.5 * n_full  # one component: the fine grid only (9 of 22 grid points)
     else:  # the fine grid's best point lay at its edge: searched in full as well
         assert n_tracked > n_full
+
+
+def test_screening_ranks_every_choice_on_a_few_frames_and_the_best_on_all():
+    """`_best_row` with ``screen``: every row (a component and scale) is scored on 3 evenly
+    spaced sampled frames, the 4 best of them on the other 9 as well, and the answer is the
+    best of those 4 by the same clipped total as the full search; without screening, or with as
+    many kept as there are rows, it is the full search's argmin."""
+    import biomotion.label.scale as scale_mod
+
+    rng = np.random.default_rng(5)
+    sample = [np.full((16, 4), float(i)) for i in range(12)]  # frame i: its column in the table
+    asked = []
+    for _ in range(200):
+        table = rng.gamma(2.0, 10.0, size=(20, 12)) + rng.normal(0, 30, size=(20, 1))
+
+        def costs(rows, frames, table=table):
+            asked.append((len(rows), len(frames)))
+            return table[np.ix_(rows, [int(f[0, 0]) for f in frames])]
+
+        full = int(np.argmin(scale_mod._totals(table, 40.0)))
+        assert scale_mod._best_row(costs, 20, sample, scale_mod.ScaleSearch(screen=0)) == full
+        assert scale_mod._best_row(costs, 20, sample, scale_mod.ScaleSearch(screen=3, keep=20)) == full
+        asked.clear()
+        got = scale_mod._best_row(costs, 20, sample, scale_mod.ScaleSearch(screen=3, keep=4))
+        assert asked == [(20, 3), (4, 9)]  # 96 DP runs' worth instead of 240
+        first = [0, 6, 11]  # np.linspace(0, 11, 3) rounded
+        kept = np.argsort(scale_mod._totals(table[:, first], 40.0), kind="stable")[:4]
+        assert got in kept and got == kept[int(np.argmin(scale_mod._totals(table[kept], 40.0)))]
+        if full in kept:
+            assert got == full
 
 
 def test_scale_search_on_a_motion_the_model_explains_poorly():

@@ -61,6 +61,21 @@ best component (K·S + F·S DP runs for K components and S sampled frames instea
 for a coarse grid of C: 252 instead of 1,980 with the defaults). The view may jump to any
 component; the scale may move one coarse step a window. When the fine grid's best point is at
 its edge (the person's size moved further than that) the window is searched in full.
+
+Screening. Choosing among components and coarse scales (K·C choices for the full search, K for
+the component at a known or tracked scale) scores each on every sampled frame. Most choices are
+far off on any frame, so each is first scored on ``ScaleSearch.screen`` (4) evenly spaced
+frames of the sample, and only the ``keep`` (4) best of them on the other frames too; the
+answer is the best of those by the same clipped total (its per-frame minimum then taken over
+them). This is a heuristic: the choice the full scoring makes can be missed if it looks poor on
+the screening frames. On the development clips (second clips of CMU 02, 16 and 03 and
+synthetic walkers 61–66; 0–180° in 30° steps; static and following camera at 100 and 250 px/m;
+120 frames from pixels; the default 12-view model) it chose the same component and scale as
+the full scoring in all 252 full searches and all 252 tracked ones, in 42% and 75% of the time;
+so did screening on 3 frames, but on the person-present benchmark's tuning walkers
+(`benchmarks/person_present.py --tune`) 3 frames changed the per-frame decisions and 4 did not.
+With the defaults (K = 12, C = 13, S = 12, F = 9) a full search runs K·C·4 + 4·8 + F·S = 764 DP
+runs instead of K·C·S + F·S = 1,980, a tracked one K·4 + 4·8 + F·S = 188 instead of 252.
 """
 
 from __future__ import annotations
@@ -81,7 +96,10 @@ class ScaleSearch:
     """Settings of the scale search: the factor range [lo, hi], grid sizes, frames sampled per
     window, the per-frame clip of the cost excess (nats), the most candidates a sampled
     frame may have, and whether a window is searched near the previous window's answer
-    (``track``, module docstring) or always in full."""
+    (``track``, module docstring) or always in full. ``screen`` and ``keep``: the choices among
+    components and coarse scales are first ranked on ``screen`` of the sampled frames, and the
+    ``keep`` best are scored on all of them (module docstring, "Screening"); ``screen = 0``
+    scores every choice on every sampled frame."""
 
     lo: float = 0.25
     hi: float = 4.0
@@ -91,12 +109,16 @@ class ScaleSearch:
     clip: float = 40.0
     max_candidates: int = 64
     track: bool = True
+    screen: int = 4
+    keep: int = 4
 
     def __post_init__(self) -> None:
         if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
             raise ValueError(f"scale search range must satisfy 0 < lo < hi, got {self.lo}, {self.hi}")
         if self.coarse < 2 or self.fine < 1 or self.sample < 1:
             raise ValueError("scale search needs coarse >= 2, fine >= 1, sample >= 1")
+        if self.screen < 0 or self.keep < 1:
+            raise ValueError("scale search needs screen >= 0 and keep >= 1")
 
 
 def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False,
@@ -168,12 +190,44 @@ def _parabola(log_grid: np.ndarray, total: np.ndarray) -> tuple[float, bool]:
     return float(np.exp(log_grid[k])), 0 < k < len(log_grid) - 1 or len(log_grid) == 1
 
 
-def _best_component(cms: list, sample: list, scale: float, clip: float) -> int:
+def _best_row(costs, n_rows: int, sample: list, search: "ScaleSearch") -> int:
+    """The row r of least `_totals` over ``sample``, where ``costs(rows, frames)`` gives the
+    (len(rows), len(frames)) costs of some rows on some frames; with ``search.screen``, every
+    row is scored on that many evenly spaced frames of the sample first and only the
+    ``search.keep`` best of them on the rest (module docstring, "Screening")."""
+    every = list(range(n_rows))
+    if not search.screen or search.screen >= len(sample) or n_rows <= search.keep:
+        return int(np.argmin(_totals(costs(every, sample), search.clip)))
+    first = np.unique(np.linspace(0, len(sample) - 1, search.screen).round().astype(int))
+    rest = np.setdiff1d(np.arange(len(sample)), first)
+    screened = costs(every, [sample[i] for i in first])
+    kept = np.argsort(_totals(screened, search.clip), kind="stable")[:search.keep]
+    full = np.empty((len(kept), len(sample)))
+    full[:, first] = screened[kept]
+    full[:, rest] = costs([int(r) for r in kept], [sample[i] for i in rest])
+    return int(kept[int(np.argmin(_totals(full, search.clip)))])
+
+
+def _component_costs(cms: list, grid: np.ndarray, *, allow_missing: bool):
+    """``costs(rows, frames)`` for `_best_row` over the rows (component k, grid point g),
+    numbered k · len(grid) + g."""
+    def costs(rows: list, frames: list) -> np.ndarray:
+        out = np.empty((len(rows), len(frames)))
+        by_k: dict = {}
+        for i, r in enumerate(rows):
+            by_k.setdefault(r // len(grid), []).append((i, r % len(grid)))
+        for k, got in by_k.items():
+            c = _grid_costs(cms[k], frames, grid[[g for _, g in got]], allow_missing=allow_missing)
+            out[[i for i, _ in got]] = c
+        return out
+    return costs
+
+
+def _best_component(cms: list, sample: list, scale: float, search: "ScaleSearch") -> int:
     """The component whose costs at ``scale`` (missing parts allowed) explain ``sample`` best."""
     if len(cms) == 1:
         return 0
-    rows = np.concatenate([_grid_costs(cm, sample, np.array([scale])) for cm in cms])
-    return int(np.argmin(_totals(rows, clip)))
+    return _best_row(_component_costs(cms, np.array([scale]), allow_missing=True), len(cms), sample, search)
 
 
 def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None,
@@ -203,17 +257,16 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     if not sample:
         return None
     if scale is not None:
-        return _best_component(cms, sample, scale, search.clip), float(scale)
+        return _best_component(cms, sample, scale, search), float(scale)
     grid = np.geomspace(search.lo, search.hi, search.coarse)
     step = float(np.log(grid[1] / grid[0]))
     if previous is not None and search.track:
         s0 = float(np.clip(previous[1], search.lo, search.hi))
-        k = _best_component(cms, sample, s0, search.clip)
+        k = _best_component(cms, sample, s0, search)
         s, inside = _refine(cms[k], sample, s0, step, search)
         if inside:
             return k, s
-    rows = np.concatenate([_grid_costs(cm, sample, grid, allow_missing=False) for cm in cms])
-    best = int(np.argmin(_totals(rows, search.clip)))
+    best = _best_row(_component_costs(cms, grid, allow_missing=False), len(cms) * len(grid), sample, search)
     k, g = divmod(best, len(grid))
     return k, _refine(cms[k], sample, float(grid[g]), step, search)[0]
 
