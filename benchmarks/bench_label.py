@@ -15,8 +15,10 @@ default threshold), as a ratio of wall times measured in the same run.
 Then the labeller as `label` runs it with a view mixture (`SequenceLabeller`: the view chosen per
 window by likelihood, missing parts allowed, the default search budget and person-present
 threshold): frames per second at m = 16, 32, 64 with K = 1 and K = 8 components of the default
-360° model, on a walker the model never saw at 8 azimuths with m − 16 spurious points a frame;
-the slowest frame and the share of frames not solved exactly beside each.
+360° model, on a walker the model never saw at 8 azimuths with m − 16 spurious points a frame
+("person"), on clutter alone (m points a frame over the same body's box, moving like its
+parts: "clutter") and on the two windows alternating ("mixed"); the slowest frame, the share
+of frames not solved exactly and the share judged to hold no person beside each.
 
 Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal] [--no-mixture]
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
@@ -180,20 +182,25 @@ def mixture_rate(ms: list, n_frames: int) -> None:
         truths.append(t)
     print(f"view mixture (default model's components; {len(truths)} azimuths x {n_frames} frames; windows of "
           f"{n_frames}; missing allowed):")
-    print(f"{'m':>4} {'K':>3} {'frames/s':>9} {'slowest ms':>11} {'inexact':>8}")
+    print(f"{'video':>8} {'m':>4} {'K':>3} {'frames/s':>9} {'slowest ms':>11} {'inexact':>8} {'no person':>10}")
     for m in ms:
-        windows = [corrupt(t, spurious=m - 16, jitter=0.5, seed=m + i)[0].frames for i, t in enumerate(truths)]
-        for k in (1, 8):
-            pick = [3] if k == 1 else [int(round(i * len(comps) / k)) % len(comps) for i in range(k)]
-            seq = SequenceLabeller([comps[i] for i in pick], allow_missing=True, scale=None,
-                                   view_azimuths=[mix.azimuths[i] for i in pick])
-            t0 = time.perf_counter()
-            for w in windows:
-                seq.label_window(list(w))
-            dt = time.perf_counter() - t0
-            st = seq.stats
-            print(f"{m:>4} {k:>3} {st.frames / dt:>9.0f} {1000 * st.max_frame_seconds:>11.1f} "
-                  f"{100 * st.inexact_frames / st.frames:>7.1f}%", flush=True)
+        person = [corrupt(t, spurious=m - 16, jitter=0.5, seed=m + i)[0].frames for i, t in enumerate(truths)]
+        clutter = [corrupt(t, spurious=m, drop=1.0, jitter=0.5, seed=100 + m + i)[0].frames
+                   for i, t in enumerate(truths)]
+        videos = {"person": person, "clutter": clutter, "mixed": [w for pair in zip(person, clutter) for w in pair]}
+        for name, windows in videos.items():
+            for k in (1, 8):
+                pick = [3] if k == 1 else [int(round(i * len(comps) / k)) % len(comps) for i in range(k)]
+                seq = SequenceLabeller([comps[i] for i in pick], allow_missing=True, scale=None,
+                                       view_azimuths=[mix.azimuths[i] for i in pick])
+                t0 = time.perf_counter()
+                for w in windows:
+                    seq.label_window(list(w))
+                dt = time.perf_counter() - t0
+                st = seq.stats
+                print(f"{name:>8} {m:>4} {k:>3} {st.frames / dt:>9.0f} {1000 * st.max_frame_seconds:>11.1f} "
+                      f"{100 * st.inexact_frames / st.frames:>7.1f}% {100 * st.empty_frames / st.frames:>9.1f}%",
+                      flush=True)
 
 
 def temporal_cost(cm, repeats: int) -> None:

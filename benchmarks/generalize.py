@@ -25,8 +25,12 @@ A ± 10) can label left and right from pixels. Both errors are written to the JS
 tables are printed again with "modulo left/right" read as modulo the mirror image (docs/MODEL.md,
 "Metrics": the body that really projects onto the same dots, whose hidden and visible markers
 exchange where they overlap; the plain swap keeps the same side in front). Also: the
-paper's setting (same person, same view, clean projections) and a scale sweep (a model at 200
-px/m labelling 80 and 500 px/m videos).
+paper's setting (same person, same view, clean projections), camera motion (each subject's
+clip at 45° with a static and a following camera, rendered with one seed and image size, so
+that the background, noise and distractors are the same in the image, and labelled by its
+leave-one-out model with the search bounded by DP runs only: the difference between the two is
+the camera's; in the leave-one-subject-out tables the two cameras' clips have their own seeds
+and sizes) and a scale sweep (a model at 200 px/m labelling 80 and 500 px/m videos).
 
 Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR] [--extras-only]
 """
@@ -76,10 +80,11 @@ def render_and_detect(job):
     from biomotion.detect import detect_video
     from biomotion.render.synth import SynthSettings, SyntheticVideo
 
-    key, motion, az, follow, ppm, size = job
+    key, motion, az, follow, ppm, size = job[:6]
     cam, _ = subject_camera(motion, azimuth=az, px_per_m=ppm, width=size[0], height=size[1], follow=follow)
-    # a seed from the clip's key that is the same in every process (str hashes are randomised)
-    seed = zlib.crc32(repr(key).encode()) % 1000
+    # a seed from the clip's key that is the same in every process (str hashes are randomised),
+    # unless the job gives one
+    seed = job[6] if len(job) > 6 else zlib.crc32(repr(key).encode()) % 1000
     video = SyntheticVideo(motion, cam, SynthSettings(noise=10, texture=True, distractors=10, seed=seed))
     cands, _ = detect_video(video.frames(), threaded=False)
     t = video.truth
@@ -222,6 +227,50 @@ def _loso_subject(task):
                                  inexact=st.inexact_frames / st.frames, no_person=st.empty_frames / st.frames,
                                  **{k: r[k] for k in _ROW_KEYS}))
     return name, rows
+
+
+def camera_motion(motions, aug, synth_aug, frames, args, results, *, az=45):
+    """Static against following camera on the same clip, render seed and image size (the
+    issue's "within 0.5% of each other"); rows of model "camera" appended to ``results``."""
+    from biomotion.label import compile_model, fit_model
+    from biomotion.label.run import label_candidates, training_truths
+    from biomotion.tracks import Candidates, Truth
+
+    sizes = {100: (640, 480), 250: (1280, 720)}
+    jobs = []
+    for name, ms in motions.items():
+        c = clip(ms[0], frames)
+        for ppm, size in sizes.items():
+            seed = zlib.crc32(repr((name, az, ppm)).encode()) % 1000
+            for cam_name, follow in (("static", False), ("follow", True)):
+                jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size, seed))
+    t0 = time.perf_counter()
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        videos = {key: (Candidates(*fr), Truth(*tr)) for key, fr, tr in pool.imap_unordered(render_and_detect, jobs)}
+    print(f"\ncamera motion: {len(jobs)} clips rendered and detected in {time.perf_counter() - t0:.0f} s "
+          f"(static and following camera of each clip with one seed and image size; azimuth {az}; "
+          f"leave-one-out models; search bounded by {args.max_nodes} DP runs, no time budget)")
+    graph, occlusion = loso_graph(az)
+    diffs = []
+    for name in motions:
+        train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
+        cm = compile_model(fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
+                                                     occlusion_radius_m=occlusion), graph, features="relative"))
+        cells = []
+        for ppm in sizes:
+            err = {}
+            for cam_name in ("static", "follow"):
+                cands, truth = videos[(name, az, cam_name, ppm)]
+                lab, _ = label_candidates(cm, cands, allow_missing=True, scale="auto", max_nodes=args.max_nodes,
+                                          time_budget=None, temporal=args.temporal)
+                err[cam_name] = evaluate(lab, truth)["label_error"]
+                results.append({"model": "camera", "subject": name, "azimuth": az, "camera": cam_name,
+                                "px_per_m": ppm, "label_error": err[cam_name]})
+            diffs.append(abs(err["static"] - err["follow"]))
+            cells.append(f"{ppm} px/m {err['static']:.2%} / {err['follow']:.2%}")
+        print(f"  {name}: static / following: " + "; ".join(cells), flush=True)
+    print(f"static vs following camera, same clip and seed: |difference| median {np.median(diffs):.2%}, "
+          f"mean {np.mean(diffs):.2%}, max {np.max(diffs):.2%} ({len(diffs)} pairs)")
 
 
 SETTINGS = [("static", False, 100, (640, 480)), ("static", False, 250, (1280, 720)),
@@ -374,6 +423,14 @@ def main():
                   f"azimuth 45, clean projections), {kind} features: label error "
                   f"{np.average(errs, weights=n):.3%}")
             results.append({"model": "same-person", "features": kind, "label_error": float(np.average(errs, weights=n))})
+
+    # ---- camera motion: each subject's clip with a static and a following camera, rendered with
+    # the same seed and image size (the same background, noise and distractors in the image:
+    # only the person's path across it differs), labelled by its leave-one-out model at 45
+    # degrees with the search bounded by DP runs only (no time budget: the same labels on any
+    # machine), so that the difference is the camera's alone
+    if not args.no_extras:
+        camera_motion(motions, aug, synth_aug, frames, args, results)
 
     # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walker, from pixels)
     if args.no_extras:

@@ -268,6 +268,33 @@ def test_person_present_decision(default_components, walk_truth):
     assert off.label_window(clutter).person.all()
 
 
+def test_search_stops_once_a_frame_is_proven_below_the_person_threshold(default_components, walk_truth):
+    """With a person threshold the search starts from "no person" as a labelling that scores the
+    threshold: a frame whose labellings all score below it ends as soon as its bounds prove it,
+    with the decision the full search would make, and fewer DP runs; a frame that holds a
+    person gets the same labelling and cost as with no threshold."""
+    cms, azimuths = default_components
+    cm = cms[azimuths.index(60.0)]
+    rng = np.random.default_rng(11)
+    cands, _, _ = corrupt(walk_truth, spurious=8, jitter=0.5, seed=2)
+    frames = list(cands.frames[:20]) + [_clutter(walk_truth, t, int(rng.integers(16, 33)), rng) for t in range(40)]
+    got = solve_frames(cm, frames, allow_missing=True, max_nodes=100_000, person_threshold=DEFAULT_PERSON_THRESHOLD)
+    full = solve_frames(cm, frames, allow_missing=True, max_nodes=100_000, person_threshold=None)
+    assert all(r.exact for r in got + full)
+    stopped = 0
+    for g, f in zip(got, full):
+        assert g.person == (f.score >= DEFAULT_PERSON_THRESHOLD)
+        if g.person:
+            assert g.assignment == f.assignment and g.cost == pytest.approx(f.cost, abs=1e-9)
+        else:
+            assert all(c == -1 for c in g.assignment.values())
+            assert f.score <= g.score < DEFAULT_PERSON_THRESHOLD  # the score recorded bounds the best labelling's
+            stopped += 1 < g.nodes < f.nodes  # searched, and stopped before the full search's end
+    assert sum(g.person for g in got[:20]) == 20 and sum(not g.person for g in got[20:]) >= 30
+    assert stopped >= 3
+    assert sum(g.nodes for g in got) < 0.5 * sum(f.nodes for f in full)
+
+
 def test_person_decisions_follow_the_median_of_neighbouring_scores():
     scores = np.array([5, 5, 1, 5, 5, 1, 1, 5, 1, 1, 1.0])
     np.testing.assert_array_equal(person_decisions(scores, 4.1, 0), scores >= 4.1)  # each frame alone

@@ -41,7 +41,10 @@ so one threshold serves graphs of any size and models of any view. The relaxed D
 lower bound on C_best, so when (C_clutter − C_relaxed) / N is already below the threshold the
 frame holds no person
 whatever the search would find: it is labelled all missing at once (exact, and no search is
-needed on clutter-only frames, where the search is slowest). A frame the search did not solve
+needed on clutter-only frames, where the search is slowest). Otherwise the search starts with
+"no person" as a labelling of the cost that scores the threshold (`_lagrangian_search`,
+``give_up``): a frame whose labellings all cost more ends as soon as its bounds prove it, not
+when the best of them is found, and is scored just below the threshold. A frame the search did not solve
 exactly is scored from the tightest lower bound on C_best it proved (the cheapest open node's
 relaxed cost), so its score is an upper bound on the best labelling's, while its ``cost`` is
 that of the labelling returned.
@@ -235,7 +238,7 @@ _LAG_MIN_SHARED = 2
 
 
 def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time_budget: float | None,
-                       start: float) -> FrameResult:
+                       start: float, give_up: float = _INF) -> FrameResult:
     """Best-first branch and bound over the relaxation, its nodes bounded by Lagrangian duality.
 
     A node is a set of constraints (parts forced onto candidates, candidates forbidden to parts).
@@ -265,6 +268,14 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     labelling found (or the root's repair) is returned with ``exact=False`` and the cheapest
     open bound.
 
+    ``give_up`` (finite when a person-present threshold is given: the cost of a labelling that
+    scores exactly the threshold) starts the search with a virtual labelling of that cost, so
+    nodes that cannot beat it are closed and min-marginals prune against it: a frame whose best
+    distinct labelling costs more ends as soon as that is proven, with an empty assignment
+    (``exact=True``: whatever the search would find, the frame scores below the threshold).
+    Where the optimum costs less, nothing closed could have held it, and the search returns it
+    as without ``give_up``.
+
     Measured against the search before 2026-12-17 (plain splitting, every node bounded by its
     relaxed optimum alone, a greedy dive past three quarters of the budget, and the DP kernel
     before its fastmath inner loop), on frames recorded from the labeller: side views of real
@@ -288,16 +299,20 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     def spent() -> bool:
         return nodes >= max_nodes or (bool(time_budget) and time.perf_counter() >= start + time_budget)
 
-    best = FrameResult({}, _INF)  # the best distinct labelling met (its own cost)
+    # the best distinct labelling met (its own cost); an empty assignment: none cheaper than give_up yet
+    best = FrameResult({}, give_up)
 
     def offer(assign: dict, cost: float) -> None:
         nonlocal best
         if cost < best.cost:
             best = FrameResult(dict(assign), cost)
 
+    repaired = False  # whether a repair was offered (it may cost more than give_up)
+
     def offer_repair(res: FrameResult) -> None:
         """Offer ``res`` made distinct (`_distinct_repair` / `_assignment_repair`: one DP run)."""
-        nonlocal nodes
+        nonlocal nodes, repaired
+        repaired = True
         first = (_distinct_repair if frame.allow_missing else _assignment_repair)(frame, res, 0)
         nodes += 1
         offer(first.assignment, first.cost)
@@ -337,7 +352,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
                 break  # few shared candidates: branching resolves them
             if done(lo) or stall >= _LAG_STALL or step_no == _LAG_STEPS:
                 break
-            if not np.isfinite(best.cost):  # Polyak's step needs a target: the repaired optimum
+            if not best.assignment and not repaired:  # Polyak's step needs a target: the repaired optimum
                 offer_repair(res)
             step = theta * (best.cost - d) / float(g @ g)
             lam = np.maximum(0.0, lam + step * g)
@@ -396,7 +411,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         lo = max(lo, key)
         if root_lam is None:
             root_lam = lam.copy()
-        if best.cost < pruned_at and not (closed or done(lo) or spent()):
+        if best.assignment and best.cost < pruned_at and not (closed or done(lo) or spent()):
             prune(root_lam)
         if closed or done(lo):
             continue
@@ -417,8 +432,10 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         for f, fo in children(forbid, force, res):  # each solved when it is expanded
             heapq.heappush(heap, (lo, counter, f, fo, lam.copy(), None))
             counter += 1
-    if heap and not np.isfinite(best.cost):  # out of budget before any distinct labelling
-        offer_repair(root)
+    if heap and not best.assignment:  # out of budget before any distinct labelling
+        repaired = (_distinct_repair if frame.allow_missing else _assignment_repair)(frame, root, 0)
+        nodes += 1
+        best = FrameResult(dict(repaired.assignment), repaired.cost)
     out = FrameResult(best.assignment, best.cost, nodes)
     if heap:
         out.exact, out.bound = False, min(lower, best.cost)
@@ -491,10 +508,17 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
             res = nobody(cm, bound)
         else:
             if _conflict(res.assignment) is not None:
-                res = _lagrangian_search(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start)
-            res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
-            if person_threshold is not None and res.score < person_threshold:
-                res = nobody(cm, res.score)
+                give_up = _INF if person_threshold is None else c_ref - person_threshold * n_parts
+                res = _lagrangian_search(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start,
+                                         give_up=give_up)
+            if not res.assignment:  # proven to score below the threshold: scored just below it
+                nodes = res.nodes
+                res = nobody(cm, float(np.nextafter(person_threshold, -_INF)))
+                res.nodes = nodes
+            else:
+                res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
+                if person_threshold is not None and res.score < person_threshold:
+                    res = nobody(cm, res.score)
         res.seconds = time.perf_counter() - start
         results.append(res)
     return results
