@@ -3,7 +3,10 @@
 Subjects: the fourteen CMU subjects and the Bandai-Namco actor in the motion-capture folder
 (``$BIOMOTION_MOCAP``), plus one synthetic walker. For each subject
 held out in turn, a model is trained on every other subject's motion (all their files, two
-augmented copies each, plus synthetic walkers seeds 101–108), at 200 px/m, relative features,
+augmented copies each, plus synthetic walkers seeds 101–108; ``--train-sources asf``: only the
+default model's sources, the CMU ASF/AMC subjects and the synthetic walker, without the BVH
+conversions and the Bandai actor, whose skeletons put the hips 0.34–0.40 m below the shoulders
+instead of 0.49–0.54: docs/GENERALISATION.md), at 200 px/m, relative features,
 graph (a) — graph (c), trained with the markers each view hides, within 15° of a side view, as
 the default mixture has it — at subject-relative azimuths A−10, A, A+10. It labels a clip of the
 held-out subject (``--frames`` frames from the middle of its first file, 60 Hz) rendered at
@@ -294,6 +297,10 @@ def main():
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="only print the tables of earlier runs' JSON files, merged")
     ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
+    ap.add_argument("--train-sources", default="all", choices=["all", "asf"],
+                    help="whose motion trains the leave-one-out models (and the other sections'): 'all' other "
+                    "subjects (default), or 'asf', the default model's sources only (the CMU ASF/AMC subjects "
+                    "and the synthetic walkers)")
     args = ap.parse_args()
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
@@ -332,8 +339,13 @@ def main():
     synth_train = [synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)]
     aug = {name: augment_motions(ms, copies=2, seed=i) for i, (name, ms) in enumerate(motions.items())}
     synth_aug = augment_motions(synth_train, copies=2, seed=99)
+    # the subjects whose motion may train a model: the default model's sources, or everyone
+    asf = {name for name, files in subs.items() if files and all(f.suffix == ".amc" for f in files)} | {"synthetic"}
+    train_aug = {name: ms for name, ms in aug.items() if args.train_sources == "all" or name in asf}
     print(f"{len(motions)} subjects ({', '.join(motions)}); loaded and augmented in {time.perf_counter() - t0:.0f} s; "
-          f"clips of {frames} frames at 60 Hz; azimuths {azimuths}", flush=True)
+          f"clips of {frames} frames at 60 Hz; azimuths {azimuths}; models trained on "
+          f"{'every other subject' if args.train_sources == 'all' else 'the other ASF/AMC and synthetic subjects'} "
+          f"({', '.join(train_aug)})", flush=True)
 
     def save(rows):
         out_dir = Path(args.out)
@@ -381,7 +393,7 @@ def main():
         # ---- leave one subject out: one held-out subject per task, in worker processes
         t0 = time.perf_counter()
         tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-        init = (aug, synth_aug, azimuths, args.max_nodes, args.temporal)
+        init = (train_aug, synth_aug, azimuths, args.max_nodes, args.temporal)
         with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
             for name, rows in pool.imap_unordered(_loso_subject, tasks):
                 results += rows
@@ -430,14 +442,14 @@ def main():
     # degrees with the search bounded by DP runs only (no time budget: the same labels on any
     # machine), so that the difference is the camera's alone
     if not args.no_extras:
-        camera_motion(motions, aug, synth_aug, frames, args, results)
+        camera_motion(motions, train_aug, synth_aug, frames, args, results)
 
     # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walker, from pixels)
     if args.no_extras:
         out = []
     from biomotion.pipeline.evaluate import evaluate_labels
 
-    train = synth_aug + [m for name, ms in aug.items() if name != "synthetic" for m in ms]
+    train = synth_aug + [m for name, ms in train_aug.items() if name != "synthetic" for m in ms]
     cm = compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=200, dropout=0.02), graph,
                                  features="relative"))
     test = clip(motions["synthetic"][0], max(frames, 120))
