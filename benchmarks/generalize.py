@@ -2,11 +2,14 @@
 
 Subjects: the fourteen CMU subjects and the Bandai-Namco actor in the motion-capture folder
 (``$BIOMOTION_MOCAP``), plus one synthetic walker. For each subject
-held out in turn, a model is trained on every other subject's motion (all their files, two
-augmented copies each, plus synthetic walkers seeds 101–108; ``--train-sources asf``: only the
-default model's sources, the CMU ASF/AMC subjects and the synthetic walker, without the BVH
-conversions and the Bandai actor, whose skeletons put the hips 0.34–0.40 m below the shoulders
-instead of 0.49–0.54: docs/GENERALISATION.md), at 200 px/m, relative features,
+held out in turn, a model of two components is trained, one on every other subject's motion
+and one on the other subjects among the default model's sources, the CMU ASF/AMC subjects and
+the synthetic walker, without the BVH conversions and the Bandai actor, whose skeletons put the
+hips 0.34–0.40 m below the shoulders instead of 0.49–0.54 (docs/GENERALISATION.md, "Which
+subjects train the models"); labelling chooses between them per window by likelihood, as it
+chooses a view mixture's components (``--train-sources all`` or ``asf``: one of the two alone).
+Each is trained on all the subjects' files, two augmented copies each, plus synthetic walkers
+seeds 101–108, at 200 px/m, relative features,
 graph (a) — graph (c), trained with the markers each view hides, within 15° of a side view, as
 the default mixture has it — at subject-relative azimuths A−10, A, A+10. It labels a clip of the
 held-out subject (``--frames`` frames from the middle of its first file, 60 Hz) rendered at
@@ -184,9 +187,10 @@ def loso_graph(az):
     return get_graph(D["graph"]), None
 
 
-def _loso_init(aug, synth_aug, azimuths, max_nodes, temporal):
-    """Worker set-up: the training motions and settings, sent once per process."""
-    _LOSO.update(aug=aug, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
+def _loso_init(groups, synth_aug, azimuths, max_nodes, temporal):
+    """Worker set-up: the training motions (one name -> motions dict per model component) and
+    settings, sent once per process."""
+    _LOSO.update(groups=groups, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
 
 
 _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "label_error_mirror",
@@ -203,24 +207,27 @@ def _loso_subject(task):
     from biomotion.label.run import label_candidates, training_truths
 
     name, videos = task
-    aug, synth_aug, azimuths = _LOSO["aug"], _LOSO["synth_aug"], _LOSO["azimuths"]
+    groups, synth_aug, azimuths = _LOSO["groups"], _LOSO["synth_aug"], _LOSO["azimuths"]
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"])
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
-    train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
+    trains = [[m for other, ms in group.items() if other != name for m in ms] + synth_aug for group in groups]
     rows = []
     for az in azimuths:
         graph, occlusion = loso_graph(az)
-        model = fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
-                                          occlusion_radius_m=occlusion), graph, features="relative")
-        cm = compile_model(model)
+        cms = [compile_model(fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
+                                                       occlusion_radius_m=occlusion), graph, features="relative"))
+               for train in trains]
         for cam_name, _, ppm, _ in SETTINGS:
             cands, truth = videos[(name, az, cam_name, ppm)]
-            lab, st = label_candidates(cm, cands, **kw)
+            if len(cms) == 1:
+                lab, st = label_candidates(cms[0], cands, **kw)
+            else:  # the components chosen per window by likelihood, as a view mixture's
+                lab, st = label_candidates(cms, cands, view_azimuths=[az] * len(cms), **kw)
             r = evaluate(lab, truth)
             row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
                    "temporal": _LOSO["temporal"], "scale": st.scale_median, "inexact": st.inexact_frames / st.frames,
-                   "no_person": st.empty_frames / st.frames,
+                   "no_person": st.empty_frames / st.frames, "components": st.components,
                    **{k: r[k] for k in _ROW_KEYS}}
             rows.append(row)
             if default_cms:
@@ -297,10 +304,12 @@ def main():
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="only print the tables of earlier runs' JSON files, merged")
     ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
-    ap.add_argument("--train-sources", default="all", choices=["all", "asf"],
-                    help="whose motion trains the leave-one-out models (and the other sections'): 'all' other "
-                    "subjects (default), or 'asf', the default model's sources only (the CMU ASF/AMC subjects "
-                    "and the synthetic walkers)")
+    ap.add_argument("--train-sources", default="both", choices=["both", "all", "asf"],
+                    help="whose motion trains the leave-one-out models: 'both' (default), a mixture of two "
+                    "components chosen per window by likelihood as view components are, one trained on 'all' "
+                    "other subjects and one on 'asf', the default model's sources (the CMU ASF/AMC subjects and "
+                    "the synthetic walkers); or one of the two alone. The camera-motion and scale sections "
+                    "train on 'all' unless 'asf' is given")
     args = ap.parse_args()
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
@@ -341,11 +350,16 @@ def main():
     synth_aug = augment_motions(synth_train, copies=2, seed=99)
     # the subjects whose motion may train a model: the default model's sources, or everyone
     asf = {name for name, files in subs.items() if files and all(f.suffix == ".amc" for f in files)} | {"synthetic"}
-    train_aug = {name: ms for name, ms in aug.items() if args.train_sources == "all" or name in asf}
+    asf_aug = {name: ms for name, ms in aug.items() if name in asf}
+    # the training sets of a leave-one-out model's components (each less the held-out subject)
+    groups = {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[args.train_sources]
+    train_aug = groups[0]  # the camera-motion and scale sections train one model
+    what = {"all": "every other subject", "asf": f"the other ASF/AMC and synthetic subjects ({', '.join(asf_aug)})",
+            "both": f"a mixture of two: every other subject, and the other ASF/AMC and synthetic subjects "
+                    f"({', '.join(asf_aug)})"}[args.train_sources]
     print(f"{len(motions)} subjects ({', '.join(motions)}); loaded and augmented in {time.perf_counter() - t0:.0f} s; "
-          f"clips of {frames} frames at 60 Hz; azimuths {azimuths}; models trained on "
-          f"{'every other subject' if args.train_sources == 'all' else 'the other ASF/AMC and synthetic subjects'} "
-          f"({', '.join(train_aug)})", flush=True)
+          f"clips of {frames} frames at 60 Hz; azimuths {azimuths}; leave-one-out models trained on {what}",
+          flush=True)
 
     def save(rows):
         out_dir = Path(args.out)
@@ -393,7 +407,7 @@ def main():
         # ---- leave one subject out: one held-out subject per task, in worker processes
         t0 = time.perf_counter()
         tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-        init = (train_aug, synth_aug, azimuths, args.max_nodes, args.temporal)
+        init = (groups, synth_aug, azimuths, args.max_nodes, args.temporal)
         with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
             for name, rows in pool.imap_unordered(_loso_subject, tasks):
                 results += rows

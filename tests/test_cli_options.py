@@ -235,6 +235,39 @@ def test_train_options_are_recorded_and_take_effect(tmp_path):
     assert code == 2 and "--augment-speed" in err
 
 
+def test_combine_puts_models_side_by_side_and_labelling_picks_the_one_that_fits(tmp_path):
+    """Two models of different views combined: a front view labelled with the mixture gets the
+    labels of the front model alone (chosen per window by likelihood), not the side one's; files
+    that cannot be combined, or one file, are refused with one line and no output."""
+    side = _train(tmp_path, "side", "--azimuth", "20")
+    front = _train(tmp_path, "front", "--azimuth", "90")
+    code, out, err = run_cli("combine", tmp_path / "side.json", tmp_path / "front.json", "--out", tmp_path / "both.json")
+    assert code == 0, err
+    assert "2 components from 2 files" in out
+    doc = json.loads((tmp_path / "both.json").read_text())
+    assert doc["azimuths"] == [None, None] and len(doc["components"]) == 2
+    assert doc["components"][1]["triangles"][0]["mean"] == front["triangles"][0]["mean"] != side["triangles"][0]["mean"]
+    code, _, err = run_cli("project", "--motion", "walk", "--seed", "5", "--frames", "60", "--azimuth", "90",
+                           "--follow", "--out", tmp_path / "t.csv")
+    assert code == 0, err
+    code, _, err = run_cli("corrupt", tmp_path / "t.csv", "--spurious", "4", "--seed", "1", "--out", tmp_path / "c.csv")
+    assert code == 0, err
+    labels = {}
+    for name in ("side", "front", "both"):
+        code, _, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / f"{name}.json",
+                               "--allow-missing", "--scale", "1", "--time-budget", "0",
+                               "--out", tmp_path / f"{name}.labels.csv")
+        assert code == 0, err
+        labels[name] = (tmp_path / f"{name}.labels.csv").read_text()
+    assert labels["both"] == labels["front"] != labels["side"]
+    code, _, err = run_cli("train", "--motion", "walk", "--frames", "60", "--azimuth", "90", "--features", "paper",
+                           "--out", tmp_path / "paper.json")
+    assert code == 0, err
+    for inputs in ((tmp_path / "front.json", tmp_path / "paper.json"), (tmp_path / "front.json",)):
+        code, _, err = run_cli("combine", *inputs, "--out", tmp_path / "bad.json")
+        assert code == 2 and len(err.strip().splitlines()) == 1 and not (tmp_path / "bad.json").exists(), err
+
+
 def test_train_occlusion_radius_hides_the_far_side_in_a_side_view(tmp_path):
     side, occluded = (_train(tmp_path, name, "--azimuth", "0,20", *flags)
                       for name, flags in (("side", ()), ("occ", ("--occlusion-radius", "0.03"))))

@@ -82,6 +82,7 @@ class LabelStats:
     dp_runs : int              DP solutions computed (1 per frame when no candidate is contested)
     scales : list of float     scale factor of each window
     views : list               azimuth (deg) of the component chosen for each window (None: unknown)
+    components : list          index of the component chosen for each window (in the model's order)
     temporal : str             the temporal mode used (off, online, offline)
     temporal_resolved : int    frames labelled again with the track prior
     temporal_changed : int     frames whose labels the track prior changed
@@ -100,6 +101,7 @@ class LabelStats:
     dp_runs: int = 0
     scales: list = field(default_factory=list)
     views: list = field(default_factory=list)
+    components: list = field(default_factory=list)
     temporal: str = "off"
     temporal_resolved: int = 0
     temporal_changed: int = 0
@@ -317,6 +319,7 @@ class SequenceLabeller:
         if n:
             st.scales.append(s)
             st.views.append(self.view_azimuths[k])
+            st.components.append(k)
         st.frames += n
         st.candidates += int(sum(len(f) for f in frames))
         st.seconds += time.perf_counter() - t0

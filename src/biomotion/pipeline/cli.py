@@ -67,7 +67,7 @@ def _with_flags(exc: BiomotionError, flags: dict) -> str:
 
 
 #: Options naming files a command reads, and files it writes (folders of run/batch excluded).
-_INPUT_DESTS = ("video", "candidates", "truth", "labels", "model", "motion", "asf", "mapping")
+_INPUT_DESTS = ("video", "candidates", "truth", "labels", "model", "models", "motion", "asf", "mapping")
 _OUTPUT_DESTS = ("out", "truth_out", "json", "plot", "frames_out")
 _FOLDER_OUTPUTS = ("run", "batch", "experiment")
 
