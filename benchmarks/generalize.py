@@ -187,6 +187,17 @@ def loso_graph(az):
     return get_graph(D["graph"]), None
 
 
+def loso_model(train: list, az: float):
+    """The compiled leave-one-out model for azimuth ``az`` trained on the motions ``train``: at
+    A − 10, A, A + 10, 200 px/m, 2% drop-outs, relative features, the graph of `loso_graph`."""
+    from biomotion.label import compile_model, fit_model
+    from biomotion.label.run import training_truths
+
+    graph, occlusion = loso_graph(az)
+    return compile_model(fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
+                                                   occlusion_radius_m=occlusion), graph, features="relative"))
+
+
 def _loso_init(groups, synth_aug, azimuths, max_nodes, temporal):
     """Worker set-up: the training motions (one name -> motions dict per model component) and
     settings, sent once per process."""
@@ -201,10 +212,10 @@ _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_
 def _loso_subject(task):
     """Worker: hold ``name`` out, train at each azimuth on everyone else, label its clips (and
     label them with the default model); returns (name, result rows)."""
-    from biomotion.label import compile_model, fit_model
+    from biomotion.label import compile_model
     from biomotion.label.default import default_model_path
     from biomotion.label.mixture import load_labeller
-    from biomotion.label.run import label_candidates, training_truths
+    from biomotion.label.run import label_candidates
 
     name, videos = task
     groups, synth_aug, azimuths = _LOSO["groups"], _LOSO["synth_aug"], _LOSO["azimuths"]
@@ -214,16 +225,11 @@ def _loso_subject(task):
     trains = [[m for other, ms in group.items() if other != name for m in ms] + synth_aug for group in groups]
     rows = []
     for az in azimuths:
-        graph, occlusion = loso_graph(az)
-        cms = [compile_model(fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
-                                                       occlusion_radius_m=occlusion), graph, features="relative"))
-               for train in trains]
+        cms = [loso_model(train, az) for train in trains]
         for cam_name, _, ppm, _ in SETTINGS:
             cands, truth = videos[(name, az, cam_name, ppm)]
-            if len(cms) == 1:
-                lab, st = label_candidates(cms[0], cands, **kw)
-            else:  # the components chosen per window by likelihood, as a view mixture's
-                lab, st = label_candidates(cms, cands, view_azimuths=[az] * len(cms), **kw)
+            # with two components, the one chosen per window by likelihood, as a view mixture's
+            lab, st = label_candidates(cms, cands, view_azimuths=[az] * len(cms), **kw)
             r = evaluate(lab, truth)
             row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
                    "temporal": _LOSO["temporal"], "scale": st.scale_median, "inexact": st.inexact_frames / st.frames,
@@ -235,15 +241,14 @@ def _loso_subject(task):
                 r = evaluate(lab, truth)
                 rows.append(dict(row, model="default", scale=st.scale_median, view=st.views[0],
                                  inexact=st.inexact_frames / st.frames, no_person=st.empty_frames / st.frames,
-                                 **{k: r[k] for k in _ROW_KEYS}))
+                                 components=st.components, **{k: r[k] for k in _ROW_KEYS}))
     return name, rows
 
 
 def camera_motion(motions, aug, synth_aug, frames, args, results, *, az=45):
     """Static against following camera on the same clip, render seed and image size (the
     issue's "within 0.5% of each other"); rows of model "camera" appended to ``results``."""
-    from biomotion.label import compile_model, fit_model
-    from biomotion.label.run import label_candidates, training_truths
+    from biomotion.label.run import label_candidates
     from biomotion.tracks import Candidates, Truth
 
     sizes = {100: (640, 480), 250: (1280, 720)}
@@ -260,12 +265,9 @@ def camera_motion(motions, aug, synth_aug, frames, args, results, *, az=45):
     print(f"\ncamera motion: {len(jobs)} clips rendered and detected in {time.perf_counter() - t0:.0f} s "
           f"(static and following camera of each clip with one seed and image size; azimuth {az}; "
           f"leave-one-out models; search bounded by {args.max_nodes} DP runs, no time budget)")
-    graph, occlusion = loso_graph(az)
     diffs = []
     for name in motions:
-        train = [m for other, ms in aug.items() if other != name for m in ms] + synth_aug
-        cm = compile_model(fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
-                                                     occlusion_radius_m=occlusion), graph, features="relative"))
+        cm = loso_model([m for other, ms in aug.items() if other != name for m in ms] + synth_aug, az)
         cells = []
         for ppm in sizes:
             err = {}

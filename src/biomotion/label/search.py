@@ -309,13 +309,15 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
 
     repaired = False  # whether a repair was offered (it may cost more than give_up)
 
-    def offer_repair(res: FrameResult) -> None:
-        """Offer ``res`` made distinct (`_distinct_repair` / `_assignment_repair`: one DP run)."""
+    def offer_repair(res: FrameResult) -> FrameResult:
+        """Offer ``res`` made distinct (`_distinct_repair` / `_assignment_repair`: one DP run);
+        returns the repaired labelling."""
         nonlocal nodes, repaired
         repaired = True
         first = (_distinct_repair if frame.allow_missing else _assignment_repair)(frame, res, 0)
         nodes += 1
         offer(first.assignment, first.cost)
+        return first
 
     def done(lo):
         """Whether bound(s) ``lo`` (a float or an array) cannot beat the best distinct labelling."""
@@ -433,9 +435,9 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
             heapq.heappush(heap, (lo, counter, f, fo, lam.copy(), None))
             counter += 1
     if heap and not best.assignment:  # out of budget before any distinct labelling
-        repaired = (_distinct_repair if frame.allow_missing else _assignment_repair)(frame, root, 0)
-        nodes += 1
-        best = FrameResult(dict(repaired.assignment), repaired.cost)
+        first = offer_repair(root)
+        if not best.assignment:  # the repair costs give_up or more: returned all the same
+            best = FrameResult(dict(first.assignment), first.cost)
     out = FrameResult(best.assignment, best.cost, nodes)
     if heap:
         out.exact, out.bound = False, min(lower, best.cost)
