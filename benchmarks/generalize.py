@@ -8,6 +8,12 @@ the synthetic walker, without the BVH conversions and the Bandai actor, whose sk
 hips 0.34–0.40 m below the shoulders instead of 0.49–0.54 (docs/GENERALISATION.md, "Which
 subjects train the models"); labelling chooses between them per window by likelihood, as it
 chooses a view mixture's components (``--train-sources all`` or ``asf``: one of the two alone).
+Three more components (``--postures``, on by default; ``--no-postures`` leaves them out) are
+trained on every other subject's motion with the left, the right or both arms held in seeded
+postures (`biomotion.motion.augment.arm_posture`: forearm raised 45–150°, elbow out 0–40°; two
+bone-varied copies of each file and of each synthetic training walker), so that a person who
+carries an arm differently from the walkers is explained by a component rather than read with
+the elbow and wrist exchanged (chosen on development clips; docs/GENERALISATION.md).
 Each is trained on all the subjects' files, two augmented copies each, plus synthetic walkers
 seeds 101–108, at 200 px/m, relative features,
 graph (a) — graph (c), trained with the markers each view hides, within 15° of a side view, as
@@ -198,6 +204,13 @@ def loso_model(train: list, az: float):
                                                    occlusion_radius_m=occlusion), graph, features="relative"))
 
 
+def posture_copy(motion, seed: int, arms: str):
+    """A bone-varied copy of ``motion`` with ``arms`` held in a seeded posture (`arm_posture`)."""
+    from biomotion.motion.augment import arm_posture, augment_motion
+
+    return arm_posture(augment_motion(motion, seed=seed), seed=seed + 1, arms=arms)
+
+
 def _loso_init(groups, synth_aug, azimuths, max_nodes, temporal):
     """Worker set-up: the training motions (one name -> motions dict per model component) and
     settings, sent once per process."""
@@ -222,7 +235,8 @@ def _loso_subject(task):
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"])
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
-    trains = [[m for other, ms in group.items() if other != name for m in ms] + synth_aug for group in groups]
+    trains = [[m for other, ms in group.items() if other != name for m in ms] + (synth_aug if synth is None else synth)
+              for group, synth in groups]
     rows = []
     for az in azimuths:
         cms = [loso_model(train, az) for train in trains]
@@ -306,6 +320,8 @@ def main():
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="only print the tables of earlier runs' JSON files, merged")
     ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
+    ap.add_argument("--postures", action=argparse.BooleanOptionalAction, default=True,
+                    help="add the three arm-posture components to each leave-one-out model (default: on)")
     ap.add_argument("--train-sources", default="both", choices=["both", "all", "asf"],
                     help="whose motion trains the leave-one-out models: 'both' (default), a mixture of two "
                     "components chosen per window by likelihood as view components are, one trained on 'all' "
@@ -354,11 +370,23 @@ def main():
     asf = {name for name, files in subs.items() if files and all(f.suffix == ".amc" for f in files)} | {"synthetic"}
     asf_aug = {name: ms for name, ms in aug.items() if name in asf}
     # the training sets of a leave-one-out model's components (each less the held-out subject)
-    groups = {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[args.train_sources]
-    train_aug = groups[0]  # the camera-motion and scale sections train one model
+    groups = [(g, None) for g in {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[args.train_sources]]
+    train_aug = groups[0][0]  # the camera-motion and scale sections train one model
+    if args.postures:
+        # one more component per arm choice: every other subject's motion (and the synthetic training
+        # walkers) with that arm or both held in a seeded posture, two bone-varied copies of each
+        from biomotion.motion.augment import ARMS
+
+        for k, arms in enumerate(ARMS):
+            pose = {name: [posture_copy(m, 7_000_000 + 100_000 * k + 1000 * i + 10 * j + c, arms)
+                           for j, m in enumerate(ms) for c in range(2)] for i, (name, ms) in enumerate(motions.items())}
+            groups.append((pose, [posture_copy(m, 8_000_000 + 100_000 * k + 10 * j + c, arms)
+                                  for j, m in enumerate(synth_train) for c in range(2)]))
     what = {"all": "every other subject", "asf": f"the other ASF/AMC and synthetic subjects ({', '.join(asf_aug)})",
             "both": f"a mixture of two: every other subject, and the other ASF/AMC and synthetic subjects "
                     f"({', '.join(asf_aug)})"}[args.train_sources]
+    if args.postures:
+        what += "; plus three arm-posture components (every other subject with the left, the right or both arms held in seeded postures)"
     print(f"{len(motions)} subjects ({', '.join(motions)}); loaded and augmented in {time.perf_counter() - t0:.0f} s; "
           f"clips of {frames} frames at 60 Hz; azimuths {azimuths}; leave-one-out models trained on {what}",
           flush=True)

@@ -315,3 +315,40 @@ def test_corrupt_drop(tmp_path):
         assert code == 0, err
     n0, n5 = (read_candidates(tmp_path / f"c{p}.csv").counts().sum() for p in ("0", "0.5"))
     assert 0.35 * n0 < n5 < 0.65 * n0
+
+
+def test_train_arm_posture_makes_a_component_that_labels_a_raised_forearm(tmp_path):
+    """A front-view walker whose right forearm is raised: a plain model reads its elbow and wrist
+    exchanged; combined with a model trained with --arm-posture right, the mixture labels them."""
+    from biomotion.camera import project_motion, subject_camera
+    from biomotion.motion import synthesize
+    from biomotion.motion.augment import ARMS, arm_posture
+    from biomotion.pipeline.evaluate import evaluate_labels
+    from biomotion.tracks import read_labels, write_truth
+
+    choices = next(a.choices for a in build_parser()._subparsers._group_actions[0].choices["train"]._actions
+                   if a.dest == "arm_posture")
+    assert tuple(choices) == ARMS
+    common = ("--motion", "walk", "--seeds", "1,2,3,4", "--frames", "120", "--azimuth", "80,90,100", "--augment", "2")
+    for name, flags in (("plain", ()), ("raised", ("--arm-posture", "right"))):
+        code, _, err = run_cli("train", *common, *flags, "--out", tmp_path / f"{name}.json")
+        assert code == 0, err
+    assert json.loads((tmp_path / "raised.json").read_text())["provenance"]["arm_posture"] == "right"
+    code, _, err = run_cli("combine", tmp_path / "plain.json", tmp_path / "raised.json", "--out", tmp_path / "mix.json")
+    assert code == 0, err
+    walker = arm_posture(synthesize("walk", seed=9, n_frames=60), seed=5, arms="right", flex=(110.0, 110.0),
+                         abduct=(10.0, 10.0))
+    cam, _ = subject_camera(walker, azimuth=90, px_per_m=100, follow=True)
+    truth = project_motion(walker, cam)
+    write_truth(truth, tmp_path / "t.csv")
+    code, _, err = run_cli("corrupt", tmp_path / "t.csv", "--spurious", "4", "--seed", "1", "--out", tmp_path / "c.csv")
+    assert code == 0, err
+    wrong = {}
+    for name in ("plain", "mix"):
+        code, _, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / f"{name}.json",
+                               "--allow-missing", "--scale", "1", "--time-budget", "0",
+                               "--out", tmp_path / f"{name}.labels.csv")
+        assert code == 0, err
+        r = evaluate_labels(read_labels(tmp_path / f"{name}.labels.csv"), truth)
+        wrong[name] = max(r["per_part_error"][p] for p in ("right_elbow", "right_wrist"))
+    assert wrong["plain"] > 0.5 and wrong["mix"] < 0.1, wrong

@@ -14,7 +14,9 @@ from biomotion.label.mixture import load_labeller
 from biomotion.label.run import label_candidates, training_truths
 from biomotion.label.scale import estimate_scale
 from biomotion.motion import Motion, load_motion, synthesize, write_motion_csv
-from biomotion.motion.augment import BONES, augment_motion
+from biomotion.errors import BiomotionError
+from biomotion.motion.augment import BONES, arm_posture, augment_motion
+from biomotion.motion.normalise import facing_directions
 from biomotion.pipeline.evaluate import evaluate_labels
 from biomotion.tracks import read_labels, read_truth, write_candidates, write_truth
 
@@ -114,6 +116,40 @@ def test_augmented_bones_keep_angles_and_vary_lengths(walkers):
     skin = augment_motion(m, seed=5, bones=0.0, markers=0.02, speed=0.0)
     d = np.linalg.norm(skin.positions - m.positions, axis=2)
     assert 0.005 < np.median(d) < 0.06 and d.max() < 0.02 * 2.5 * np.sqrt(3) + 1e-9
+
+
+def test_arm_posture_turns_the_chosen_arms_and_keeps_every_bone(walkers):
+    m = walkers[1]
+    v = arm_posture(m, seed=2, arms="right", flex=(100.0, 100.0), abduct=(30.0, 30.0))
+    moved = np.abs(v.positions - m.positions).max(axis=(0, 2)) > 1e-9
+    assert {PARTS[i] for i in np.flatnonzero(moved)} == {"right_elbow", "right_wrist"}
+    for parent, child in BONES:
+        if parent == "pelvis":
+            continue
+        a, b = PART_INDEX[parent], PART_INDEX[child]
+        np.testing.assert_allclose(np.linalg.norm(v.positions[:, b] - v.positions[:, a], axis=1),
+                                   np.linalg.norm(m.positions[:, b] - m.positions[:, a], axis=1), atol=1e-9)
+    fwd = facing_directions(m)
+    right = np.cross(fwd, [0.0, 1.0, 0.0])
+    fore_old = m.part("right_wrist") - m.part("right_elbow")
+    fore_new = v.part("right_wrist") - v.part("right_elbow")
+    upper_old = m.part("right_elbow") - m.part("right_shoulder")
+    upper_new = v.part("right_elbow") - v.part("right_shoulder")
+    # a walker's wrist hangs below its elbow; flexed by 100 degrees it is above it and in front
+    assert np.median(fore_old[:, 1]) < -0.15 and np.median(fore_new[:, 1]) > 0.0
+    assert np.median(np.sum(fore_new * fwd, 1)) > 0.1
+    # abducted by 30 degrees about the forward axis, the elbow moves out to the right by ~sin 30 of the arm
+    out = np.sum(upper_new * right, 1) - np.sum(upper_old * right, 1)
+    assert 0.5 * 0.3 * np.median(np.linalg.norm(upper_old, axis=1)) < np.median(out)
+    assert v.meta["arm_posture"]["right"] == {"abduct_deg": 30.0, "flex_deg": 100.0}
+    both = arm_posture(m, seed=3, arms="both")
+    assert "left" in both.meta["arm_posture"] and "right" in both.meta["arm_posture"]
+    assert both.meta["arm_posture"]["left"] != both.meta["arm_posture"]["right"]    # each arm its own angles
+    np.testing.assert_array_equal(both.positions, arm_posture(m, seed=3, arms="both").positions)  # seeded
+    with pytest.raises(BiomotionError, match="arms must be one of"):
+        arm_posture(m, seed=0, arms="up")
+    with pytest.raises(BiomotionError, match="flex must be"):
+        arm_posture(m, seed=0, flex=(90.0, 10.0))
 
 
 @pytest.mark.parametrize("ppm", [80.0, 130.0, 320.0, 500.0])

@@ -49,6 +49,10 @@ def add_parser(sub):
     p.add_argument("--augment-speed", type=float, default=0.2, metavar="F",
                    help="motions play up to 1+F times faster or slower (default 0.2)")
     p.add_argument("--augment-seed", type=int, default=0, help="seed of the augmentation (default 0)")
+    p.add_argument("--arm-posture", default=None, choices=["left", "right", "both"],  # motion.augment.ARMS
+                   help="train on the motions (and their copies) with the left, the right or both arms held in a "
+                        "seeded posture (forearm raised 45-150 deg, elbow out 0-40 deg; each motion its own "
+                        "angles, seeded by --augment-seed): a posture component to `combine` beside a plain model")
     p.add_argument("--elevation", type=float, default=0.0, metavar="DEG", help="camera elevation, degrees (default 0)")
     p.add_argument("--px-per-m", type=float, default=100.0, metavar="S", help="pixels per metre (default 100)")
     p.add_argument("--dropout", type=float, default=0.0, metavar="P",
@@ -80,7 +84,7 @@ def main(args) -> int:
     from ...label.mixture import fit_view_mixture, save_mixture
     from ...label.run import training_truths
     from ...motion import STYLES, load_motion
-    from ...motion.augment import augment_motions
+    from ...motion.augment import arm_posture, augment_motions
     from ...tracks import read_truth
 
     graph = get_graph(args.graph)
@@ -124,6 +128,9 @@ def main(args) -> int:
                 sources.append(f"{src}:seed={seed}" if src in STYLES else src)
         motions = augment_motions(motions, copies=args.augment, seed=args.augment_seed, bones=args.augment_bones,
                                   markers=args.augment_markers, speed=args.augment_speed)
+        if args.arm_posture:
+            motions = [arm_posture(m, seed=args.augment_seed * 100_003 + i, arms=args.arm_posture)
+                       for i, m in enumerate(motions)]
 
         def project(azs, occlusion_radius=args.occlusion_radius):
             return [t for follow in cameras
@@ -139,7 +146,8 @@ def main(args) -> int:
                     occlusion_radius_m=args.occlusion_radius, side_graph=args.side_graph,
                     side_occlusion_radius_m=side_r, camera=args.camera,
                     augment={"copies": args.augment, "bones": args.augment_bones, "markers": args.augment_markers,
-                             "speed": args.augment_speed, "seed": args.augment_seed})
+                             "speed": args.augment_speed, "seed": args.augment_seed},
+                    arm_posture=args.arm_posture)
     fit = dict(var_floor=args.var_floor, presence_floor=args.presence_floor, features=args.features)
     if args.views:
         mix = fit_view_mixture(project, graph, views=args.views, spread=parse_azimuths(args.azimuth),
