@@ -212,8 +212,8 @@ def posture_copy(motion, seed: int, arms: str):
 
 
 def _loso_init(groups, synth_aug, azimuths, max_nodes, temporal):
-    """Worker set-up: the training motions (one name -> motions dict per model component) and
-    settings, sent once per process."""
+    """Worker set-up: the training motions (per model component, a name -> motions dict and the
+    synthetic training walkers it adds, None for ``synth_aug``) and settings, sent once per process."""
     _LOSO.update(groups=groups, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
 
 

@@ -334,6 +334,8 @@ def test_train_arm_posture_makes_a_component_that_labels_a_raised_forearm(tmp_pa
         code, _, err = run_cli("train", *common, *flags, "--out", tmp_path / f"{name}.json")
         assert code == 0, err
     assert json.loads((tmp_path / "raised.json").read_text())["provenance"]["arm_posture"] == "right"
+    code, _, err = run_cli("train", "--truth", tmp_path / "x.csv", "--arm-posture", "left", "--out", tmp_path / "y.json")
+    assert code == 2 and "--arm-posture needs --motion" in err and not (tmp_path / "y.json").exists()
     code, _, err = run_cli("combine", tmp_path / "plain.json", tmp_path / "raised.json", "--out", tmp_path / "mix.json")
     assert code == 0, err
     walker = arm_posture(synthesize("walk", seed=9, n_frames=60), seed=5, arms="right", flex=(110.0, 110.0),

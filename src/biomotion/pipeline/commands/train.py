@@ -102,6 +102,8 @@ def main(args) -> int:
     for flag, v in (("--occlusion-radius", args.occlusion_radius), ("--side-occlusion-radius", side_r)):
         if v is not None and not (np.isfinite(v) and v > 0):
             raise BiomotionError(f"{flag} must be a positive number of metres, got {v}")
+    if args.arm_posture and args.truth:
+        raise BiomotionError("--arm-posture needs --motion (it turns the arms of 3-D motion)")
     if args.occlusion_radius is not None and args.truth:
         raise BiomotionError("--occlusion-radius needs --motion (truth files already say what is visible)")
     if (args.side_graph is not None or side_r is not None) and not args.views:
