@@ -211,10 +211,16 @@ def posture_copy(motion, seed: int, arms: str):
     return arm_posture(augment_motion(motion, seed=seed), seed=seed + 1, arms=arms)
 
 
-def _loso_init(groups, synth_aug, azimuths, max_nodes, temporal):
+def held_out_training(group: dict, synth: list, name: str) -> list:
+    """The training motions of a model for held-out subject ``name``: every other subject's in
+    ``group`` (name -> motions), then the synthetic training walkers ``synth``."""
+    return [m for other, ms in group.items() if other != name for m in ms] + synth
+
+
+def _loso_init(groups, azimuths, max_nodes, temporal):
     """Worker set-up: the training motions (per model component, a name -> motions dict and the
-    synthetic training walkers it adds, None for ``synth_aug``) and settings, sent once per process."""
-    _LOSO.update(groups=groups, synth_aug=synth_aug, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
+    synthetic training walkers it adds) and settings, sent once per process."""
+    _LOSO.update(groups=groups, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
 
 
 _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "label_error_mirror",
@@ -231,12 +237,11 @@ def _loso_subject(task):
     from biomotion.label.run import label_candidates
 
     name, videos = task
-    groups, synth_aug, azimuths = _LOSO["groups"], _LOSO["synth_aug"], _LOSO["azimuths"]
+    groups, azimuths = _LOSO["groups"], _LOSO["azimuths"]
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"])
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
-    trains = [[m for other, ms in group.items() if other != name for m in ms] + (synth_aug if synth is None else synth)
-              for group, synth in groups]
+    trains = [held_out_training(group, synth, name) for group, synth in groups]
     rows = []
     for az in azimuths:
         cms = [loso_model(train, az) for train in trains]
@@ -281,7 +286,7 @@ def camera_motion(motions, aug, synth_aug, frames, args, results, *, az=45):
           f"leave-one-out models; search bounded by {args.max_nodes} DP runs, no time budget)")
     diffs = []
     for name in motions:
-        cm = loso_model([m for other, ms in aug.items() if other != name for m in ms] + synth_aug, az)
+        cm = loso_model(held_out_training(aug, synth_aug, name), az)
         cells = []
         for ppm in sizes:
             err = {}
@@ -370,7 +375,7 @@ def main():
     asf = {name for name, files in subs.items() if files and all(f.suffix == ".amc" for f in files)} | {"synthetic"}
     asf_aug = {name: ms for name, ms in aug.items() if name in asf}
     # the training sets of a leave-one-out model's components (each less the held-out subject)
-    groups = [(g, None) for g in {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[args.train_sources]]
+    groups = [(g, synth_aug) for g in {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[args.train_sources]]
     train_aug = groups[0][0]  # the camera-motion and scale sections train one model
     if args.postures:
         # one more component per arm choice: every other subject's motion (and the synthetic training
@@ -437,7 +442,7 @@ def main():
         # ---- leave one subject out: one held-out subject per task, in worker processes
         t0 = time.perf_counter()
         tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-        init = (groups, synth_aug, azimuths, args.max_nodes, args.temporal)
+        init = (groups, azimuths, args.max_nodes, args.temporal)
         with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
             for name, rows in pool.imap_unordered(_loso_subject, tasks):
                 results += rows
