@@ -111,6 +111,8 @@ class KernelLayout:
                                       (the final stage reads (a, b)); −1: none
     flip : ndarray (S, 3) bool        the slot holds the transpose of that edge
     n_slots : int
+    free_last : ndarray (n_p,) bool   the pair table is a stage's (free, ·) pair: one frame's table
+                                      holds it with the free part last (`kernels.frame_tables`)
     """
 
     parts: np.ndarray
@@ -121,6 +123,7 @@ class KernelLayout:
     flip: np.ndarray
     n_slots: int
     dims: np.ndarray
+    free_last: np.ndarray
 
 
 def _layout(stages: list, parts: tuple) -> KernelLayout:
@@ -160,8 +163,11 @@ def _layout(stages: list, parts: tuple) -> KernelLayout:
             if slot < 0:
                 slot = slots[(j, k)] = len(slots)
             edge[s, 2], flip[s, 2] = slot, fl
+    n_p = 1 + max((int(v) for v in pcol.ravel() if v >= 0), default=-1)
+    free_last = np.zeros(n_p, dtype=np.bool_)
+    free_last[pcol[:, :, :2][pcol[:, :, :2] >= 0]] = True
     return KernelLayout(np.array([[index[p] for p in st.parts] for st in stages], dtype=np.int64), ucol, pcol, const,
-                        edge, flip, len(slots), dims)
+                        edge, flip, len(slots), dims, free_last)
 
 
 @dataclass

@@ -17,12 +17,17 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   per stage and presence pattern: the reference implementation, which the tests hold the
   compiled kernel to.
 * `frame_tables` and `dp_single` do the same for one frame in compiled code (numba): what the
-  labeller runs (at m = 32 candidates with the missing state, about 0.2 ms for the tables and
-  0.6 ms for the DP (0.8 ms before its inner min was vectorised), against 3.7 ms a frame for
-  the batched numpy path). Every part runs over the states its penalty allows only (+inf
-  forbids), in every stage it is in, so a part the search forces onto one candidate costs
-  O(m²) at its stage instead of O(m³), and parts the search has pruned to a few candidates
-  cost a few.
+  labeller runs. Every part runs over the states its penalty allows only (+inf forbids), in
+  every stage it is in, so a part the search forces onto one candidate costs O(m²) at its
+  stage instead of O(m³), and parts the search has pruned to a few candidates cost a few.
+  Every inner loop runs contiguously over the free part's states: the pair tables of a
+  stage's (free, ·) pairs are stored with the free part last and each message slot is kept in
+  both orientations, and the inner minimum is LLVM's ``minnum`` (`_fmin`), which vectorises
+  (Python's ``min`` compiles to a compare and a select, which LLVM does not vectorise as a
+  reduction). At m = 32 candidates with the missing state (a frame of the default model's
+  component, one sitting, 2026-12-18, min of 25 runs): tables 0.17 → 0.075 ms, the DP 0.52 →
+  0.37 ms, `min_marginals` 1.33 → 0.95 ms, the same numbers bit for bit; the batched numpy
+  path takes 3.7 ms a frame.
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
@@ -38,7 +43,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from .compiled import _Stack
 from .features import PATTERNS
@@ -46,6 +53,23 @@ from .features import PATTERNS
 __all__ = ["batch_tables", "frame_tables", "dp_batch", "dp_single", "min_marginals"]
 
 _INF = np.inf
+
+
+@intrinsic
+def _fmin(typingctx, a, b):  # pragma: no cover - compiled
+    """min(a, b) of two float64 as LLVM's ``minnum`` (no NaNs: the tables hold finite values and
+    +inf only). Python's ``min`` compiles to a compare and a select, which LLVM does not
+    vectorise as a reduction; ``minnum`` with no-NaN flags it does (AVX2: four lanes), and a
+    minimum is the same whichever order it is taken in."""
+    if a != types.float64 or b != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.minnum", [d], ir.FunctionType(d, [d, d]))
+        return builder.call(fn, args, fastmath=("nnan", "nsz"))
+
+    return types.float64(types.float64, types.float64), codegen
 
 @dataclass
 class _Batch:
@@ -256,8 +280,11 @@ def dp_batch(stack: _Stack, batch: _Batch, pen: dict, *, allow_missing: bool) ->
 
 
 @njit(cache=True, nogil=True)
-def _tables(c, qu, gu, qp):  # pragma: no cover - compiled
-    """Unary (n_u, m) and pair (n_p, m, m) tables of one frame's centred candidates (m, 4)."""
+def _tables(c, qu, gu, qp, free_last):  # pragma: no cover - compiled
+    """Unary (n_u, m) and pair (n_p, m, m) tables of one frame's centred candidates (m, 4); a
+    pair table marked in ``free_last`` (a stage's (free, ·) pair, `KernelLayout.free_last`) is
+    stored transposed, p[r, b, a] for the free part's candidate a, so that `_free_terms` reads
+    it along a. Each entry is the same sum of the same products either way."""
     m = c.shape[0]
     n_u, n_p = gu.shape[1], qp.shape[1] // 4
     u = np.empty((n_u, m))
@@ -271,53 +298,103 @@ def _tables(c, qu, gu, qp):  # pragma: no cover - compiled
                 v += c[a, x] * (0.5 * w + gu[x, r])
             u[r, a] = v
     p = np.empty((n_p, m, m))
-    cq = np.empty((m, 4))
+    cq = np.empty((4, m))  # cq[y, a] = (c_a^T Q_r)_y
+    ct = np.empty((4, m))  # the candidates' coordinates as rows: the inner loops run contiguously
+    for x in range(4):
+        for b in range(m):
+            ct[x, b] = c[b, x]
+    c0, c1, c2, c3 = ct[0], ct[1], ct[2], ct[3]
     for r in range(n_p):
         for a in range(m):
             for y in range(4):
                 w = 0.0
                 for x in range(4):
                     w += c[a, x] * qp[x, 4 * r + y]
-                cq[a, y] = w
-        for a in range(m):
+                cq[y, a] = w
+        if free_last[r]:  # p[r, b, a] = (c_a^T Q_r) c_b
+            q0, q1, q2, q3 = cq[0], cq[1], cq[2], cq[3]
             for b in range(m):
-                p[r, a, b] = cq[a, 0] * c[b, 0] + cq[a, 1] * c[b, 1] + cq[a, 2] * c[b, 2] + cq[a, 3] * c[b, 3]
-            p[r, a, a] = np.inf
+                d0, d1, d2, d3 = c[b, 0], c[b, 1], c[b, 2], c[b, 3]
+                pb = p[r, b]
+                for a in range(m):
+                    pb[a] = q0[a] * d0 + q1[a] * d1 + q2[a] * d2 + q3[a] * d3
+                pb[b] = np.inf
+        else:  # p[r, a, b] = (c_a^T Q_r) c_b
+            for a in range(m):
+                q0, q1, q2, q3 = cq[0, a], cq[1, a], cq[2, a], cq[3, a]
+                pa = p[r, a]
+                for b in range(m):
+                    pa[b] = q0 * c0[b] + q1 * c1[b] + q2 * c2[b] + q3 * c3[b]
+                pa[a] = np.inf
     return u, p
 
 
 @njit(cache=True, nogil=True)
-def _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist,
-                nc):  # pragma: no cover - compiled
+def _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist,
+                nc, own):  # pragma: no cover - compiled
     """Stage s, pattern g: row[b, n] = the free part i's own terms at its state a = alist[n]
     and those it shares with the neighbour b (penalty, unary table, pair table, message),
     col[c, n] those it shares with c; for the first na, nb, nc states of the lists. The forward
     pass and the backtracking both read these, so the backtracking's argmin sees exactly the
-    sums the minimum was taken over."""
+    sums the minimum was taken over.
+
+    Every term is read along the free part's states, contiguously: a pair table with the free
+    part holds it last (p[r, b, a], `_tables`), and each message slot is read from the
+    orientation (``msg`` or its transpose ``msgt``) that holds the free part last. The terms
+    are added in the same order as one by one (penalty, unary, pair, message), so the sums are
+    the same numbers. ``own`` is a scratch of length ≥ na."""
     u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
     e0, e1 = edge[s, 0], edge[s, 1]
-    for y in range(nb):
-        b = blist[y]
-        for n in range(na):
-            a = alist[n]
-            v = pen[i, a]
-            if u0 >= 0:
-                v += u[u0, a]
-            if p01 >= 0:
-                v += p[p01, a, b]
-            if e0 >= 0:
-                v += msg[e0, b, a] if flip[s, 0] else msg[e0, a, b]
-            row[b, n] = v
-    for z in range(nc):
-        c = clist[z]
-        for n in range(na):
-            a = alist[n]
-            v = 0.0
-            if p02 >= 0:
-                v += p[p02, a, c]
-            if e1 >= 0:
-                v += msg[e1, c, a] if flip[s, 1] else msg[e1, a, c]
-            col[c, n] = v
+    m0 = msg if flip[s, 0] else msgt  # m0[e0, b, a]: the message on (free, b)
+    m1 = msg if flip[s, 1] else msgt  # m1[e1, c, a]
+    has_p0, has_e0, has_p1, has_e1 = p01 >= 0, e0 >= 0, p02 >= 0, e1 >= 0
+    r0, q0, r1, q1 = max(p01, 0), max(e0, 0), max(p02, 0), max(e1, 0)
+    for n in range(na):
+        a = alist[n]
+        v = pen[i, a]
+        if u0 >= 0:
+            v += u[u0, a]
+        own[n] = v
+    if na == u.shape[1] and alist[0] == 0:  # every real state, in order: contiguous reads
+        for y in range(nb):
+            b = blist[y]
+            for n in range(na):
+                v = own[n]
+                if has_p0:
+                    v += p[r0, b, n]
+                if has_e0:
+                    v += m0[q0, b, n]
+                row[b, n] = v
+        for z in range(nc):
+            c = clist[z]
+            for n in range(na):
+                v = 0.0
+                if has_p1:
+                    v += p[r1, c, n]
+                if has_e1:
+                    v += m1[q1, c, n]
+                col[c, n] = v
+    else:
+        for y in range(nb):
+            b = blist[y]
+            for n in range(na):
+                a = alist[n]
+                v = own[n]
+                if has_p0:
+                    v += p[r0, b, a]
+                if has_e0:
+                    v += m0[q0, b, a]
+                row[b, n] = v
+        for z in range(nc):
+            c = clist[z]
+            for n in range(na):
+                a = alist[n]
+                v = 0.0
+                if has_p1:
+                    v += p[r1, c, a]
+                if has_e1:
+                    v += m1[q1, c, a]
+                col[c, n] = v
 
 
 @njit(cache=True, nogil=True)
@@ -358,9 +435,9 @@ def _stage_ranges(g, m, k):  # pragma: no cover - compiled
     return ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi
 
 
-# fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros,
-# so that the inner min over the free part vectorises; no reassociation, so every sum is the
-# same as without it and the argmin recomputed in the backtracking finds the same candidate
+# fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros;
+# the inner min over the free part is `_fmin`, which vectorises; no reassociation, so every sum
+# is the same as without it and the argmin recomputed in the backtracking finds the same candidate
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
 def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
              news, garg, row, col):  # pragma: no cover - compiled
@@ -375,6 +452,8 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
     k = m + 1 if missing else m
     n_st = parts.shape[0]
     msg = np.zeros((n_slots, k, k))
+    msgt = np.zeros((n_slots, k, k))  # each slot transposed (`_free_terms` reads the free part last)
+    own = np.empty(k)
     best_cost = np.inf
     bg, bb, bc = -1, -1, -1
     mlist = np.full(1, m, dtype=np.int64)
@@ -398,7 +477,8 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
             if na == 0 or nb == 0 or nc == 0:
                 continue
             u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
-            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc)
+            _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc,
+                        own)
             for y in range(nb):
                 b = blist[y]
                 ub = cst
@@ -423,7 +503,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                         continue
                     lo = np.inf
                     for n in range(na):
-                        lo = min(row[b, n] + col[c, n], lo)
+                        lo = _fmin(row[b, n] + col[c, n], lo)
                     if not lo < np.inf:
                         continue
                     lo += t
@@ -439,11 +519,13 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                 for b in range(k):
                     for c in range(k):
                         msg[out_slot, c, b] += new[b, c]
+                        msgt[out_slot, b, c] += new[b, c]
             else:
                 for b in range(k):
                     for c in range(k):
                         msg[out_slot, b, c] += new[b, c]
-    return msg, best_cost, bg, bb, bc
+                        msgt[out_slot, c, b] += new[b, c]
+    return msg, msgt, best_cost, bg, bb, bc
 
 
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
@@ -464,12 +546,13 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     row = np.empty((k, k))
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
-    msg, best_cost, bg, bb, bc = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing,
+    msg, msgt, best_cost, bg, bb, bc = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing,
                                           real, n_real, miss_ok, news, garg, row, col)
     state = np.full(pen.shape[0], -1, dtype=np.int64)
     if bg < 0:
         return np.inf, state
     mlist = np.full(1, m, dtype=np.int64)
+    own = np.empty(k)
     one_b = np.empty(1, dtype=np.int64)
     one_c = np.empty(1, dtype=np.int64)
     for s in range(n_st - 1, -1, -1):
@@ -482,7 +565,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
             g = garg[s, b, c]
         alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
         one_b[0], one_c[0] = b, c
-        _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1)
+        _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1,
+                    own)
         lo = np.inf
         la = -1
         for n in range(na):
@@ -514,14 +598,17 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
     mlist = np.full(1, m, dtype=np.int64)
-    msg = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
-                   news, garg, row, col)[0]
+    msg, msgt = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
+                         news, garg, row, col)[:2]
+    own = np.empty(k)
     out = np.full((n_parts, k), np.inf)
     em = np.full((n_slots, k, k), np.inf)   # least total cost of each state of each message slot's edge
     outside = np.empty((k, k))
     e_ab = np.empty((k, k))                 # [b, a]: least total cost with the free part at a, b-part at b
     e_ac = np.empty((k, k))                 # [c, a]
     e_bc = np.empty((k, k))                 # [b, c]
+    n_ab = np.empty((k, k))
+    n_ac = np.empty((k, k))
     for s in range(n_st - 1, -1, -1):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         final = s == n_st - 1
@@ -547,7 +634,12 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
             if na == 0 or nb == 0 or nc == 0:
                 continue
             u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
-            _free_terms(row, col, u, p, pen, msg, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc)
+            _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc,
+                        own)
+            for y in range(nb):  # n_ab[b, n], n_ac[c, n]: as e_ab, e_ac, for the free part's n-th state
+                n_ab[blist[y], :na] = np.inf
+            for z in range(nc):
+                n_ac[clist[z], :na] = np.inf
             for y in range(nb):
                 b = blist[y]
                 for z in range(nc):
@@ -568,13 +660,22 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
                     if not t < np.inf:
                         continue
                     lo = np.inf
-                    for n in range(na):
-                        a = alist[n]
+                    for n in range(na):  # contiguous in n
                         v = row[b, n] + col[c, n] + t
-                        lo = min(lo, v)
-                        e_ab[b, a] = min(e_ab[b, a], v)
-                        e_ac[c, a] = min(e_ac[c, a], v)
+                        lo = _fmin(lo, v)
+                        n_ab[b, n] = _fmin(n_ab[b, n], v)
+                        n_ac[c, n] = _fmin(n_ac[c, n], v)
                     e_bc[b, c] = min(e_bc[b, c], lo)
+            for y in range(nb):  # this pattern's free states back to their state numbers
+                b = blist[y]
+                for n in range(na):
+                    a = alist[n]
+                    e_ab[b, a] = min(e_ab[b, a], n_ab[b, n])
+            for z in range(nc):
+                c = clist[z]
+                for n in range(na):
+                    a = alist[n]
+                    e_ac[c, a] = min(e_ac[c, a], n_ac[c, n])
         for a in range(k):
             lo = np.inf
             for b in range(k):
@@ -654,7 +755,12 @@ def min_marginals(stack: _Stack, u: np.ndarray, p: np.ndarray, pen: np.ndarray, 
 
 def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unary (n_u, m) and pair (n_p, m, m) tables of one frame, in compiled code (as
-    `batch_tables` for one frame: positions centred, +inf on the pair diagonals)."""
+    `batch_tables` for one frame: positions centred, +inf on the pair diagonals), for
+    `dp_single` and `min_marginals`: the pair tables of the (free, ·) pairs of the stages are
+    stored transposed (`_tables`), so they are not `batch_tables`' pair tables."""
     c = np.asarray(cands, dtype=np.float64).reshape(-1, 4)
     c = c - np.r_[c[:, :2].mean(0), 0.0, 0.0] if len(c) else c
-    return _tables(np.ascontiguousarray(c), stack.qu, stack.gu, stack.qp)
+    free_last = stack.layout.free_last
+    if len(free_last) != stack.qp.shape[1] // 4:
+        raise ValueError("the stack's layout does not match its pair tables")
+    return _tables(np.ascontiguousarray(c), stack.qu, stack.gu, stack.qp, free_last)
