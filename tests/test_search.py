@@ -98,6 +98,28 @@ def test_compiled_kernel_equals_the_numpy_dp(compiled, walk_truth, allow_missing
             assert again == pytest.approx(cost, rel=1e-9, abs=1e-7)
 
 
+@pytest.mark.parametrize("allow_missing", [False, True])
+def test_frame_tables_hold_the_free_parts_pairs_transposed(compiled, walk_truth, allow_missing):
+    """The one-frame tables are the batched ones, except that a stage's (free, ·) pair tables
+    (`KernelLayout.free_last`, and only those) hold the free part last: the transpose, entry for
+    entry; every diagonal is +inf (one candidate cannot take two parts of a triangle)."""
+    stack = compiled.stacks[allow_missing]
+    lay = stack.layout
+    assert lay.free_last.shape == (stack.qp.shape[1] // 4,)
+    roles = lay.pcol[:, :, :2]
+    assert set(np.flatnonzero(lay.free_last)) == set(roles[roles >= 0].tolist())
+    assert not lay.free_last[lay.pcol[:, :, 2][lay.pcol[:, :, 2] >= 0]].any()
+    f = walk_truth.features()[7]
+    cands = np.concatenate([f[~np.isnan(f[:, 0])], _clutter(walk_truth, 7, 6, np.random.default_rng(1))])
+    u, p = frame_tables(stack, cands)
+    ref = batch_tables(stack, [cands]).p[0]
+    off = ~np.eye(len(cands), dtype=bool)
+    for r in range(len(p)):
+        want = ref[r].T if lay.free_last[r] else ref[r]
+        assert np.allclose(p[r][off], want[off], rtol=1e-12, atol=1e-9)
+        assert np.isinf(np.diag(p[r])).all()
+
+
 def test_none_cost_is_the_all_missing_labelling(compiled, walk_truth):
     """C_none is what the DP gives a frame with no candidates (every part missing)."""
     res = solve_frames(compiled, [np.zeros((0, 4))], allow_missing=True)[0]
