@@ -71,6 +71,7 @@ def _fmin(typingctx, a, b):  # pragma: no cover - compiled
 
     return types.float64(types.float64, types.float64), codegen
 
+
 @dataclass
 class _Batch:
     """Tables of a batch of B frames padded to M candidates (padding costs +inf)."""
@@ -330,6 +331,24 @@ def _tables(c, qu, gu, qp, free_last):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def _edge_terms(out, lst, cnt, init, p, r, has_p, msgs, q, has_e, alist, na):  # pragma: no cover - compiled
+    """out[b, n] = init[n] + p[r, b, a] + msgs[q, b, a] (each added when present) for the first
+    ``cnt`` states b of ``lst`` and the free part's states a = alist[n], n < na; the reads run
+    along a, contiguously when alist is every real state in order."""
+    dense = na == p.shape[2] and alist[0] == 0
+    for y in range(cnt):
+        b = lst[y]
+        for n in range(na):
+            a = n if dense else alist[n]
+            v = init[n]
+            if has_p:
+                v += p[r, b, a]
+            if has_e:
+                v += msgs[q, b, a]
+            out[b, n] = v
+
+
+@njit(cache=True, nogil=True)
 def _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist,
                 nc, own):  # pragma: no cover - compiled
     """Stage s, pattern g: row[b, n] = the free part i's own terms at its state a = alist[n]
@@ -338,63 +357,23 @@ def _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip,
     pass and the backtracking both read these, so the backtracking's argmin sees exactly the
     sums the minimum was taken over.
 
-    Every term is read along the free part's states, contiguously: a pair table with the free
-    part holds it last (p[r, b, a], `_tables`), and each message slot is read from the
-    orientation (``msg`` or its transpose ``msgt``) that holds the free part last. The terms
-    are added in the same order as one by one (penalty, unary, pair, message), so the sums are
-    the same numbers. ``own`` is a scratch of length ≥ na."""
+    Every term is read along the free part's states, contiguously (`_edge_terms`): a pair table
+    with the free part holds it last (p[r, b, a], `_tables`), and each message slot is read
+    from the orientation (``msg`` or its transpose ``msgt``) that holds the free part last. The
+    terms are added in the same order as one by one (penalty, unary, pair, message), so the
+    sums are the same numbers. ``own`` is a (2, ≥ na) scratch whose second row is zeros."""
     u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
     e0, e1 = edge[s, 0], edge[s, 1]
-    m0 = msg if flip[s, 0] else msgt  # m0[e0, b, a]: the message on (free, b)
-    m1 = msg if flip[s, 1] else msgt  # m1[e1, c, a]
-    has_p0, has_e0, has_p1, has_e1 = p01 >= 0, e0 >= 0, p02 >= 0, e1 >= 0
-    r0, q0, r1, q1 = max(p01, 0), max(e0, 0), max(p02, 0), max(e1, 0)
     for n in range(na):
         a = alist[n]
         v = pen[i, a]
         if u0 >= 0:
             v += u[u0, a]
-        own[n] = v
-    if na == u.shape[1] and alist[0] == 0:  # every real state, in order: contiguous reads
-        for y in range(nb):
-            b = blist[y]
-            for n in range(na):
-                v = own[n]
-                if has_p0:
-                    v += p[r0, b, n]
-                if has_e0:
-                    v += m0[q0, b, n]
-                row[b, n] = v
-        for z in range(nc):
-            c = clist[z]
-            for n in range(na):
-                v = 0.0
-                if has_p1:
-                    v += p[r1, c, n]
-                if has_e1:
-                    v += m1[q1, c, n]
-                col[c, n] = v
-    else:
-        for y in range(nb):
-            b = blist[y]
-            for n in range(na):
-                a = alist[n]
-                v = own[n]
-                if has_p0:
-                    v += p[r0, b, a]
-                if has_e0:
-                    v += m0[q0, b, a]
-                row[b, n] = v
-        for z in range(nc):
-            c = clist[z]
-            for n in range(na):
-                a = alist[n]
-                v = 0.0
-                if has_p1:
-                    v += p[r1, c, a]
-                if has_e1:
-                    v += m1[q1, c, a]
-                col[c, n] = v
+        own[0, n] = v
+    _edge_terms(row, blist, nb, own[0], p, max(p01, 0), p01 >= 0, msg if flip[s, 0] else msgt, max(e0, 0), e0 >= 0,
+                alist, na)
+    _edge_terms(col, clist, nc, own[1], p, max(p02, 0), p02 >= 0, msg if flip[s, 1] else msgt, max(e1, 0), e1 >= 0,
+                alist, na)
 
 
 @njit(cache=True, nogil=True)
@@ -453,7 +432,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
     n_st = parts.shape[0]
     msg = np.zeros((n_slots, k, k))
     msgt = np.zeros((n_slots, k, k))  # each slot transposed (`_free_terms` reads the free part last)
-    own = np.empty(k)
+    own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
     best_cost = np.inf
     bg, bb, bc = -1, -1, -1
     mlist = np.full(1, m, dtype=np.int64)
@@ -552,7 +531,7 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     if bg < 0:
         return np.inf, state
     mlist = np.full(1, m, dtype=np.int64)
-    own = np.empty(k)
+    own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
     one_b = np.empty(1, dtype=np.int64)
     one_c = np.empty(1, dtype=np.int64)
     for s in range(n_st - 1, -1, -1):
@@ -600,7 +579,7 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
     mlist = np.full(1, m, dtype=np.int64)
     msg, msgt = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
                          news, garg, row, col)[:2]
-    own = np.empty(k)
+    own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
     out = np.full((n_parts, k), np.inf)
     em = np.full((n_slots, k, k), np.inf)   # least total cost of each state of each message slot's edge
     outside = np.empty((k, k))
