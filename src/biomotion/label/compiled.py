@@ -126,7 +126,7 @@ class KernelLayout:
     free_last: np.ndarray
 
 
-def _layout(stages: list, parts: tuple) -> KernelLayout:
+def _layout(stages: list, parts: tuple, n_pairs: int) -> KernelLayout:
     n = len(stages)
     index = {p: i for i, p in enumerate(parts)}
     ucol = np.full((n, 8, 3), -1, dtype=np.int64)
@@ -163,8 +163,7 @@ def _layout(stages: list, parts: tuple) -> KernelLayout:
             if slot < 0:
                 slot = slots[(j, k)] = len(slots)
             edge[s, 2], flip[s, 2] = slot, fl
-    n_p = 1 + max((int(v) for v in pcol.ravel() if v >= 0), default=-1)
-    free_last = np.zeros(n_p, dtype=np.bool_)
+    free_last = np.zeros(n_pairs, dtype=np.bool_)
     free_last[pcol[:, :, :2][pcol[:, :, :2] >= 0]] = True
     return KernelLayout(np.array([[index[p] for p in st.parts] for st in stages], dtype=np.int64), ucol, pcol, const,
                         edge, flip, len(slots), dims, free_last)
@@ -225,7 +224,7 @@ def compile_model(model: LabelModel) -> CompiledModel:
                 [t[1][(0, 1)] for t in full], [t[0][0] for t in full], [t[1][(1, 2)] for t in full],
                 [t[0][1] for t in full], [t[0][2] for t in full], [t[1][(0, 2)] for t in full],
                 [t[2] for t in full]))
-        stack.layout = _layout(stages, model.parts)
+        stack.layout = _layout(stages, model.parts, len(qp))
         stacks[allow_missing] = stack
     return CompiledModel(model, model.parts, stacks)
 

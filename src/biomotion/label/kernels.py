@@ -739,7 +739,4 @@ def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarr
     stored transposed (`_tables`), so they are not `batch_tables`' pair tables."""
     c = np.asarray(cands, dtype=np.float64).reshape(-1, 4)
     c = c - np.r_[c[:, :2].mean(0), 0.0, 0.0] if len(c) else c
-    free_last = stack.layout.free_last
-    if len(free_last) != stack.qp.shape[1] // 4:
-        raise ValueError("the stack's layout does not match its pair tables")
-    return _tables(np.ascontiguousarray(c), stack.qu, stack.gu, stack.qp, free_last)
+    return _tables(np.ascontiguousarray(c), stack.qu, stack.gu, stack.qp, stack.layout.free_last)
