@@ -407,3 +407,30 @@ def test_a_diverged_cluster_fit_is_not_kept(monkeypatch):
         got, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
         assert np.isfinite(got).all() and len(got) == len(plain)
         assert np.allclose(np.sort(got, 0), np.sort(plain, 0))
+
+
+def test_blob_sums_are_the_per_label_sums_over_the_crops_pixels():
+    """The compiled one-pass sums (count, light moments, border contact, box) equal numpy's
+    per-label sums over the foreground pixels of a crop placed at (x0, y0) in a (w, h) image."""
+    import cv2
+
+    from biomotion.detect.blobs import _blob_sums
+
+    rng = np.random.default_rng(3)
+    resid = rng.integers(0, 256, size=(37, 51)).astype(np.uint8)
+    mask = ((rng.random((37, 51)) < 0.35) * 255).astype(np.uint8)
+    n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+    x0, y0, w, h = 13, 0, 64, 50  # the crop touches the image's top row only
+    count, sums, touching, box = _blob_sums(resid, labels, n, x0, y0, w, h)
+    rows, cols = np.nonzero(labels)
+    lab, r = labels[rows, cols], resid[rows, cols].astype(float)
+    x, y = cols + x0 + 0.5, rows + y0 + 0.5
+    want = [np.bincount(lab, v, minlength=n) for v in (r, x, y, r * x, r * y, r * x * x, r * y * y, r * x * y)]
+    assert np.array_equal(count, np.bincount(lab, minlength=n))
+    assert np.allclose(sums, np.array(want), rtol=1e-12, atol=0)
+    edge = np.zeros(n, bool)
+    edge[lab[(rows + y0 == 0) | (rows + y0 == h - 1) | (cols + x0 == 0) | (cols + x0 == w - 1)]] = True
+    assert np.array_equal(touching, edge) and touching[1:].any() and not touching[1:].all()
+    for k in range(1, n):
+        rr, cc = np.nonzero(labels == k)
+        assert list(box[:, k]) == [cc.min(), rr.min(), cc.max(), rr.max()]

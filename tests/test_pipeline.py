@@ -362,3 +362,32 @@ def test_plotting_imports_can_be_loaded_ahead():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "True", "True"]
+
+
+def test_candidate_and_label_lines_are_what_the_csv_writer_writes():
+    """The fast line formatting of the candidates and labels CSVs gives the csv module's text:
+    an empty frame's marker row, tracks -1 written empty, NaN and inf, missing parts."""
+    import csv
+    import io
+
+    from biomotion.body import PARTS
+    from biomotion.tracks import candidate_lines, label_lines
+
+    rng = np.random.default_rng(5)
+    arr = rng.normal(size=(6, 4)) * 300
+    arr[2, 3], arr[4, 0] = np.nan, -np.inf
+    track = np.array([0, -1, 7, 3, -1, 12])
+    cand = np.array([3, -1, 0, 5] + [1] * (len(PARTS) - 4))
+    vals = rng.normal(size=(len(PARTS), 4)) * 50
+    labelled = np.ones(len(PARTS), bool)
+    labelled[2] = False
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow((9, "", "", "", "", "", ""))
+    w.writerows((4, c, *(f"{v:.6f}" for v in row), "" if track[c] < 0 else int(track[c])) for c, row in enumerate(arr))
+    w.writerows((4, c, *(f"{v:.6f}" for v in row), "") for c, row in enumerate(arr))
+    w.writerows((4, p, "", "", "", "", "") if cand[n] < 0 else (4, p, int(cand[n]), *(f"{v:.6f}" for v in vals[n]))
+                for n, p in enumerate(PARTS) if labelled[n])
+    got = candidate_lines(9, np.zeros((0, 4))) + candidate_lines(4, arr, track) + candidate_lines(4, arr) + \
+        label_lines(4, cand, vals, labelled)
+    assert got == buf.getvalue()

@@ -38,7 +38,7 @@ from .fileio import atomic_write, read_csv_rows
 
 __all__ = ["Truth", "Candidates", "Labels", "match_frames", "SPARSE_SLACK", "read_truth", "write_truth", "read_candidates",
            "write_candidates", "read_labels", "write_labels", "TRUTH_COLUMNS", "CANDIDATE_COLUMNS",
-           "LABEL_COLUMNS", "candidate_rows", "label_rows", "FRAME_COLUMNS", "frame_record_rows",
+           "LABEL_COLUMNS", "candidate_lines", "label_lines", "FRAME_COLUMNS", "frame_record_rows",
            "write_frame_records"]
 
 TRUTH_COLUMNS = ("frame", "part", "x", "y", "vx", "vy", "visible")
@@ -376,24 +376,25 @@ def _once(seen: np.ndarray, t: int, p: int, path: Path, line: int, frame: int) -
     seen[t, p] = True
 
 
-def candidate_rows(t: int, arr: np.ndarray, track: np.ndarray | None = None):
-    """The CSV rows of frame ``t``'s candidates ((m, 4) array, track ids (m,) or None); one
-    marker row when m = 0."""
+def candidate_lines(t: int, arr: np.ndarray, track: np.ndarray | None = None) -> str:
+    """The CSV lines (newline-terminated) of frame ``t``'s candidates ((m, 4) array, track ids
+    (m,) or None, −1 for none): one marker line ``t,,,,,,`` when m = 0.
+
+    The same text as Python's csv writer gives for these fields (numbers, no quoting), made
+    about three times faster (a candidates file is written beside every run)."""
     if len(arr) == 0:
-        yield (t, "", "", "", "", "", "")
-        return
-    for c, (x, y, vx, vy) in enumerate(arr):
-        tr = "" if track is None or track[c] < 0 else int(track[c])
-        yield (t, c, _fmt(x), _fmt(y), _fmt(vx), _fmt(vy), tr)
+        return f"{t},,,,,,\n"
+    tr = [""] * len(arr) if track is None else ["" if k < 0 else k for k in np.asarray(track).tolist()]
+    return "".join([f"{t},{c},{x:.6f},{y:.6f},{vx:.6f},{vy:.6f},{k}\n"
+                    for c, ((x, y, vx, vy), k) in enumerate(zip(np.asarray(arr, float).tolist(), tr))])
 
 
 def write_candidates(cands: Candidates, path: str | Path) -> None:
     """Write a candidates CSV (every frame appears, an empty one as a ``t,,,,,,`` row)."""
     with atomic_write(path) as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(CANDIDATE_COLUMNS)
+        fh.write(",".join(CANDIDATE_COLUMNS) + "\n")
         for t, (f, arr) in enumerate(zip(cands.frame_numbers.tolist(), cands.frames)):
-            w.writerows(candidate_rows(f, arr, None if cands.tracks is None else cands.tracks[t]))
+            fh.write(candidate_lines(f, arr, None if cands.tracks is None else cands.tracks[t]))
 
 
 def read_candidates(path: str | Path) -> Candidates:
@@ -449,16 +450,17 @@ def read_candidates(path: str | Path) -> Candidates:
     return Candidates([np.ascontiguousarray(a[:, :4]) for a in arrs], tracks, frame_numbers=numbers)
 
 
-def label_rows(t: int, candidate: np.ndarray, values: np.ndarray, labelled: np.ndarray, parts=PARTS):
-    """The CSV rows of frame ``t``'s labels: ``candidate`` (N,) int, ``values`` (N, 4)."""
-    for n, part in enumerate(parts):
-        if not labelled[n]:
-            continue
-        c = int(candidate[n])
-        if c < 0:
-            yield (t, part, "", "", "", "", "")
-        else:
-            yield (t, part, c, *(_fmt(v) for v in values[n]))
+def label_lines(t: int, candidate: np.ndarray, values: np.ndarray, labelled: np.ndarray, parts=PARTS) -> str:
+    """The CSV lines (newline-terminated) of frame ``t``'s labels: ``candidate`` (N,) int (−1:
+    missing, written with empty fields), ``values`` (N, 4), one line per part that is
+    ``labelled`` (N,) bool (the same text as Python's csv writer gives for these fields)."""
+    out = []
+    for part, c, v, on in zip(parts, np.asarray(candidate).tolist(), np.asarray(values, float).tolist(),
+                              np.asarray(labelled).tolist()):
+        if on:
+            out.append(f"{t},{part},,,,,\n" if c < 0 else
+                       f"{t},{part},{c},{v[0]:.6f},{v[1]:.6f},{v[2]:.6f},{v[3]:.6f}\n")
+    return "".join(out)
 
 
 #: Columns of the per-frame record (`label --frames-out`, `run`'s frames.csv).
@@ -494,10 +496,9 @@ def write_frame_records(windows: list, counts: list, path: str | Path, *, frame_
 def write_labels(labels: Labels, path: str | Path) -> None:
     """Write a labels CSV: one row per part per frame, empty fields where the part is missing."""
     with atomic_write(path) as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(LABEL_COLUMNS)
+        fh.write(",".join(LABEL_COLUMNS) + "\n")
         for t, f in enumerate(labels.frame_numbers.tolist()):
-            w.writerows(label_rows(f, labels.candidate[t], labels.values[t], labels.labelled, labels.parts))
+            fh.write(label_lines(f, labels.candidate[t], labels.values[t], labels.labelled, labels.parts))
 
 
 def read_labels(path: str | Path) -> Labels:

@@ -9,9 +9,11 @@ Per frame (grey uint8):
 2. foreground = R > threshold, the threshold being ``k_sigma`` times the noise level σ of the
    residual (estimated robustly, 1.4826 · MAD, from the first frame unless given), and at least
    ``min_contrast`` grey levels;
-3. connected components (8-connected); per-component sums over the foreground pixels give, in
-   one vectorised pass, the area, the intensity-weighted centroid and the mask's second moments;
-   components outside [min_area, max_area] are dropped;
+3. connected components (8-connected, OpenCV); per-component sums over the foreground pixels
+   give, in one compiled pass over the crop (`_blob_sums`, numba, without the GIL), the area,
+   the intensity-weighted centroid, the light's second moments, contact with the image border
+   and the bounding box (from which a blob that needs its pixels gets them); components outside
+   [min_area, max_area] are dropped;
 4. centroid of a single blob: intensity-weighted mean over its pixels of w = R − threshold/2,
    x = Σ w·(u + ½) / Σ w, pixel centres at u + ½ (docs/FORMATS.md, "Conventions": the origin is the top-left
    pixel's corner);
@@ -173,29 +175,20 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     found = _foreground(grey, thr, params.background_px, half)
     if found is None:
         return np.zeros((0, 2)), np.zeros(0, int)
-    px, py, lab, n, res = found
-    x = px + 0.5
-    y = py + 0.5
-    wt = res - 0.5 * thr
-
-    def total(v=None):
-        return np.bincount(lab, v, minlength=n)[ids]
-
-    area_all = np.bincount(lab, minlength=n)
-    keep = (area_all >= params.min_area) & (area_all <= params.max_area)
+    resid, labels, n, x0, y0 = found
+    count, sums, touching, box = _blob_sums(resid, labels, n, x0, y0, w, h)
+    keep = (count >= params.min_area) & (count <= params.max_area)
     keep[0] = False
     ids = np.flatnonzero(keep)
     if len(ids) == 0:
         return np.zeros((0, 2)), np.zeros(0, int)
-    area = area_all[ids]
+    area = count[ids]
     # sums of the blob's light R (its coverage, for flat markers): moments up to the second
-    lum = res
-    a, sx, sy = total(lum), total(x), total(y)
-    lx, ly = lum * x, lum * y
-    mx, my = total(lx) / a, total(ly) / a
-    cxx = total(lx * x) / a - mx * mx
-    cyy = total(ly * y) / a - my * my
-    cxy = total(lx * y) / a - mx * my
+    a, sx, sy, slx, sly, slxx, slyy, slxy = sums[:, ids]
+    mx, my = slx / a, sly / a
+    cxx = slxx / a - mx * mx
+    cyy = slyy / a - my * my
+    cxy = slxy / a - mx * my
     # the weighted centroid with w = R − thr/2: Σw·x = Σ R·x − (thr/2) Σx
     sw = a - 0.5 * thr * area
     cx, cy = (mx * a - 0.5 * thr * sx) / sw, (my * a - 0.5 * thr * sy) / sw
@@ -203,8 +196,6 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     disc = np.sqrt(np.clip(tr * tr / 4 - det, 0, None))
     l2 = tr / 2 - disc
     ratio = (tr / 2 + disc) / np.maximum(l2, 1e-9)
-    touching = np.zeros(n, bool)
-    touching[lab[(px == 0) | (py == 0) | (px == w - 1) | (py == h - 1)]] = True
     at_border = touching[ids]
     big = area >= params.split_min_area
     pair = big & (ratio >= params.elongation) & ~at_border
@@ -224,16 +215,17 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     out = [np.stack([cx[single & ~multi & ~check], cy[single & ~multi & ~check]], 1)]
     areas = [area[single & ~multi & ~check]]
     for k in np.flatnonzero(pair | multi | check):
-        sel = lab == ids[k] if multi[k] or check[k] else None  # this blob's pixels, when needed
-        parts = _split_multi(sel, px, py, wt, params) if multi[k] else None
+        if multi[k] or check[k]:  # this blob's pixels (row by row), when needed
+            xs, ys, res = _blob_pixels(resid, labels, ids[k], box[:, ids[k]], x0, y0)
+        parts = _split_multi(xs, ys, res - 0.5 * thr, params) if multi[k] else None
         r = None
         if parts is None and pair[k]:
             parts, r = _two_disc_centres(mx[k], my[k], ratio[k], l2[k], cxx[k], cyy[k], cxy[k])
         if parts is None:
             parts = np.array([[cx[k], cy[k]]])
         if check[k] and len(parts) < 4:
-            L = frame_level if frame_level is not None else float(np.percentile(res[sel], 90))
-            parts = _refine_cluster(px[sel], py[sel], res[sel] / L, parts, r, params)
+            L = frame_level if frame_level is not None else float(np.percentile(res, 90))
+            parts = _refine_cluster(xs, ys, res / L, parts, r, params)
         out.append(parts)
         areas.append(np.full(len(parts), area[k]))
     xy, ar = np.concatenate(out).reshape(-1, 2), np.concatenate(areas).astype(int)
@@ -241,7 +233,7 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
     return xy[inside], ar[inside]  # every centre in the image, whatever a split or fit gave
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _top_disc(theta: np.ndarray, x: float, y: float) -> tuple[int, float, float, float, float]:
     """The disc of θ = (x1, y1, …, xk, yk, r) whose ramp value u = r − |p − c| + ½ at the pixel
     centre p = (x, y) is largest: (index, u, p − c as dx, dy, |p − c|)."""
@@ -257,7 +249,7 @@ def _top_disc(theta: np.ndarray, x: float, y: float) -> tuple[int, float, float,
     return best, ub, bdx, bdy, bd
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.ndarray) -> None:
     """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, …, xk, yk, r):
     max over discs of clip(r − distance + ½, 0, 1) (a one-pixel ramp at the edge), written to
@@ -266,7 +258,7 @@ def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.nda
         model[i] = min(max(_top_disc(theta, gx[i], gy[i])[1], 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np.ndarray,
                       jtj: np.ndarray, g: np.ndarray) -> float:
     """Residual f = model − obs of `_disc_model` at θ: returns fᵀf and writes JᵀJ (p, p) and
@@ -300,7 +292,7 @@ def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np
     return cost
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _levenberg_marquardt(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np.ndarray,
                          iterations: int = 15) -> tuple[np.ndarray, float]:
     """Least-squares fit of `_disc_model` to ``obs`` from ``theta``: damped Gauss-Newton steps
@@ -354,7 +346,7 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
                               float(params.cluster_rms), float(params.cluster_gain))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
     """`_refine_cluster` compiled: the blob's coverage image on its bounding box grown by 2 px,
     the k-disc solution's RMS residual, and when that exceeds ``rms_limit`` a (k+1)-disc fit
@@ -395,8 +387,9 @@ def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
 
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):
-    """Foreground pixels (R > thr) and their 8-connected blob labels: (x, y, label, n_labels, R)
-    per pixel — x, y int column and row, R float — or None when there is none.
+    """The residual R on a crop of the image and its foreground's 8-connected blob labels
+    (R > thr): (R (h', w') uint8, labels (h', w') int32, n_labels counting the background,
+    x0, y0 the crop's top-left pixel), or None when no pixel is foreground.
 
     The full-size work (residual, threshold, labelling) is confined to the box around every
     level-2 pixel whose residual exceeds thr/4 (any blob of a few pixels shows there; a lone
@@ -423,19 +416,71 @@ def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarr
         bg = _upsample(small, qx0, qy0, qx1, qy1, w, h)
         resid = cv2.subtract(grey[y0:y0 + bg.shape[0], x0:x0 + bg.shape[1]], bg)  # saturating: R >= 0
     _, mask = cv2.threshold(resid, thr, 255, cv2.THRESH_BINARY)
-    pix = cv2.findNonZero(mask)
-    if pix is None:
-        return None
     n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
-    pix = pix.reshape(-1, 2)
-    px, py = pix[:, 0], pix[:, 1]
-    return px + x0, py + y0, labels[py, px], n, resid[py, px].astype(np.float64)
+    if n < 2:
+        return None
+    return resid, labels, n, x0, y0
 
 
-def _split_multi(sel: np.ndarray, px, py, wt, params: BlobParams) -> np.ndarray | None:
-    """Centroids of the discs of a blob of several markers, split at its distance-transform
-    maxima; None when it has fewer than three separated maxima (then: one or two discs)."""
-    xs, ys, ws = px[sel], py[sel], wt[sel]
+@njit(cache=True, nogil=True)
+def _blob_sums(resid: np.ndarray, labels: np.ndarray, n: int, x0: int, y0: int, w: int, h: int):
+    """Per-blob sums over the foreground pixels of a residual crop, in one pass (compiled).
+
+    ``resid`` (h', w') uint8 is R on the crop whose top-left pixel is (x0, y0) of the (w, h)
+    image, ``labels`` (h', w') its blob labels (0: background) from 1 to n − 1. With pixel
+    centres x = u + ½, y = v + ½ (image coordinates) and r = R at the pixel, returns per label
+    (n,): the pixel count; the sums (8, n) Σr, Σx, Σy, Σr·x, Σr·y, Σr·x·x, Σr·y·y, Σr·x·y
+    (taken row by row, left to right); whether a pixel lies on the image's border; and the
+    bounding box (4, n) first column, first row, last column, last row in crop pixels.
+    """
+    hh, ww = labels.shape
+    count = np.zeros(n, np.int64)
+    sums = np.zeros((8, n))
+    touching = np.zeros(n, np.bool_)
+    box = np.empty((4, n), np.int64)
+    box[0, :] = ww
+    box[1, :] = hh
+    box[2, :] = -1
+    box[3, :] = -1
+    for i in range(hh):
+        y = (i + y0) + 0.5
+        edge_row = i + y0 == 0 or i + y0 == h - 1
+        for j in range(ww):
+            k = labels[i, j]
+            if k == 0:
+                continue
+            r = float(resid[i, j])
+            x = (j + x0) + 0.5
+            count[k] += 1
+            rx, ry = r * x, r * y
+            sums[0, k] += r
+            sums[1, k] += x
+            sums[2, k] += y
+            sums[3, k] += rx
+            sums[4, k] += ry
+            sums[5, k] += rx * x
+            sums[6, k] += ry * y
+            sums[7, k] += rx * y
+            if edge_row or j + x0 == 0 or j + x0 == w - 1:
+                touching[k] = True
+            box[0, k] = min(box[0, k], j)
+            box[1, k] = min(box[1, k], i)
+            box[2, k] = max(box[2, k], j)
+            box[3, k] = max(box[3, k], i)
+    return count, sums, touching, box
+
+
+def _blob_pixels(resid: np.ndarray, labels: np.ndarray, k: int, box: np.ndarray, x0: int, y0: int):
+    """One blob's pixels, row by row: image column and row (n,) int, R (n,) float64."""
+    c0, r0, c1, r1 = (int(v) for v in box)
+    rows, cols = np.nonzero(labels[r0:r1 + 1, c0:c1 + 1] == k)
+    return cols + (c0 + x0), rows + (r0 + y0), resid[rows + r0, cols + c0].astype(np.float64)
+
+
+def _split_multi(xs: np.ndarray, ys: np.ndarray, ws: np.ndarray, params: BlobParams) -> np.ndarray | None:
+    """Centroids of the discs of a blob of several markers (pixel columns xs, rows ys, weights
+    ws = R − thr/2), split at its distance-transform maxima; None when it has fewer than three
+    separated maxima (then: one or two discs)."""
     x0, y0 = xs.min() - 1, ys.min() - 1
     comp = np.zeros((ys.max() - y0 + 2, xs.max() - x0 + 2), np.uint8)
     comp[ys - y0, xs - x0] = 1

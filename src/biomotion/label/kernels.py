@@ -737,6 +737,7 @@ def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarr
     `batch_tables` for one frame: positions centred, +inf on the pair diagonals), for
     `dp_single` and `min_marginals`: the pair tables of the (free, ·) pairs of the stages are
     stored transposed (`_tables`), so they are not `batch_tables`' pair tables."""
-    c = np.asarray(cands, dtype=np.float64).reshape(-1, 4)
-    c = c - np.r_[c[:, :2].mean(0), 0.0, 0.0] if len(c) else c
-    return _tables(np.ascontiguousarray(c), stack.qu, stack.gu, stack.qp, stack.layout.free_last)
+    c = np.array(cands, dtype=np.float64).reshape(-1, 4)  # a copy, centred in place
+    if len(c):  # the mean as numpy's mean takes it (np.add.reduce, then / m), without its overhead
+        c[:, :2] -= np.add.reduce(c[:, :2], axis=0) / len(c)
+    return _tables(c, stack.qu, stack.gu, stack.qp, stack.layout.free_last)

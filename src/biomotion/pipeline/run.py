@@ -33,7 +33,7 @@ from .. import __version__
 from ..errors import BiomotionError
 from ..fileio import atomic_paths, atomic_write
 from ..label.run import DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET
-from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_rows, frame_record_rows, label_rows
+from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_lines, frame_record_rows, label_lines
 
 __all__ = ["RUN_FILES", "truth_beside", "run_video", "run_complete"]
 
@@ -197,9 +197,8 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         fw.writerow(FRAME_COLUMNS)
         cand_fh = stack.enter_context(open(cand_tmp, "w", newline="", encoding="utf-8"))
         lab_fh = stack.enter_context(open(lab_tmp, "w", newline="", encoding="utf-8"))
-        cw, lw = csv.writer(cand_fh, lineterminator="\n"), csv.writer(lab_fh, lineterminator="\n")
-        cw.writerow(CANDIDATE_COLUMNS)
-        lw.writerow(LABEL_COLUMNS)
+        cand_fh.write(",".join(CANDIDATE_COLUMNS) + "\n")
+        lab_fh.write(",".join(LABEL_COLUMNS) + "\n")
         writer = None
         if overlay:
             writer = stack.enter_context(ThreadedWriter(
@@ -215,8 +214,8 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         for win, res in labelled:
             for i, (arr, ids) in enumerate(win):
                 t = n + i
-                cw.writerows(candidate_rows(t, arr, ids))
-                lw.writerows(label_rows(t, res.candidate[i], res.values[i], seq.labelled))
+                cand_fh.write(candidate_lines(t, arr, ids))
+                lab_fh.write(label_lines(t, res.candidate[i], res.values[i], seq.labelled))
                 if writer is not None:
                     t0 = time.perf_counter()
                     grey = next(originals, None)

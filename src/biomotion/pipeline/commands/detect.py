@@ -99,13 +99,11 @@ def add_parser(sub):
 
 
 def main(args) -> int:
-    import csv
-
     from tqdm import tqdm
 
     from ...detect import DetectStats, iter_candidates
     from ...fileio import atomic_write
-    from ...tracks import CANDIDATE_COLUMNS, candidate_rows
+    from ...tracks import CANDIDATE_COLUMNS, candidate_lines
     from ...video import read_video_frames, video_info
 
     info = video_info(args.video)
@@ -116,11 +114,10 @@ def main(args) -> int:
     # the file is published only when the video is done, and never when no frame decoded
     with atomic_write(args.out) as fh, tqdm(total=info["frames"] or None, desc="detect", unit="frame",
                                             disable=not sys.stderr.isatty(), leave=False) as bar:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(CANDIDATE_COLUMNS)
+        fh.write(",".join(CANDIDATE_COLUMNS) + "\n")
         for t, (arr, ids) in enumerate(iter_candidates(read_video_frames(args.video, threaded=True), blob=blob,
                                                       track=track, stats=st)):
-            w.writerows(candidate_rows(t, arr, ids))
+            fh.write(candidate_lines(t, arr, ids))
             bar.update(1)
         if st.frames == 0:
             raise BiomotionError(f"{args.video}: no frames could be decoded")
