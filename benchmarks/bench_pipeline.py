@@ -10,7 +10,9 @@ frame) once, then times, median of --repeats, in this one run:
     (``temporal="off"``; `run`'s default is online), and Lucas-Kanade for every candidate
     (``TrackParams(predict_gate_px=0)``: no constant-velocity links);
 and then `batch` over --files copies of a shorter video with 1 and with 2 local worker
-processes (wall time of `run_batch`, process start-up included), reporting the speed-up.
+processes (wall time of a `biomotion batch` command, each in a fresh process as a user runs
+it: interpreter and worker start-up included; 1 and 2 workers alternated, median of
+--repeats), reporting the speed-up.
 
 Targets (issue "End to end"): run without overlay ≥ 300 frames/s and within 2× of bare decode;
 batch with 2 workers ≥ 1.8× faster than with 1.
@@ -21,8 +23,11 @@ Usage: python benchmarks/bench_pipeline.py [--frames 600] [--repeats 3] [--files
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -30,7 +35,6 @@ from pathlib import Path
 from biomotion.camera import OrthoCamera
 from biomotion.detect import TrackParams
 from biomotion.motion import synthesize
-from biomotion.pipeline.batch import plan_jobs, run_batch
 from biomotion.pipeline.run import run_video
 from biomotion.render.synth import SynthSettings, SyntheticVideo, write_synthetic_video
 from biomotion.video import read_video_frames
@@ -86,14 +90,20 @@ def main() -> None:
         vids.mkdir()
         for i in range(args.files):
             _render(vids / f"w{i}.mp4", args.batch_frames, seed=20 + i)
-        walls = {}
-        for workers in (1, 2):
-            def go():
-                shutil.rmtree(tmp / f"batch{workers}", ignore_errors=True)
-                jobs = plan_jobs([str(vids)], tmp / f"batch{workers}", {"overlay": False, "allow_missing": True})
-                rows = run_batch(jobs, workers=workers)
+        walls: dict = {1: [], 2: []}
+        for _ in range(args.repeats):  # alternating, each a fresh `biomotion batch` process, as a user runs it
+            for workers in (1, 2):
+                out = tmp / f"batch{workers}"
+                shutil.rmtree(out, ignore_errors=True)
+                cmd = [sys.executable, "-c", "from biomotion.pipeline.cli import console_main; console_main()",
+                       "batch", str(vids), "--out", str(out), "--workers", str(workers), "--no-overlay",
+                       "--allow-missing"]
+                t0 = time.perf_counter()
+                subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+                walls[workers].append(time.perf_counter() - t0)
+                rows = json.loads((out / "summary.json").read_text())["files"]
                 assert all(r["status"] == "done" for r in rows), rows
-            walls[workers] = _timed(go, args.repeats)
+        walls = {w: statistics.median(v) for w, v in walls.items()}
         total = args.files * args.batch_frames
         print(f"batch of {args.files} files x {args.batch_frames} frames, no overlay: 1 worker {walls[1]:.2f} s "
               f"({total / walls[1]:.0f} frames/s), 2 workers {walls[2]:.2f} s ({total / walls[2]:.0f} frames/s); "

@@ -391,3 +391,50 @@ def test_candidate_and_label_lines_are_what_the_csv_writer_writes():
     got = candidate_lines(9, np.zeros((0, 4))) + candidate_lines(4, arr, track) + candidate_lines(4, arr) + \
         label_lines(4, cand, vals, labelled)
     assert got == buf.getvalue()
+
+
+def test_run_without_threads_writes_the_same_files(videos, tmp_path):
+    """`run_video(threaded=False)` (a batch worker among as many as cores) runs the stages one
+    after another and writes what the threaded run writes, byte for byte."""
+    from biomotion.pipeline.run import run_video
+
+    a = run_video(videos / "walk3.mp4", tmp_path / "a", overlay=False, allow_missing=True)
+    b = run_video(videos / "walk3.mp4", tmp_path / "b", overlay=False, allow_missing=True, threaded=False)
+    assert a["frames"] == b["frames"] == 60
+    for name in ("candidates.csv", "labels.csv", "frames.csv", "eval.txt"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def test_batch_workers_that_fill_the_cores_run_without_threads(videos, tmp_path, monkeypatch):
+    """A worker set up as one of at least as many workers as cores runs its videos with
+    ``threaded=False``; otherwise threaded, and a job's own setting wins."""
+    import biomotion.pipeline.batch as batch
+    import biomotion.pipeline.run as run
+
+    seen = []
+    monkeypatch.setattr(run, "run_video", lambda video, out, **kw: seen.append(kw["threaded"]) or {"frames": 1})
+    monkeypatch.setattr(batch, "_SERIAL_RUNS", False)
+    job = batch.plan_jobs([str(videos / "walk1.mp4")], tmp_path, {"overlay": False})[0]
+    for serial in (True, False):
+        batch._init_worker(False, serial)
+        assert batch.process_job(job)["status"] == "done"
+    job.settings["threaded"] = True
+    batch._init_worker(False, True)
+    batch.process_job(job)
+    assert seen == [False, True, True]
+
+
+def test_worker_preload_leaves_no_thread_to_fork(videos, tmp_path):
+    """The fork server's preload (imports and warm-up, `biomotion.pipeline.worker_preload`)
+    leaves only the main thread (a thread running at a fork is lost in the child), and workers
+    forked from it finish their videos (with blob detection run in the warm-up, OpenCV calls in
+    the server, this batch hung)."""
+    code = "import threading, biomotion.pipeline.worker_preload as w; w.warm_up(); print(threading.active_count())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
+    assert out.stdout.split() == ["1"], out.stderr
+    cmd = [sys.executable, "-c", "from biomotion.pipeline.cli import console_main; console_main()", "batch",
+           *(str(videos / f"walk{s}.mp4") for s in (1, 2, 3, 4)), "--out", str(tmp_path / "b"), "--workers", "2",
+           "--no-overlay"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr
+    assert all((tmp_path / "b" / f"walk{s}" / "run.json").is_file() for s in (1, 2, 3, 4))

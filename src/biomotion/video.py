@@ -222,7 +222,7 @@ def _open_capture(path: str | Path, *, decoder_threads: int | None = None) -> cv
     return cv2.VideoCapture(str(path))
 
 
-def read_video_frames(path: str | Path, *, threaded: bool = False):
+def read_video_frames(path: str | Path, *, threaded: bool = False, decoder_threads: int | None = None):
     """Yield the frames of a video as grey uint8 arrays (H, W); warn (`BiomotionWarning`) when
     fewer decode than the container announces.
 
@@ -231,6 +231,8 @@ def read_video_frames(path: str | Path, *, threaded: bool = False):
     and FFmpeg's frame threads on top of that oversubscribe the cores (a noisy 640×480 mp4v
     video with detection running: 400 → 476 frames/s) — while FFV1, whose decoding is the slow
     stage (~6 ms a frame), keeps FFmpeg's threads (1.8× slower without them).
+    ``decoder_threads`` sets FFmpeg's thread count for an unthreaded reader (None: FFmpeg's
+    default, one a core).
     """
     info = video_info(path)
     if threaded:
@@ -239,7 +241,7 @@ def read_video_frames(path: str | Path, *, threaded: bool = False):
         threads = None if info["fourcc"].upper() == "FFV1" else 1
         yield from prefetch(_frames(path, decoder_threads=threads, announced=info["frames"]), depth=8)
         return
-    yield from _frames(path, announced=info["frames"])
+    yield from _frames(path, decoder_threads=decoder_threads, announced=info["frames"])
 
 
 def _frames(path: str | Path, *, decoder_threads: int | None = None, announced: int = 0):

@@ -9,6 +9,13 @@ seconds and, where truth exists, its label errors, and plots those errors (``err
 With ``synth`` the inputs are motion sources instead: each is first rendered (as
 ``biomotion synth`` would, once per azimuth) to ``OUTDIR/NAME/NAME.mp4`` with its truth and
 settings beside it, then run and evaluated, so one command makes and scores a test set.
+
+Cores. One `run_video` overlaps its stages on threads and keeps about 1.6 of two cores busy;
+with as many worker processes as cores (or more) the threads of the workers only contend for
+the same cores, so each worker then runs its videos' stages one after another
+(``run_video(threaded=False)``) and OpenCV single-threaded; with fewer workers than cores (and on
+a remote Dask cluster, whose machines this process cannot see) the stages overlap as in `run`.
+The outputs are the same either way.
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from pathlib import Path
 from ..errors import BiomotionError
 
 __all__ = ["VIDEO_EXTENSIONS", "BatchJob", "collect_videos", "plan_jobs", "plan_synth_jobs", "process_job",
-           "run_batch", "write_summary", "SUMMARY_COLUMNS"]
+           "run_batch", "write_summary", "SUMMARY_COLUMNS", "usable_cores"]
 
 VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov", ".mkv", ".avi")
 SUMMARY_COLUMNS = ("name", "input", "status", "frames", "seconds", "fps", "label_error", "label_error_mod_swap",
@@ -169,7 +176,7 @@ def process_job(job: BatchJob, *, render_only: bool = False) -> dict:
             if render_only:
                 row.update(status="done", seconds=time.perf_counter() - t0, video=str(video))
                 return row
-        rec = run_video(video, job.out_dir, progress=False, **job.settings)
+        rec = run_video(video, job.out_dir, progress=False, **{"threaded": not _SERIAL_RUNS, **job.settings})
         row.update(status="done", frames=rec["frames"])
         _fill_eval(row, rec)
     except BiomotionError as exc:
@@ -201,7 +208,23 @@ def _skipped(job: BatchJob) -> dict | None:
     return row
 
 
-def _init_worker(single_threaded: bool) -> None:
+#: Whether this worker process runs each video's stages one after another (`_init_worker`).
+_SERIAL_RUNS = False
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _init_worker(single_threaded: bool, serial: bool = False) -> None:
+    """A worker process's set-up: OpenCV on one thread when several workers share the machine;
+    ``serial``: `process_job` runs videos without stage threads (module docstring, "Cores")."""
+    global _SERIAL_RUNS
+    _SERIAL_RUNS = bool(serial)
     if single_threaded:
         import cv2
 
@@ -244,13 +267,26 @@ def run_batch(jobs: list[BatchJob], *, workers: int = 1, scheduler: str | None =
     return [rows[i] for i in range(len(jobs))]
 
 
+def _worker_context(multiprocessing):
+    """Where local workers come from: a fork server that has loaded and warmed up what a run
+    needs (`biomotion.pipeline.worker_preload`) once for all of them, so no worker pays that
+    again; spawned fresh interpreters where there is no fork server (Windows). Never a fork of
+    this process, which may hold threads."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["biomotion.pipeline.worker_preload"])  # used when the server starts
+    return ctx
+
+
 def _run_local(jobs, todo, workers, render_only):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold threads
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx, initializer=_init_worker,
-                             initargs=(workers > 1,)) as pool:
+    workers = min(workers, len(todo))
+    ctx = _worker_context(multiprocessing)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(workers > 1, workers >= usable_cores())) as pool:
         futures = {pool.submit(process_job, jobs[i], render_only=render_only): i for i in todo}
         for fut in as_completed(futures):
             i = futures[fut]
@@ -276,7 +312,7 @@ def _run_dask(jobs, todo, workers, scheduler, render_only):
             except (OSError, TimeoutError, ValueError) as exc:
                 raise BiomotionError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         try:
-            client.run(_init_worker, workers > 1)
+            client.run(_init_worker, workers > 1, scheduler == "local" and workers >= usable_cores())
             futures = {client.submit(process_job, jobs[i], render_only=render_only, pure=False): i for i in todo}
             for fut in as_completed(list(futures)):
                 i = futures[fut]

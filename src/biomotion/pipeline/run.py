@@ -5,6 +5,8 @@ detection, tracking and labelling each run on their own thread, a few frames or 
 window (`biomotion.label.run.DEFAULT_CHUNK` frames) ahead of the next; the main thread writes
 the CSV rows and hands overlay frames to an encoder thread, which draws them on frames from a
 second decoder of the same video. Memory is bounded by one window, whatever the video's length.
+With ``threaded=False`` the same stages run one after another on the calling thread (for a
+process among as many as there are cores, `biomotion.pipeline.batch`).
 
 Outputs in ``out_dir`` (docs/FORMATS.md): ``candidates.csv``, ``labels.csv``, ``frames.csv`` (the
 per-frame record: person-present score and decision, view, exact), ``overlay.mp4``
@@ -106,7 +108,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
               progress: bool = False, chunk: int | None = None, temporal: str = DEFAULT_TEMPORAL_STREAM,
               time_budget: float | None = DEFAULT_TIME_BUDGET,
-              person_threshold: float | None = DEFAULT_PERSON_THRESHOLD) -> dict:
+              person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, threaded: bool = True) -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
 
     Parameters
@@ -123,6 +125,10 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
     progress : show a progress bar on stderr
+    threaded : run the stages on threads, overlapping (the default); False runs them one after
+        another on this thread, with a single-threaded decoder: for several videos processed
+        side by side in as many processes as cores (`batch`), where threads only oversubscribe
+        the cores (the same outputs)
 
     Returns
     -------
@@ -164,7 +170,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
         raise BiomotionError(f"cannot create folder {out_dir}: {exc.strerror}") from None
     try:
         return _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, model_path, progress,
-                    chunk, t_start)
+                    chunk, t_start, threaded)
     except BaseException:
         if created:  # leave nothing behind: the folder was ours and holds no finished file
             with contextlib.suppress(OSError):
@@ -173,7 +179,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
 
 
 def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, model_path, progress, chunk,
-         t_start) -> dict:
+         t_start, threaded) -> dict:
     from ..detect import DetectStats, iter_candidates
     from ..threads import prefetch
     from ..video import ThreadedWriter, VideoWriter, read_video_frames
@@ -205,11 +211,17 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
                 VideoWriter(ov_tmp[0], fps=fps, size=(info["width"], info["height"]), codec="mp4v",
                             name=out_dir / "overlay.mp4"),
                 prepare=lambda item: draw_labels(*item[:4], candidates=item[4])))
-            originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=True)))
-        frames = read_video_frames(video, threaded=True)
-        cands = prefetch(iter_candidates(frames, blob=blob, track=track, stats=dstats), depth=16)
-        labelled = prefetch(_windows(cands, chunk),
-                            lambda w: (w, seq.label_window([a for a, _ in w], [i for _, i in w])), depth=1)
+            originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=threaded)))
+        frames = read_video_frames(video, threaded=threaded, decoder_threads=None if threaded else 1)
+        cands = iter_candidates(frames, blob=blob, track=track, stats=dstats, threaded=threaded)
+
+        def label(w: list) -> tuple:
+            return w, seq.label_window([a for a, _ in w], [i for _, i in w])
+
+        if threaded:
+            labelled = prefetch(_windows(prefetch(cands, depth=16), chunk), label, depth=1)
+        else:
+            labelled = (label(w) for w in _windows(cands, chunk))
         stack.enter_context(contextlib.closing(labelled))
         for win, res in labelled:
             for i, (arr, ids) in enumerate(win):
