@@ -53,6 +53,20 @@ def test_top_level_help_lists_every_command():
     assert code == 0 and all(name in out for name in _subparsers())
 
 
+def test_the_parser_is_built_without_the_heavy_libraries():
+    """Every command's options, defaults included, come from light modules (`detect.params`,
+    `label.defaults`, `render.settings`): building the parser, as ``--help`` does, loads neither
+    OpenCV, numba, scipy nor the renderer (``biomotion --help`` took 1.85 s with them, 0.30 s
+    without, on the 2-core VM)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from biomotion.pipeline.cli import build_parser; build_parser(); "
+            "print(*sorted(m for m in ('cv2', 'numba', 'scipy', 'matplotlib', 'pyrender') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.split() == [], out.stdout
+
+
 # ----------------------------------------------------------------------------- detection options
 
 @pytest.fixture(scope="module")

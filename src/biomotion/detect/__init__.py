@@ -1,7 +1,26 @@
-"""Detection and tracking: candidate points with velocities from video frames."""
+"""Detection and tracking: candidate points with velocities from video frames.
 
-from .blobs import BlobParams, detect_blobs, estimate_noise
-from .tracking import DetectStats, TrackParams, detect_video, iter_candidates, velocities
+The names below are imported from their submodules when first used.
+"""
 
-__all__ = ["BlobParams", "detect_blobs", "estimate_noise", "DetectStats", "TrackParams", "detect_video", "iter_candidates",
-           "velocities"]
+from importlib import import_module
+
+_WHERE = {"BlobParams": "params", "detect_blobs": "blobs", "estimate_noise": "blobs", "DetectStats": "tracking",
+          "TrackParams": "params", "detect_video": "tracking", "iter_candidates": "tracking", "velocities": "tracking"}
+
+__all__ = list(_WHERE)
+
+def __getattr__(name: str):
+    """Import a submodule's public name on first use (PEP 562): importing the package, or a
+    light submodule of it, does not load the rest."""
+    try:
+        module = _WHERE[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list:
+    return sorted(set(globals()) | set(__all__))

@@ -54,37 +54,17 @@ unweighted, and it looks for dark blobs unless blobColor=255.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 from numba import njit
 
+from .params import BlobParams
+
 __all__ = ["BlobParams", "estimate_noise", "detect_blobs", "background", "two_disc_moments"]
 
 _BG_SCALE = 4
-
-
-@dataclass
-class BlobParams:
-    """Detection settings (pixels and grey levels)."""
-
-    k_sigma: float = 5.0
-    min_contrast: float = 12.0
-    noise_sigma: float | None = None
-    min_area: int = 3
-    max_area: int = 2000
-    background_px: int = 31
-    elongation: float = 1.5
-    split_min_area: int = 20
-    multi_area: float = 2.3
-    multi_fill: float = 1.0
-    cluster_fit: bool = True
-    cluster_fill: float = 1.06
-    cluster_rms: float = 0.1
-    cluster_gain: float = 0.6
-    split_ratio: float = 0.6
 
 
 def _level2(grey: np.ndarray, half: np.ndarray | None) -> np.ndarray:

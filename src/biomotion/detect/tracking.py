@@ -49,35 +49,10 @@ from tqdm import tqdm
 
 from ..threads import prefetch
 from ..tracks import Candidates
-from .blobs import BlobParams, detect_blobs, estimate_noise
+from .blobs import detect_blobs, estimate_noise
+from .params import BlobParams, TrackParams
 
 __all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "DetectStats", "marker_scale"]
-
-
-@dataclass
-class TrackParams:
-    """Linking settings (pixels): the constant-velocity prediction's gate ``predict_gate_px``
-    (0: off) and how many frames a track that found no detection is still predicted
-    (``coast_frames``; 0: none), then Lucas-Kanade's ``window``, ``levels``, ``fb_max`` and
-    ``snap_px``, then the nearest-neighbour fallback's ``nn_max``.
-
-    ``predict_gate_px`` and ``nn_max`` are distances a marker moves from frame to frame, which
-    grow with the person's size in pixels: they are given for markers up to ``marker_px``
-    across (the defaults were chosen on 200 px/m walks, whose markers are 12.6–12.8 px
-    across), and `iter_candidates` multiplies both by d / ``marker_px`` for larger markers, d
-    being the median blob diameter 2√(area/π) of the first frame with three or more blobs
-    (``marker_px = 0``: never).
-    """
-
-    predict_gate_px: float = 5.0
-    coast_frames: int = 3
-    window: int = 9
-    levels: int = 1
-    fb_max: float = 0.5
-    snap_px: float = 1.5
-    nn_max: float = 12.0
-    use_lk: bool = True
-    marker_px: float = 13.0
 
 
 @dataclass

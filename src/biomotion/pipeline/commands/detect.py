@@ -14,7 +14,7 @@ NAME = "detect"
 
 def add_detect_args(p) -> None:
     """Detection and tracking options (shared with ``run`` and ``batch``); defaults from the dataclasses."""
-    from ...detect import BlobParams, TrackParams
+    from ...detect.params import BlobParams, TrackParams
 
     b, t = BlobParams(), TrackParams()
     g = p.add_argument_group("detection")

@@ -14,8 +14,8 @@ NAME = "label"
 def add_label_args(p, *, offline: bool = False) -> None:
     """Model and labelling options (shared with ``run`` and ``batch``, which stream and so
     offer no offline temporal mode)."""
-    from ...label.run import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_FILE,
-                              DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
+    from ...label.defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_FILE,
+                                   DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
 
     g = p.add_argument_group("labelling")
     g.add_argument("--model", default=None, metavar="model.json",

@@ -12,7 +12,7 @@ NAME = "synth"
 
 def add_render_args(p) -> None:
     """The rendering options (shared with ``batch --synth``); defaults from `SynthSettings`."""
-    from ...render.synth import SynthSettings
+    from ...render.settings import SynthSettings
 
     d = SynthSettings()
     p.add_argument("--radius", type=float, default=d.radius_m, metavar="M",
