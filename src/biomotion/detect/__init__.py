@@ -1,26 +1,12 @@
 """Detection and tracking: candidate points with velocities from video frames.
 
-The names below are imported from their submodules when first used.
+The names below are imported from their submodules when first used (`biomotion.lazy`).
 """
 
-from importlib import import_module
+from ..lazy import lazy_names
 
 _WHERE = {"BlobParams": "params", "detect_blobs": "blobs", "estimate_noise": "blobs", "DetectStats": "tracking",
           "TrackParams": "params", "detect_video": "tracking", "iter_candidates": "tracking", "velocities": "tracking"}
 
 __all__ = list(_WHERE)
-
-def __getattr__(name: str):
-    """Import a submodule's public name on first use (PEP 562): importing the package, or a
-    light submodule of it, does not load the rest."""
-    try:
-        module = _WHERE[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)
