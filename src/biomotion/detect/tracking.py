@@ -367,9 +367,12 @@ class _LostTracks:
 
     def take(self, which: np.ndarray) -> np.ndarray:
         """The ids of the lost tracks ``which`` (n,) indexes (−1: none), which are resumed."""
-        out = np.where(which >= 0, self.ids[np.maximum(which, 0)] if len(self.ids) else -1, -1)
+        hit = which >= 0
+        if not len(self.ids) or not hit.any():  # nothing resumed (most frames)
+            return np.full(len(which), -1, dtype=np.int64)
+        out = np.where(hit, self.ids[np.maximum(which, 0)], -1)
         keep = np.ones(len(self.ids), bool)
-        keep[which[which >= 0]] = False
+        keep[which[hit]] = False
         self.ids, self.pos, self.vel, self.seen = self.ids[keep], self.pos[keep], self.vel[keep], self.seen[keep]
         return out
 
@@ -378,13 +381,16 @@ class _LostTracks:
         """Tracks of frame t−1 that frame t did not continue become lost; old ones are dropped."""
         if self.frames <= 0:
             return
-        ended = ~np.isin(prev_ids, now_ids)
-        self.ids = np.concatenate([self.ids, prev_ids[ended]])
-        self.pos = np.concatenate([self.pos, prev_pts[ended].reshape(-1, 2)])
-        self.vel = np.concatenate([self.vel, prev_v[ended].reshape(-1, 2)])
-        self.seen = np.concatenate([self.seen, np.full(int(ended.sum()), t - 1, dtype=np.int64)])
+        now = set(now_ids.tolist())  # a set: np.isin costs more than the rest for ~20 ids
+        ended = np.array([i not in now for i in prev_ids.tolist()], dtype=bool)
+        if ended.any():
+            self.ids = np.concatenate([self.ids, prev_ids[ended]])
+            self.pos = np.concatenate([self.pos, prev_pts[ended].reshape(-1, 2)])
+            self.vel = np.concatenate([self.vel, prev_v[ended].reshape(-1, 2)])
+            self.seen = np.concatenate([self.seen, np.full(int(ended.sum()), t - 1, dtype=np.int64)])
         keep = t + 1 - self.seen <= self.frames
-        self.ids, self.pos, self.vel, self.seen = self.ids[keep], self.pos[keep], self.vel[keep], self.seen[keep]
+        if not keep.all():
+            self.ids, self.pos, self.vel, self.seen = self.ids[keep], self.pos[keep], self.vel[keep], self.seen[keep]
 
 
 def _count(stats: DetectStats, c: dict, n: int) -> None:
