@@ -336,10 +336,11 @@ class _TrackIds:
         link = np.where(ids >= 0, -1, link)
         speed = np.hypot(v[:, 0], v[:, 1])
         taken: set = set()
-        for i in np.argsort(np.where(link >= 0, speed, np.inf), kind="stable"):  # the nearer match first
-            j = link[i]
+        links, prev = link.tolist(), self.prev.tolist()
+        for i in np.argsort(np.where(link >= 0, speed, np.inf), kind="stable").tolist():  # the nearer match first
+            j = links[i]
             if j >= 0 and j not in taken:
-                ids[i] = self.prev[j]
+                ids[i] = prev[j]
                 taken.add(j)
         free = ids < 0
         ids[free] = self._new(int(free.sum()))
