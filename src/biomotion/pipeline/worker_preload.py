@@ -5,11 +5,11 @@
 `run_video` uses and warms it up: numba's compiler target and the compiled kernels read from
 numba's cache (`warm_up`: the blob detector's compiled parts on a small made-up blob, then
 the default model compiled and one short window of made-up candidates labelled), and
-matplotlib for the error plots. Measured
-in a fresh process on the 2-core development VM: the imports take about 1.4 s, the first
-video then about 1.2 s more than the next ones (numba's first use of its target, ~1 s, and
-the cached kernels), matplotlib 0.6 s. Every worker forked from the server starts with that
-done, where each spawned worker paid it again, all of them at once.
+matplotlib for the error plots. Measured in a fresh process on the 2-core development VM: the
+imports take about 1.4 s, the first video then about 1.2 s more than the next ones (numba's
+first use of its target, ~1 s, and the cached kernels), matplotlib 0.6 s. Every worker forked
+from the server starts with that done, where each spawned worker paid it again, all of them
+at once.
 
 The warm-up's results are thrown away; a failure in it is ignored (the worker then pays
 the cost itself, as a spawned one does).
