@@ -206,13 +206,15 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         cand_fh.write(",".join(CANDIDATE_COLUMNS) + "\n")
         lab_fh.write(",".join(LABEL_COLUMNS) + "\n")
         writer = None
+        decoder_threads = None if threaded else 1  # unthreaded: both decoders single-threaded (docstring)
         if overlay:
             writer = stack.enter_context(ThreadedWriter(
                 VideoWriter(ov_tmp[0], fps=fps, size=(info["width"], info["height"]), codec="mp4v",
                             name=out_dir / "overlay.mp4"),
                 prepare=lambda item: draw_labels(*item[:4], candidates=item[4])))
-            originals = stack.enter_context(contextlib.closing(read_video_frames(video, threaded=threaded)))
-        frames = read_video_frames(video, threaded=threaded, decoder_threads=None if threaded else 1)
+            originals = stack.enter_context(contextlib.closing(
+                read_video_frames(video, threaded=threaded, decoder_threads=decoder_threads)))
+        frames = read_video_frames(video, threaded=threaded, decoder_threads=decoder_threads)
         cands = iter_candidates(frames, blob=blob, track=track, stats=dstats, threaded=threaded)
 
         def label(w: list) -> tuple:
