@@ -27,7 +27,10 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   reduction). At m = 32 candidates with the missing state (a frame of the default model's
   component, one sitting, 2026-12-18, min of 25 runs): tables 0.17 → 0.075 ms, the DP 0.52 →
   0.37 ms, `min_marginals` 1.33 → 0.95 ms, the same numbers bit for bit; the batched numpy
-  path takes 3.7 ms a frame.
+  path takes 3.7 ms a frame. The stage's minimum over the free part is then taken for four
+  states of the edge's second part at once (`_min_plus_row`: each row entry read once for four
+  independent minima): the DP 0.62 → 0.52 ms on the same kind of frame (a slower sitting,
+  medians of 12 alternating rounds, 2026-12-18), the same numbers bit for bit.
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
@@ -414,6 +417,40 @@ def _stage_ranges(g, m, k):  # pragma: no cover - compiled
     return ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi
 
 
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+def _min_plus_row(rb, col, clist, nc, na, acc):  # pragma: no cover - compiled
+    """acc[z] = min_n rb[n] + col[clist[z], n] for z < nc (one row of a min-plus product).
+
+    Four of col's rows at a time: each rb[n] read serves four independent minima, each
+    vectorised along n (`_fmin`); the minimum is the same whichever order it is taken in, so
+    every acc[z] is the number the one-row loop gives."""
+    z = 0
+    while z + 4 <= nc:
+        c0, c1, c2, c3 = col[clist[z]], col[clist[z + 1]], col[clist[z + 2]], col[clist[z + 3]]
+        l0 = np.inf
+        l1 = np.inf
+        l2 = np.inf
+        l3 = np.inf
+        for n in range(na):
+            r = rb[n]
+            l0 = _fmin(r + c0[n], l0)
+            l1 = _fmin(r + c1[n], l1)
+            l2 = _fmin(r + c2[n], l2)
+            l3 = _fmin(r + c3[n], l3)
+        acc[z] = l0
+        acc[z + 1] = l1
+        acc[z + 2] = l2
+        acc[z + 3] = l3
+        z += 4
+    while z < nc:
+        cz = col[clist[z]]
+        lo = np.inf
+        for n in range(na):
+            lo = _fmin(rb[n] + cz[n], lo)
+        acc[z] = lo
+        z += 1
+
+
 # fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros;
 # the inner min over the free part is `_fmin`, which vectorises; no reassociation, so every sum
 # is the same as without it and the argmin recomputed in the backtracking finds the same candidate
@@ -433,6 +470,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
     msg = np.zeros((n_slots, k, k))
     msgt = np.zeros((n_slots, k, k))  # each slot transposed (`_free_terms` reads the free part last)
     own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
+    acc = np.empty(k)  # `_min_plus_row`'s output
     best_cost = np.inf
     bg, bb, bc = -1, -1, -1
     mlist = np.full(1, m, dtype=np.int64)
@@ -467,6 +505,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                     ub += pen[j, b]
                 if not ub < np.inf:
                     continue
+                _min_plus_row(row[b], col, clist, nc, na, acc)
                 for z in range(nc):
                     c = clist[z]
                     t = ub
@@ -478,14 +517,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                         t += pen[kk, c]
                         if e2 >= 0:
                             t += msg[e2, c, b] if flip[s, 2] else msg[e2, b, c]
-                    if not t < np.inf:
-                        continue
-                    lo = np.inf
-                    for n in range(na):
-                        lo = _fmin(row[b, n] + col[c, n], lo)
-                    if not lo < np.inf:
-                        continue
-                    lo += t
+                    lo = acc[z] + t  # +inf when either is: never below a finite minimum
                     if final:
                         if lo < best_cost:
                             best_cost = lo
