@@ -476,14 +476,20 @@ def main():
                 t = project_motion(m, cam)
                 t.visible = ~np.isnan(t.xy[..., 0])
                 cands, _, kept = corrupt(t, seed=i)
-                lab, _ = label_candidates(cm, cands, person_threshold=None)  # the paper's setting: always a person
+                # the paper's setting: always a person; the search bounded by DP runs only (no time
+                # budget: the same labels on any machine and under any load)
+                lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=args.max_nodes, time_budget=None)
                 r = evaluate(lab, kept)
                 errs.append(r["label_error"])
                 n.append(r["frames"])
             print(f"\nsame person, same view (Bandai: {len(tr_files)} walks train, {len(te_files)} others test, "
                   f"azimuth 45, clean projections), {kind} features: label error "
                   f"{np.average(errs, weights=n):.3%}")
-            results.append({"model": "same-person", "features": kind, "label_error": float(np.average(errs, weights=n))})
+            # per walk: where the error is (a test walk whose arms move unlike its training walk's)
+            print("  per test walk: " + ", ".join(f"{f.stem.split('_')[2]} {e:.2%} ({k} frames)"
+                                                    for f, e, k in zip(te_files, errs, n)))
+            results.append({"model": "same-person", "features": kind, "label_error": float(np.average(errs, weights=n)),
+                            "per_walk": {f.name: float(e) for f, e in zip(te_files, errs)}})
 
     # ---- camera motion: each subject's clip with a static and a following camera, rendered with
     # the same seed and image size (the same background, noise and distractors in the image:
