@@ -21,6 +21,7 @@ parts: "clutter") and on the two windows alternating ("mixed"); the slowest fram
 of frames not solved exactly and the share judged to hold no person beside each.
 
 Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal] [--no-mixture]
+       python benchmarks/bench_label.py --mixture-only [--mixture-ms 32]   (the view-mixture table alone)
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
 """
 
@@ -121,7 +122,12 @@ def main():
     ap.add_argument("--no-temporal", action="store_true", help="skip the temporal labeller's cost")
     ap.add_argument("--no-mixture", action="store_true", help="skip the view-mixture table")
     ap.add_argument("--mixture-frames", type=int, default=30, help="frames per azimuth in the mixture table")
+    ap.add_argument("--mixture-ms", default="16,32,64", help="candidates a frame in the mixture table")
+    ap.add_argument("--mixture-only", action="store_true", help="the view-mixture table alone")
     args = ap.parse_args()
+    if args.mixture_only:
+        mixture_rate([int(v) for v in args.mixture_ms.split(",")], args.mixture_frames)
+        return
     ms = [int(v) for v in args.ms.split(",")]
     tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
     model = fit_model(tracks, GRAPH_A)
@@ -159,7 +165,7 @@ def main():
     if not args.no_temporal:
         temporal_cost(cm, args.repeats)
     if not args.no_mixture:
-        mixture_rate([m for m in (16, 32, 64)], args.mixture_frames)
+        mixture_rate([int(v) for v in args.mixture_ms.split(",")], args.mixture_frames)
 
 
 def mixture_rate(ms: list, n_frames: int) -> None:
