@@ -147,8 +147,11 @@ class _Frame:
             pen = pen.copy()
             if lam is not None:
                 pen[:, :self.m] += lam
-            for part, cs in forbid.items():
-                pen[self.index[part], list(cs)] = _INF
+            if forbid:  # every (part, candidate) forbidden, in one assignment
+                index = self.index
+                rows = [index[part] for part, cs in forbid.items() for _ in cs]
+                cols = [c for cs in forbid.values() for c in cs]
+                pen[rows, cols] = _INF
             for part, c in (force or {}).items():
                 row = pen[self.index[part]]
                 keep = row[c]
