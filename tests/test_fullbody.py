@@ -112,9 +112,10 @@ def test_model_keeps_its_full_body_and_old_files_label_without_it(tmp_path, walk
     old = load_model(tmp_path / "old.json")
     assert old.full_body is None
     cands, _, kept = corrupt(test, spurious=4, seed=3)
-    lab_old, st_old = label_candidates(compile_model(old), cands, allow_missing=True, person_threshold=None)
+    lab_old, st_old = label_candidates(compile_model(old), cands, allow_missing=True, person_threshold=None,
+                                       time_budget=None)
     lab_off, st_off = label_candidates(compile_model(back), cands, allow_missing=True, person_threshold=None,
-                                       body_check=False)
+                                       body_check=False, time_budget=None)
     assert st_old.legs_exchanged == st_off.legs_exchanged == 0
     np.testing.assert_array_equal(lab_old.candidate, lab_off.candidate)
     doc["full_body"] = {"parts": list(model.parts), "mean": [0.0], "cov": [[1.0]], "n_samples": 1}

@@ -262,7 +262,7 @@ def test_stage_dimensions_count_the_coordinates_each_stage_explains():
 def _labelled_error(cm, motion, *, ppm, follow, seed=0, **kw):
     cam, _ = subject_camera(motion, azimuth=45, px_per_m=ppm, follow=follow, width=4000, height=1000)
     cands, _, kept = corrupt(project_motion(motion, cam), spurious=8, drop_per_frame=1, jitter=0.05, seed=seed)
-    labels, st = label_candidates(cm, cands, allow_missing=True, **kw)
+    labels, st = label_candidates(cm, cands, allow_missing=True, time_budget=None, **kw)  # the same on any load
     return evaluate_labels(labels, kept), labels, st
 
 

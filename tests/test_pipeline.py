@@ -160,8 +160,9 @@ def test_batch_inputs_globs_and_list_files(videos, tmp_path):
 
 def test_batch_on_dask_gives_the_local_labels(videos, tmp_path):
     pytest.importorskip("distributed", reason="Dask distributed is an optional extra: pip install biomotion[distributed]")
+    # the search bounded by DP runs only (--time-budget 0), so that the labels do not depend on the load
     args = [videos / "walk1.mp4", videos / "walk2.mp4", videos / "broken.mp4", "--no-overlay", "--allow-missing",
-            "--workers", "2"]
+            "--workers", "2", "--time-budget", "0"]
     code, _, err = run_cli("batch", *args, "--out", tmp_path / "local")
     assert code == 1, err
     code, stdout, err = run_cli("batch", *args, "--out", tmp_path / "dask", "--scheduler", "local")
@@ -395,11 +396,14 @@ def test_candidate_and_label_lines_are_what_the_csv_writer_writes():
 
 def test_run_without_threads_writes_the_same_files(videos, tmp_path):
     """`run_video(threaded=False)` (a batch worker among as many as cores) runs the stages one
-    after another and writes what the threaded run writes, byte for byte."""
+    after another and writes what the threaded run writes, byte for byte. The search is bounded
+    by DP runs only: with the wall-time budget a frame on a loaded machine can run out of time in
+    one run and not in the other (seen in CI: frame 42 inexact in one of the two)."""
     from biomotion.pipeline.run import run_video
 
-    a = run_video(videos / "walk3.mp4", tmp_path / "a", overlay=False, allow_missing=True)
-    b = run_video(videos / "walk3.mp4", tmp_path / "b", overlay=False, allow_missing=True, threaded=False)
+    a = run_video(videos / "walk3.mp4", tmp_path / "a", overlay=False, allow_missing=True, time_budget=None)
+    b = run_video(videos / "walk3.mp4", tmp_path / "b", overlay=False, allow_missing=True, time_budget=None,
+                  threaded=False)
     assert a["frames"] == b["frames"] == 60
     for name in ("candidates.csv", "labels.csv", "frames.csv", "eval.txt"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name

@@ -188,7 +188,8 @@ def test_cli_temporal_modes(tmp_path, model):
     outs = {}
     for mode in ("off", "online", "offline"):
         code, out, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
-                                 "--allow-missing", "--temporal", mode, "--out", tmp_path / f"{mode}.csv")
+                                 "--allow-missing", "--temporal", mode, "--time-budget", "0",
+                                 "--out", tmp_path / f"{mode}.csv")
         assert code == 0, err
         outs[mode] = out
     assert "temporal online:" in outs["online"] and "temporal offline:" in outs["offline"]
@@ -203,7 +204,7 @@ def test_cli_temporal_modes(tmp_path, model):
     assert code == 0, err  # an old file still labels without the temporal prior, and says so
     assert "no track column" in out and "labelled again" not in out
     code, out, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
-                             "--allow-missing", "--out", tmp_path / "z.csv")
+                             "--allow-missing", "--time-budget", "0", "--out", tmp_path / "z.csv")
     assert code == 0, err
     assert "temporal offline:" in out  # the default with tracks
     assert (tmp_path / "z.csv").read_text() == (tmp_path / "offline.csv").read_text()
