@@ -42,7 +42,9 @@ clip at 45° with a static and a following camera, rendered with one seed and im
 that the background, noise and distractors are the same in the image, and labelled by its
 leave-one-out model with the search bounded by DP runs only: the difference between the two is
 the camera's; in the leave-one-subject-out tables the two cameras' clips have their own seeds
-and sizes) and a scale sweep (a model at 200 px/m labelling 80 and 500 px/m videos).
+and sizes) and a scale sweep (a model at 200 px/m labelling 80 and 500 px/m videos). These
+three sections bound the search by DP runs only (no time budget), so their numbers do not
+depend on how busy the machine is; the same-person one prints each test walk's error too.
 
 Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR] [--extras-only]
 """
@@ -518,7 +520,7 @@ def main():
         print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
     for key, fr, tr in sorted(out, key=lambda x: (x[0][0], x[0][1])):
         lab, st = label_candidates(cm, Candidates(*fr), allow_missing=True, scale="auto", max_nodes=args.max_nodes,
-                                   temporal=args.temporal)
+                                   time_budget=None, temporal=args.temporal)  # DP runs only: the same on any load
         r = evaluate(lab, Truth(*tr))
         # the radius of a correct label as large, relative to the person, as 3 px at 200 px/m
         rs = evaluate_labels(lab, Truth(*tr), radius=3.0 * key[0] / 200)
