@@ -40,7 +40,6 @@ from tqdm import tqdm
 
 from .. import __version__
 from ..camera import OrthoCamera, hidden_markers, project_motion
-from ..errors import BiomotionError
 from ..fileio import atomic_paths, atomic_write, check_output_path
 from ..limits import check_limit
 from ..motion import Motion
