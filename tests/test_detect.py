@@ -10,14 +10,16 @@ from conftest import run_cli
 
 
 def _disc_image(centres, r=5.0, size=(120, 160), level=200, bg=20, ss=8):
-    """Anti-aliased discs by supersampling: exact centroids are the centres."""
+    """Anti-aliased discs by supersampling: exact centroids are the centres (``r``: one radius
+    for all, or one per disc)."""
     h, w = size
     yy, xx = np.mgrid[0:h * ss, 0:w * ss]
     xx = (xx + 0.5) / ss
     yy = (yy + 0.5) / ss
     cov = np.zeros((h * ss, w * ss))
-    for cx, cy in centres:
-        cov = np.maximum(cov, ((xx - cx) ** 2 + (yy - cy) ** 2 <= r * r))
+    radii = np.broadcast_to(np.asarray(r, float), (len(centres),))
+    for (cx, cy), rk in zip(centres, radii):
+        cov = np.maximum(cov, ((xx - cx) ** 2 + (yy - cy) ** 2 <= rk * rk))
     cov = cov.reshape(h, ss, w, ss).mean((1, 3))
     return np.clip(bg + cov * (level - bg), 0, 255).astype(np.uint8)
 
@@ -92,24 +94,49 @@ def test_cluster_fit_separates_a_chain_of_three(spacing):
 
 
 def test_cluster_fit_leaves_explained_blobs_alone():
-    centres = [(30.4, 40.2), (90.7, 35.5), (60.1, 90.9), (64.0, 93.2)]  # three singles and a pair
+    """Single discs keep their centroids; an equal pair is refitted (a radius each) to no worse
+    than the moments' split, and gets no third disc."""
+    centres = np.array([(30.4, 40.2), (90.7, 35.5), (60.1, 90.9), (64.0, 93.2)])  # three singles and a pair
     a, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0, cluster_fit=False))
     b, _ = detect_blobs(_disc_image(centres), BlobParams(noise_sigma=1.0, cluster_fit=True))
-    assert len(a) == len(b) == 4 and np.allclose(np.sort(a, 0), np.sort(b, 0))
+    assert len(a) == len(b) == 4
+    err_a = np.linalg.norm(a[:, None] - centres[None], axis=2).min(axis=0)
+    err_b = np.linalg.norm(b[:, None] - centres[None], axis=2).min(axis=0)
+    assert np.allclose(err_a[:2], err_b[:2], atol=1e-9)  # the two lone discs: untouched
+    assert err_b[2:].max() <= err_a[2:].max() + 1e-3 and err_b[2:].max() < 0.05
+
+
+@pytest.mark.parametrize("r2, apart", [(3.5, 0.8), (7.0, 0.7), (7.5, 0.85)])
+def test_a_pair_of_unequal_discs_is_fitted_with_a_radius_each(r2, apart):
+    """Two discs of radii 5 and r2 overlapping (centres ``apart`` times r1 + r2 apart; a marker and a distractor, or a marker partly
+    behind a larger sphere): the equal-disc split of the moments misplaces both centres by a
+    pixel or more; the fit with a radius each puts them within 0.15 px."""
+    r1 = 5.0
+    c1 = np.array([60.3, 50.6])
+    c2 = c1 + apart * (r1 + r2) * np.array([0.8, 0.6])
+    centres = np.array([c1, c2])
+    img = _disc_image(centres, r=[r1, r2])
+    plain, _ = detect_blobs(img, BlobParams(noise_sigma=1.0, cluster_fit=False))
+    fitted, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))
+    assert len(plain) == len(fitted) == 2
+    err_plain = np.linalg.norm(plain[:, None] - centres[None], axis=2).min(axis=0)
+    err_fit = np.linalg.norm(fitted[:, None] - centres[None], axis=2).min(axis=0)
+    assert err_plain.max() > 0.5  # the case is one the equal-disc split gets wrong
+    assert err_fit.max() < 0.15
 
 
 def test_normal_equations_match_finite_differences():
     from biomotion.detect.blobs import _disc_model, _normal_equations
 
-    # three discs, r 4.61; no pixel centre exactly on a kink of the clip (where the derivative jumps)
-    theta = np.array([20.31, 21.13, 27.82, 22.41, 24.03, 28.92, 4.61])
+    # three discs (x, y, r each); no pixel centre exactly on a kink of the clip (where the derivative jumps)
+    theta = np.array([20.31, 21.13, 4.61, 27.82, 22.41, 4.13, 24.03, 28.92, 5.07])
     gy, gx = np.mgrid[10:40, 10:40] + 0.5
     gx, gy = gx.ravel().astype(float), gy.ravel().astype(float)
     obs = np.clip(np.random.default_rng(5).normal(0.5, 0.4, len(gx)), 0, 1)
     model = np.empty(len(gx))
     _disc_model(theta, gx, gy, model)
     assert 0 < ((model > 0) & (model < 1)).sum() < len(gx)  # some pixels lie on the ramp
-    jtj, g = np.empty((7, 7)), np.empty(7)
+    jtj, g = np.empty((9, 9)), np.empty(9)
     cost = _normal_equations(theta, gx, gy, obs, jtj, g)
     assert cost == pytest.approx(float(((model - obs) ** 2).sum()))
     eps = 1e-6
@@ -129,12 +156,12 @@ def test_normal_equations_match_finite_differences():
 def test_levenberg_marquardt_recovers_three_discs_from_their_coverage():
     from biomotion.detect.blobs import _disc_model, _levenberg_marquardt
 
-    truth = np.array([30.2, 30.7, 36.9, 31.3, 33.1, 37.6, 4.0])
+    truth = np.array([30.2, 30.7, 4.0, 36.9, 31.3, 3.6, 33.1, 37.6, 4.4])  # (x, y, r) of three discs
     gy, gx = np.mgrid[20:48, 20:48] + 0.5
     gx, gy = gx.ravel().astype(float), gy.ravel().astype(float)
     obs = np.empty(len(gx))
     _disc_model(truth, gx, gy, obs)
-    start = truth + np.array([0.8, -0.6, -0.7, 0.5, 0.6, -0.9, -0.4])
+    start = truth + np.array([0.8, -0.6, -0.4, -0.7, 0.5, 0.3, 0.6, -0.9, -0.3])
     got, rms = _levenberg_marquardt(start, gx, gy, obs, 30)
     assert rms < 0.01
     assert np.abs(got - truth).max() < 0.05
@@ -401,7 +428,7 @@ def test_a_diverged_cluster_fit_is_not_kept(monkeypatch):
     for wild in (1e6, np.nan, -40.0):
         def diverged(theta, gx, gy, obs, iterations=15, wild=wild):
             out = theta.copy()
-            out[-3:-1] = wild  # the new disc's centre far away (or NaN)
+            out[-3:-1] = wild  # the new disc's centre (x, y of the last x, y, r) far away (or NaN)
             return out, 0.0  # and a perfect RMS, so only the position check can refuse it
         monkeypatch.setattr(blobs_mod, "_levenberg_marquardt", diverged)
         got, _ = detect_blobs(img, BlobParams(noise_sigma=1.0))

@@ -32,12 +32,17 @@ Per frame (grey uint8):
    three touching discs ~0.85), and whose distance transform has three or more separated
    maxima is split, each pixel going to its nearest maximum. Tighter clusters of three are
    not separated (they fall back to steps 4–5);
-7. (``cluster_fit``, on by default) a blob the
-   one- or two-disc solution does not explain — RMS of its coverage residual R/L − model above
-   ``cluster_rms``, L the frame's marker brightness — gets one more disc, fitted by least
-   squares (Levenberg-Marquardt, analytic Jacobian) to its coverage image, with model coverage
-   max_k clip(r − |p − c_k| + ½, 0, 1); the fit is kept when it cuts the RMS below
-   ``cluster_gain`` of the old one. Chains of three touching markers come out within 0.1 px.
+7. (``cluster_fit``, on by default) the discs of a blob split in two or three are refitted by
+   least squares (Levenberg-Marquardt, analytic Jacobian) to its coverage image R/L, L the
+   frame's marker brightness, with a centre and a radius each and model coverage
+   max_k clip(r_k − |p − c_k| + ½, 0, 1), started at the equal-disc solution; the refit is
+   kept when it cuts the RMS coverage residual below ``cluster_gain`` of the equal discs' (it
+   does for a marker beside a distractor 0.7–1.3 times its size, or partly behind a larger
+   sphere, whose centres the moments' split of equal discs misplaces by a pixel or more at
+   500 px/m; two equal discs keep the moments' split, exact to ~0.005 px). A blob the
+   solution still does not explain — RMS above ``cluster_rms`` — gets one more disc, fitted
+   the same way and kept when it cuts the RMS below ``cluster_gain`` of the old one. Chains
+   of three touching markers come out within 0.1 px.
    The fit is compiled (numba) and sums the normal equations over the ramp pixels only: about
    0.1 ms a fitted blob. In a side view the neck and the two shoulders, or a wrist and the two
    hips, often form one blob of three; with the fit, 94–100% of the visible markers of side
@@ -215,15 +220,14 @@ def detect_blobs(grey: np.ndarray, params: BlobParams, *, half: np.ndarray | Non
 
 @njit(cache=True, nogil=True)
 def _top_disc(theta: np.ndarray, x: float, y: float) -> tuple[int, float, float, float, float]:
-    """The disc of θ = (x1, y1, …, xk, yk, r) whose ramp value u = r − |p − c| + ½ at the pixel
-    centre p = (x, y) is largest: (index, u, p − c as dx, dy, |p − c|)."""
-    r = theta[-1]
+    """The disc of θ = (x1, y1, r1, …, xk, yk, rk) whose ramp value u = r − |p − c| + ½ at the
+    pixel centre p = (x, y) is largest: (index, u, p − c as dx, dy, |p − c|)."""
     best, ub, bdx, bdy, bd = 0, -np.inf, 0.0, 0.0, 1.0
-    for j in range((theta.shape[0] - 1) // 2):
-        dx = x - theta[2 * j]
-        dy = y - theta[2 * j + 1]
+    for j in range(theta.shape[0] // 3):
+        dx = x - theta[3 * j]
+        dy = y - theta[3 * j + 1]
         d = np.sqrt(dx * dx + dy * dy)
-        u = r - d + 0.5
+        u = theta[3 * j + 2] - d + 0.5
         if u > ub:
             best, ub, bdx, bdy, bd = j, u, dx, dy, d
     return best, ub, bdx, bdy, bd
@@ -231,9 +235,11 @@ def _top_disc(theta: np.ndarray, x: float, y: float) -> tuple[int, float, float,
 
 @njit(cache=True, nogil=True)
 def _disc_model(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, model: np.ndarray) -> None:
-    """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, …, xk, yk, r):
-    max over discs of clip(r − distance + ½, 0, 1) (a one-pixel ramp at the edge), written to
-    ``model`` (n,) (compiled, numba; its derivatives are summed by `_normal_equations`)."""
+    """Coverage of pixel centres (gx, gy) by the union of discs θ = (x1, y1, r1, …, xk, yk, rk):
+    max over discs of clip(r_j − distance + ½, 0, 1) (a one-pixel ramp at the edge), written to
+    ``model`` (n,) (compiled, numba; its derivatives are summed by `_normal_equations`). The
+    union is also what a nearer sphere leaves visible of one it partly covers, and the discs
+    may differ in size (a distractor is 0.7–1.3 times a marker)."""
     for i in range(gx.shape[0]):
         model[i] = min(max(_top_disc(theta, gx[i], gy[i])[1], 0.0), 1.0)
 
@@ -244,7 +250,7 @@ def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np
     """Residual f = model − obs of `_disc_model` at θ: returns fᵀf and writes JᵀJ (p, p) and
     Jᵀf (p,) in one pass. A pixel's row of J has at most three non-zero entries, and only on
     the ramp of the disc that gives the max: ∂/∂c = (p − c)/|p − c| for its centre and
-    ∂/∂r = 1, so the sums skip the (n, p) matrix."""
+    ∂/∂r = 1 for its radius, so the sums skip the (n, p) matrix."""
     p = theta.shape[0]
     jtj[:, :] = 0.0
     g[:] = 0.0
@@ -255,7 +261,7 @@ def _normal_equations(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs: np
         cost += f * f
         if 0.0 < ub < 1.0:
             dd = max(bd, 1e-9)
-            ia, ib, ic = 2 * best, 2 * best + 1, p - 1
+            ia, ib, ic = 3 * best, 3 * best + 1, 3 * best + 2
             ja, jb = bdx / dd, bdy / dd
             jtj[ia, ia] += ja * ja
             jtj[ia, ib] += ja * jb
@@ -310,14 +316,15 @@ def _levenberg_marquardt(theta: np.ndarray, gx: np.ndarray, gy: np.ndarray, obs:
 
 
 def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: BlobParams) -> np.ndarray:
-    """Check a blob's disc solution against its light and, when the light is not explained,
+    """Fit a blob's disc solution to its light, and when the light is still not explained,
     fit one more disc (least squares on the coverage image).
 
     cov : (n,) observed coverage R / L of the blob's pixels (column xs, row ys)
     centres : (k, 2) current solution; r : its disc radius, or None (estimated from the area)
-    Returns the accepted centres: the k-disc solution, or the (k+1)-disc one when it lowers the
-    RMS coverage residual below ``cluster_gain`` times the k-disc one, which itself exceeded
-    ``cluster_rms``.
+    Returns the accepted centres: for k ≥ 2 the discs refitted with a radius each when that
+    lowers the RMS coverage residual below ``cluster_gain`` times the equal-disc one (the
+    moments' split assumes equal discs), then the (k+1)-disc fit when it lowers the RMS
+    below ``cluster_gain`` times the k-disc one, which itself exceeded ``cluster_rms``.
     """
     if r is None:
         r = float(np.sqrt(max(float(cov.sum()), 1.0) / (np.pi * len(centres))))
@@ -327,11 +334,26 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
 
 
 @njit(cache=True, nogil=True)
+def _inside(theta, x0, y0, ww, hh, r_lo, r_hi) -> bool:
+    """Every disc of θ centred inside the box (x0, y0, ww, hh) with a radius in [r_lo, r_hi]
+    (comparisons with NaN fail, so a diverged fit is refused)."""
+    for j in range(theta.shape[0] // 3):
+        cx, cy, rj = theta[3 * j], theta[3 * j + 1], theta[3 * j + 2]
+        if not (x0 <= cx <= x0 + ww and y0 <= cy <= y0 + hh and r_lo <= rj <= r_hi):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
-    """`_refine_cluster` compiled: the blob's coverage image on its bounding box grown by 2 px,
-    the k-disc solution's RMS residual, and when that exceeds ``rms_limit`` a (k+1)-disc fit
-    started at the worst-explained pixel, kept when its RMS is under ``gain`` times the old and
-    its radius and every centre are finite and lie inside the box (comparisons with NaN fail)."""
+    """`_refine_cluster` compiled: the blob's coverage image on its bounding box grown by 2 px;
+    for two or more discs a fit of their centres and radii started at the equal-disc solution,
+    kept when its RMS residual is under ``gain`` times the old (equal discs: about 0.7, so the
+    moments' split stays; a disc and one 0.7 or 1.5 times its size: 0.05) and every radius
+    stays within ½–2× the start; then,
+    when the RMS exceeds ``rms_limit``, a (k+1)-disc fit started at the worst-explained pixel,
+    kept when its RMS is under ``gain`` times the old and every radius and centre lie inside
+    the box."""
     x0, y0 = xs.min() - 2, ys.min() - 2
     hh, ww = ys.max() - y0 + 3, xs.max() - x0 + 3
     obs = np.zeros(hh * ww)
@@ -343,27 +365,28 @@ def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
             gx[a * ww + b] = x0 + b + 0.5
             gy[a * ww + b] = y0 + a + 0.5
     k = centres.shape[0]
-    theta = np.empty(2 * k + 1)
-    theta[:2 * k] = centres.ravel()
-    theta[-1] = r
+    theta = np.empty(3 * k)
+    for j in range(k):
+        theta[3 * j], theta[3 * j + 1], theta[3 * j + 2] = centres[j, 0], centres[j, 1], r
     model = np.empty(hh * ww)
     _disc_model(theta, gx, gy, model)
     resid = model - obs
     rms = np.sqrt(np.mean(resid * resid))
+    if k >= 2:  # the split of the moments assumes equal discs: fit a radius to each
+        fit, rms_fit = _levenberg_marquardt(theta, gx, gy, obs, 15)
+        if rms_fit < gain * rms and _inside(fit, x0, y0, ww, hh, 0.5 * r, 2.0 * r):
+            theta, rms = fit, rms_fit
     if rms <= rms_limit:
-        return centres
+        return theta.reshape(-1, 3)[:, :2].copy()
+    _disc_model(theta, gx, gy, model)
     worst = int(np.argmax(obs - model))  # the light the solution leaves unexplained
-    start = np.empty(2 * k + 3)
-    start[:2 * k] = centres.ravel()
-    start[2 * k], start[2 * k + 1], start[-1] = gx[worst], gy[worst], r * 0.95
+    start = np.empty(3 * k + 3)
+    start[:3 * k] = theta
+    start[3 * k], start[3 * k + 1], start[-1] = gx[worst], gy[worst], r * 0.95
     fit, rms_new = _levenberg_marquardt(start, gx, gy, obs, 15)
-    if not rms_new < gain * rms or not 0.0 < fit[-1] < max(hh, ww):
-        return centres
-    for j in range(k + 1):  # every disc centred inside the blob's box (a diverged fit is not kept)
-        cx, cy = fit[2 * j], fit[2 * j + 1]
-        if not (x0 <= cx <= x0 + ww and y0 <= cy <= y0 + hh):
-            return centres
-    return fit[:-1].copy().reshape(-1, 2)
+    if not rms_new < gain * rms or not _inside(fit, x0, y0, ww, hh, 1e-9, max(hh, ww)):
+        return theta.reshape(-1, 3)[:, :2].copy()
+    return fit.reshape(-1, 3)[:, :2].copy()
 
 
 def _foreground(grey: np.ndarray, thr: float, background_px: int, half: np.ndarray | None):
