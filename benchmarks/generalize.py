@@ -42,7 +42,11 @@ clip at 45° with a static and a following camera, rendered with one seed and im
 that the background, noise and distractors are the same in the image, and labelled by its
 leave-one-out model with the search bounded by DP runs only: the difference between the two is
 the camera's; in the leave-one-subject-out tables the two cameras' clips have their own seeds
-and sizes) and a scale sweep (a model at 200 px/m labelling 80 and 500 px/m videos). These
+and sizes) and a scale sweep (a model at 200 px/m labelling 80, 200 and 500 px/m videos of five
+synthetic walkers it never saw, ``--scale-walkers``, beside models trained at 80 and 500 px/m
+on the same videos with the scale known, which separates what the scale invariance costs from
+what the larger person's video does: at 500 px/m in a 1280×960 image the person meets more of
+the distractors). These
 three sections bound the search by DP runs only (no time budget), so their numbers do not
 depend on how busy the machine is; the same-person one prints each test walk's error too.
 
@@ -324,6 +328,9 @@ def main():
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
     ap.add_argument("--no-extras", action="store_true", help="skip the same-person and scale sections")
     ap.add_argument("--extras-only", action="store_true", help="only the same-person and scale sections")
+    ap.add_argument("--scale-walkers", default="1,2,3,4,5",
+                    help="seeds of the synthetic walkers the scale section renders (default 1,2,3,4,5; 1 is the "
+                    "walker of the leave-one-out tables)")
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="only print the tables of earlier runs' JSON files, merged")
     ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
@@ -417,8 +424,8 @@ def main():
                     jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
         videos = {}
         # v2: seeds from crc32 of the clip key; v3: with tracks; v4: cluster fit; v5: the tracker's
-        # gates grown with the markers' size
-        cache = Path(args.out) / f"videos-{frames}-v5.pkl"
+        # gates grown with the markers' size; v6: split blobs refitted with a radius per disc
+        cache = Path(args.out) / f"videos-{frames}-v6.pkl"
         if cache.exists():  # rendered and detected videos of an earlier run with the same clips
             import pickle
 
@@ -501,7 +508,7 @@ def main():
     if not args.no_extras:
         camera_motion(motions, train_aug, synth_aug, frames, args, results)
 
-    # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walker, from pixels)
+    # ---- scale: a model at 200 px/m, videos at 80 / 200 / 500 px/m (synthetic walkers, from pixels)
     if args.no_extras:
         out = []
     from biomotion.pipeline.evaluate import evaluate_labels
@@ -509,27 +516,58 @@ def main():
     train = synth_aug + [m for name, ms in train_aug.items() if name != "synthetic" for m in ms]
     cm = compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=200, dropout=0.02), graph,
                                  features="relative"))
-    test = clip(motions["synthetic"][0], max(frames, 120))
-    jobs = [((ppm, follow), test, 45, follow, ppm, size) for ppm, size in ((80, (640, 480)), (200, (640, 480)),
-                                                                          (500, (1280, 960)))
+    walkers = [int(w) for w in args.scale_walkers.split(",")]
+    tests = {w: clip(motions["synthetic"][0] if w == 1 else synthesize("walk", seed=w, n_frames=max(frames, 300)),
+                     max(frames, 120)) for w in walkers}
+    # walker 1 keeps the render seed of the section's first version (from the key); the others 1000 + seed
+    jobs = [((ppm, follow, w), tests[w], 45, follow, ppm, size,
+             zlib.crc32(repr((ppm, follow)).encode()) % 1000 if w == 1 else 1000 + w)
+            for w in walkers for ppm, size in ((80, (640, 480)), (200, (640, 480)), (500, (1280, 960)))
             for follow in (True, False)]
     if not args.no_extras:
         with mp.get_context("spawn").Pool(args.workers) as pool:
             out = list(pool.imap_unordered(render_and_detect, jobs))
+    # the same videos labelled by a model trained at their own px/m (the scale known): what of the
+    # error is the scale invariance's, and what the video's (a larger person in the same image
+    # meets more of the distractors)
+    native = {ppm: compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=ppm, dropout=0.02), graph,
+                                           features="relative")) for ppm in (80, 500)} if out else {}
     if out:
-        print("\nscale: model at 200 px/m, synthetic walker seed 1 (never trained on), azimuth 45, from pixels")
-    for key, fr, tr in sorted(out, key=lambda x: (x[0][0], x[0][1])):
+        print(f"\nscale: model at 200 px/m, synthetic walkers {walkers} (never trained on), azimuth 45, from pixels"
+              f"{'; beside it a model trained at the video' + chr(39) + 's own px/m, the scale known' if native else ''}")
+    rows = []
+    for key, fr, tr in sorted(out, key=lambda x: (x[0][2], x[0][0], x[0][1])):
+        ppm, follow, w = key
         lab, st = label_candidates(cm, Candidates(*fr), allow_missing=True, scale="auto", max_nodes=args.max_nodes,
                                    time_budget=None, temporal=args.temporal)  # DP runs only: the same on any load
         r = evaluate(lab, Truth(*tr))
         # the radius of a correct label as large, relative to the person, as 3 px at 200 px/m
-        rs = evaluate_labels(lab, Truth(*tr), radius=3.0 * key[0] / 200)
-        print(f"  {key[0]} px/m, {'following' if key[1] else 'static'} camera: label error {r['label_error']:.2%}, "
-              f"frame error {r['frame_error']:.2%}; within {3.0 * key[0] / 200:g} px: {rs['label_error']:.2%}, "
-              f"{rs['frame_error']:.2%}; scale estimated x{st.scale_median:.3f} (true x{key[0] / 200:.3f})")
-        results.append({"model": "scale", "px_per_m": key[0], "camera": "follow" if key[1] else "static",
-                        "label_error": r["label_error"], "label_error_scaled_radius": rs["label_error"],
-                        "scale": st.scale_median})
+        rs = evaluate_labels(lab, Truth(*tr), radius=3.0 * ppm / 200)
+        own = ""
+        row = {"model": "scale", "walker": w, "px_per_m": ppm, "camera": "follow" if follow else "static",
+               "label_error": r["label_error"], "label_error_scaled_radius": rs["label_error"],
+               "scale": st.scale_median}
+        if ppm in native:
+            lab_n, _ = label_candidates(native[ppm], Candidates(*fr), allow_missing=True, scale=1.0,
+                                        max_nodes=args.max_nodes, time_budget=None, temporal=args.temporal)
+            row["label_error_native"] = evaluate(lab_n, Truth(*tr))["label_error"]
+            own = f"; model at {ppm} px/m: {row['label_error_native']:.2%}"
+        print(f"  walker {w}, {ppm} px/m, {'following' if follow else 'static'} camera: label error "
+              f"{r['label_error']:.2%}, frame error {r['frame_error']:.2%}; within {3.0 * ppm / 200:g} px: "
+              f"{rs['label_error']:.2%}, {rs['frame_error']:.2%}; scale estimated x{st.scale_median:.3f} "
+              f"(true x{ppm / 200:.3f}){own}", flush=True)
+        rows.append(row)
+    results.extend(rows)
+    if len(walkers) > 1 and rows:
+        print(f"  mean over the {len(walkers)} walkers:")
+        for ppm in (80, 200, 500):
+            for cam in ("static", "follow"):
+                sel = [r for r in rows if r["px_per_m"] == ppm and r["camera"] == cam]
+                own = (f"; model at {ppm} px/m: {np.mean([r['label_error_native'] for r in sel]):.2%}"
+                       if sel and "label_error_native" in sel[0] else "")
+                print(f"    {ppm} px/m, {cam}: label error {np.mean([r['label_error'] for r in sel]):.2%} "
+                      f"(worst {max(r['label_error'] for r in sel):.2%}), within {3.0 * ppm / 200:g} px "
+                      f"{np.mean([r['label_error_scaled_radius'] for r in sel]):.2%}{own}")
 
     save(results)
 
