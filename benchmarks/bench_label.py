@@ -125,8 +125,9 @@ def main():
     ap.add_argument("--mixture-ms", default="16,32,64", help="candidates a frame in the mixture table")
     ap.add_argument("--mixture-only", action="store_true", help="the view-mixture table alone")
     args = ap.parse_args()
+    mixture_ms = [int(v) for v in args.mixture_ms.split(",")]
     if args.mixture_only:
-        mixture_rate([int(v) for v in args.mixture_ms.split(",")], args.mixture_frames)
+        mixture_rate(mixture_ms, args.mixture_frames)
         return
     ms = [int(v) for v in args.ms.split(",")]
     tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
@@ -165,7 +166,7 @@ def main():
     if not args.no_temporal:
         temporal_cost(cm, args.repeats)
     if not args.no_mixture:
-        mixture_rate([int(v) for v in args.mixture_ms.split(",")], args.mixture_frames)
+        mixture_rate(mixture_ms, args.mixture_frames)
 
 
 def mixture_rate(ms: list, n_frames: int) -> None:

@@ -533,8 +533,9 @@ def main():
     native = {ppm: compile_model(fit_model(training_truths(train, [35, 45, 55], px_per_m=ppm, dropout=0.02), graph,
                                            features="relative")) for ppm in (80, 500)} if out else {}
     if out:
+        beside = "; beside it a model trained at the video's own px/m, the scale known" if native else ""
         print(f"\nscale: model at 200 px/m, synthetic walkers {walkers} (never trained on), azimuth 45, from pixels"
-              f"{'; beside it a model trained at the video' + chr(39) + 's own px/m, the scale known' if native else ''}")
+              f"{beside}")
     rows = []
     for key, fr, tr in sorted(out, key=lambda x: (x[0][2], x[0][0], x[0][1])):
         ppm, follow, w = key

@@ -424,7 +424,7 @@ def test_a_diverged_cluster_fit_is_not_kept(monkeypatch):
     img = _disc_image(centres, r=r)
     plain, _ = detect_blobs(img, BlobParams(noise_sigma=1.0, cluster_fit=False))
     # the compiled fit's Python source, so that it calls the diverging stand-in below
-    monkeypatch.setattr(blobs_mod, "_fit_one_more_disc", blobs_mod._fit_one_more_disc.py_func)
+    monkeypatch.setattr(blobs_mod, "_fit_discs", blobs_mod._fit_discs.py_func)
     for wild in (1e6, np.nan, -40.0):
         def diverged(theta, gx, gy, obs, iterations=15, wild=wild):
             out = theta.copy()

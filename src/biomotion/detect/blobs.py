@@ -328,7 +328,7 @@ def _refine_cluster(xs, ys, cov, centres: np.ndarray, r: float | None, params: B
     """
     if r is None:
         r = float(np.sqrt(max(float(cov.sum()), 1.0) / (np.pi * len(centres))))
-    return _fit_one_more_disc(xs.astype(np.int64), ys.astype(np.int64), cov.astype(np.float64),
+    return _fit_discs(xs.astype(np.int64), ys.astype(np.int64), cov.astype(np.float64),
                               np.ascontiguousarray(centres, dtype=np.float64), float(r),
                               float(params.cluster_rms), float(params.cluster_gain))
 
@@ -345,15 +345,14 @@ def _inside(theta, x0, y0, ww, hh, r_lo, r_hi) -> bool:
 
 
 @njit(cache=True, nogil=True)
-def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
+def _fit_discs(xs, ys, cov, centres, r, rms_limit, gain):
     """`_refine_cluster` compiled: the blob's coverage image on its bounding box grown by 2 px;
     for two or more discs a fit of their centres and radii started at the equal-disc solution,
     kept when its RMS residual is under ``gain`` times the old (equal discs: about 0.7, so the
     moments' split stays; a disc and one 0.7 or 1.5 times its size: 0.05) and every radius
-    stays within ½–2× the start; then,
-    when the RMS exceeds ``rms_limit``, a (k+1)-disc fit started at the worst-explained pixel,
-    kept when its RMS is under ``gain`` times the old and every radius and centre lie inside
-    the box."""
+    stays within ½–2× the start; then, when the RMS exceeds ``rms_limit``, a (k+1)-disc fit
+    started at the worst-explained pixel, kept when its RMS is under ``gain`` times the old and
+    every radius and centre lie inside the box."""
     x0, y0 = xs.min() - 2, ys.min() - 2
     hh, ww = ys.max() - y0 + 3, xs.max() - x0 + 3
     obs = np.zeros(hh * ww)
@@ -376,9 +375,9 @@ def _fit_one_more_disc(xs, ys, cov, centres, r, rms_limit, gain):
         fit, rms_fit = _levenberg_marquardt(theta, gx, gy, obs, 15)
         if rms_fit < gain * rms and _inside(fit, x0, y0, ww, hh, 0.5 * r, 2.0 * r):
             theta, rms = fit, rms_fit
+            _disc_model(theta, gx, gy, model)  # the kept solution's coverage, for the worst pixel below
     if rms <= rms_limit:
         return theta.reshape(-1, 3)[:, :2].copy()
-    _disc_model(theta, gx, gy, model)
     worst = int(np.argmax(obs - model))  # the light the solution leaves unexplained
     start = np.empty(3 * k + 3)
     start[:3 * k] = theta
