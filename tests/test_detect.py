@@ -326,6 +326,35 @@ def test_predicted_links_are_the_least_total_distance_matching():
         assert score(link) == pytest.approx(best)
 
 
+def test_predicted_links_by_component_match_the_dense_optimum(monkeypatch):
+    """Above DENSE_LINK_PAIRS the matching is solved per connected component of the
+    within-gate pairs: as many links and the same least total distance as the dense problem."""
+    import biomotion.detect.tracking as tracking
+
+    rng = np.random.default_rng(5)
+    for trial in range(30):
+        n, k = rng.integers(60, 200), rng.integers(60, 200)
+        pts, pred = rng.uniform(0, 120, (n, 2)), rng.uniform(0, 120, (k, 2))
+        gate = rng.uniform(2, 9, k) if trial % 2 else rng.uniform(2, 9)  # one gate, or one per prediction
+        assert n * k > tracking.DENSE_LINK_PAIRS
+        split = tracking._predicted_links(pts, pred, gate)
+        monkeypatch.setattr(tracking, "DENSE_LINK_PAIRS", 10 ** 9)
+        dense = tracking._predicted_links(pts, pred, gate)
+        monkeypatch.undo()
+        g = np.broadcast_to(np.asarray(gate, float), (k,))
+        for link in (split, dense):
+            used = link[link >= 0]
+            assert len(set(used.tolist())) == len(used)
+            assert all(np.linalg.norm(pts[i] - pred[j]) <= g[j] for i, j in enumerate(link) if j >= 0)
+
+        def score(link):
+            ok = link >= 0
+            return ok.sum(), np.linalg.norm(pts[ok] - pred[link[ok]], axis=1).sum()
+
+        assert score(split)[0] == score(dense)[0]
+        assert score(split)[1] == pytest.approx(score(dense)[1], rel=1e-9)
+
+
 def _all_assignments(d, gate):
     """Every one-to-one partial matching of rows to columns within the gate (brute force)."""
     n, k = d.shape

@@ -488,16 +488,16 @@ def _split_multi(xs: np.ndarray, ys: np.ndarray, ws: np.ndarray, params: BlobPar
     comp[ys - y0, xs - x0] = 1
     dist = cv2.distanceTransform(comp, cv2.DIST_L2, 5)
     peak = (dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist >= params.split_ratio * dist.max())
-    n, lab = cv2.connectedComponents(peak.astype(np.uint8), connectivity=8)
-    seeds = [np.argwhere(lab == k).mean(0) for k in range(1, n)]  # (row, col)
-    keep: list[np.ndarray] = []
+    _, _, _, centres = cv2.connectedComponentsWithStats(peak.astype(np.uint8), connectivity=8)
+    seeds = centres[1:, ::-1]  # (row, col): the mean pixel of each peak region
+    keep = np.empty((0, 2))
     r = dist.max()  # seeds closer than a disc radius belong to one disc
     for s in seeds:
-        if all(np.hypot(*(s - k)) >= r for k in keep):
-            keep.append(s)
+        if not len(keep) or (np.hypot(*(s - keep).T) >= r).all():
+            keep = np.vstack([keep, s])
     if len(keep) < 3:
         return None
-    seeds_xy = np.array(keep)[:, ::-1] + [x0, y0]
+    seeds_xy = keep[:, ::-1] + [x0, y0]
     owner = np.argmin(((xs[:, None] - seeds_xy[None, :, 0]) ** 2 + (ys[:, None] - seeds_xy[None, :, 1]) ** 2), 1)
     out = []
     for k in range(len(keep)):

@@ -8,7 +8,8 @@ that succeeds gives v = p_i − (its position in t−1):
 1. **Constant-velocity prediction.** Each detection j of frame t−1, at P_j with velocity V_j,
    is expected at P̂_j = P_j + V_j. Detections of t and of t−1 are matched one to one so that
    the total distance Σ |p_i − P̂_j| is least (the assignment problem, scipy's
-   ``linear_sum_assignment``), over pairs within ``predict_gate_px``. Markers that cross one
+   ``linear_sum_assignment``), over pairs within ``predict_gate_px``; in a crowded frame, on
+   each connected component of the within-gate pairs alone (the same optimum). Markers that cross one
    another look alike to an appearance tracker, but their velocities differ: on synthetic walks
    this cuts the share of velocities off by more than 2 px/frame about fivefold (0.8% → 0.16%
    of visible markers) and the label error about twofold (docs/MODEL.md, "Detection").
@@ -44,6 +45,8 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
@@ -127,22 +130,65 @@ def _nearest_fn(ref: np.ndarray):
     return query
 
 
+#: Frames with more (point, prediction) pairs than this are matched component by component
+#: (`_predicted_links`); fewer are matched on the dense distance matrix, which is faster there.
+DENSE_LINK_PAIRS = 4096
+
+
 def _predicted_links(pts_t: np.ndarray, predicted: np.ndarray, gate) -> np.ndarray:
     """Index of the point of the other frame each point of ``pts_t`` (n, 2) continues, −1 for
-    none: the one-to-one matching with ``predicted`` (k, 2) of least total distance over pairs
-    within ``gate`` px (a number, or one per prediction, (k,))."""
+    none: the one-to-one matching with ``predicted`` (k, 2) that links as many pairs within
+    ``gate`` px (a number, or one per prediction, (k,)) as possible, and among those the one of
+    least total distance.
+
+    Points and predictions that no chain of within-gate pairs joins cannot affect one another's
+    links, so the matching is solved on each connected component of the within-gate pairs alone
+    (found with k-d trees) once there are more than `DENSE_LINK_PAIRS` pairs: a frame of 4,000
+    noise blobs (``--k-sigma 1``) took 1.1 s on the dense 4,000 × 4,000 problem, whose
+    components hold a few points each."""
     link = np.full(len(pts_t), -1, dtype=np.int64)
     gate = np.broadcast_to(np.asarray(gate, float), (len(predicted),))
     if len(pts_t) == 0 or len(predicted) == 0 or not (gate > 0).any():
         return link
-    d = np.sqrt(((pts_t[:, None, :] - predicted[None, :, :]) ** 2).sum(-1))
-    far = d > gate[None, :]
-    if far.all():
+    if len(pts_t) * len(predicted) <= DENSE_LINK_PAIRS:
+        _match_within_gate(pts_t, predicted, gate, np.arange(len(pts_t)), np.arange(len(predicted)), link)
         return link
-    rows, cols = linear_sum_assignment(np.where(far, 1e9, d))
-    ok = ~far[rows, cols]
-    link[rows[ok]] = cols[ok]
+    reach = float(gate.max()) * (1 + 1e-9) + 1e-9  # every pair within its gate, whatever the rounding
+    pairs = cKDTree(pts_t).query_ball_tree(cKDTree(predicted), reach)
+    rows = np.repeat(np.arange(len(pts_t)), [len(q) for q in pairs])
+    if not len(rows):
+        return link
+    cols = np.concatenate([np.asarray(q, dtype=np.int64) for q in pairs])
+    near = np.sqrt(((pts_t[rows] - predicted[cols]) ** 2).sum(-1)) <= gate[cols]  # as `_match_within_gate`
+    rows, cols = rows[near], cols[near]
+    if not len(rows):
+        return link
+    n = len(pts_t)
+    graph = coo_matrix((np.ones(len(rows)), (rows, n + cols)), shape=(n + len(predicted),) * 2)
+    _, comp = connected_components(graph, directed=False)
+    edge_comp = comp[rows]
+    lone = np.bincount(edge_comp)[edge_comp] == 1  # a component of one pair: that pair is its matching
+    link[rows[lone]] = cols[lone]
+    rows, cols, edge_comp = rows[~lone], cols[~lone], edge_comp[~lone]
+    order = np.argsort(edge_comp, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(edge_comp[order]) != 0, True])
+    for a, b in zip(starts[:-1], starts[1:]):
+        sel = order[a:b]
+        _match_within_gate(pts_t, predicted, gate, np.unique(rows[sel]), np.unique(cols[sel]), link)
     return link
+
+
+def _match_within_gate(pts_t, predicted, gate, rows, cols, link) -> None:
+    """`_predicted_links` on the points ``rows`` and predictions ``cols`` (index arrays):
+    the assignment of least total distance with the pairs beyond the gate priced out, and the
+    links it makes within the gate written into ``link``."""
+    d = np.sqrt(((pts_t[rows][:, None, :] - predicted[cols][None, :, :]) ** 2).sum(-1))
+    far = d > gate[cols][None, :]
+    if far.all():
+        return
+    r, c = linear_sum_assignment(np.where(far, 1e9, d))
+    ok = ~far[r, c]
+    link[rows[r[ok]]] = cols[c[ok]]
 
 
 def velocities(img_t: np.ndarray, pts_t: np.ndarray, img_o: np.ndarray, pts_o: np.ndarray,
