@@ -35,11 +35,12 @@ def enumerate_assignments(n_parts: int, m: int, *, allow_missing: bool) -> np.nd
         idx = [i for i in range(n_parts) if present[i]]
         if len(idx) > m:
             continue
-        for chosen in permutations(range(m), len(idx)):
-            row = np.full(n_parts, -1)
-            row[idx] = chosen
-            rows.append(row)
-    return np.array(rows, dtype=int).reshape(-1, n_parts)
+        perms = list(permutations(range(m), len(idx)))
+        chosen = np.array(perms, dtype=int).reshape(len(perms), len(idx))
+        block = np.full((len(chosen), n_parts), -1, dtype=int)
+        block[:, idx] = chosen
+        rows.append(block)
+    return np.concatenate(rows).reshape(-1, n_parts) if rows else np.zeros((0, n_parts), dtype=int)
 
 
 def assignment_costs(model: LabelModel, cands: np.ndarray, assignments: np.ndarray) -> np.ndarray:
@@ -54,8 +55,10 @@ def assignment_costs(model: LabelModel, cands: np.ndarray, assignments: np.ndarr
         s = states[:, cols]
         cvals = [ext[s[:, r]] for r in range(3)]
         present = ~np.isnan(np.stack([cv[:, 0] for cv in cvals], 1))
-        for pat in {tuple(bool(x) for x in row) for row in present}:
-            rows = (present == np.array(pat)).all(1)
+        code = present @ np.array([4, 2, 1])  # each row's presence pattern as a number
+        for c in np.unique(code):
+            pat = (bool(c & 4), bool(c & 2), bool(c & 1))
+            rows = code == c
             sub = [cv[rows] for cv in cvals]
             mu, cov = tri.pattern_gaussian(pat)
             cost = neg_log_density(features_for_pattern(pat, *sub, tri.features), mu, cov) + tri.extra_cost(pat)
