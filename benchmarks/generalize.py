@@ -547,7 +547,7 @@ def main():
         own = ""
         row = {"model": "scale", "walker": w, "px_per_m": ppm, "camera": "follow" if follow else "static",
                "label_error": r["label_error"], "label_error_scaled_radius": rs["label_error"],
-               "scale": st.scale_median}
+               "label_error_hidden_found": r["label_error_hidden_found"], "scale": st.scale_median}
         if ppm in native:
             lab_n, _ = label_candidates(native[ppm], Candidates(*fr), allow_missing=True, scale=1.0,
                                         max_nodes=args.max_nodes, time_budget=None, temporal=args.temporal)
@@ -555,7 +555,8 @@ def main():
             own = f"; model at {ppm} px/m: {row['label_error_native']:.2%}"
         print(f"  walker {w}, {ppm} px/m, {'following' if follow else 'static'} camera: label error "
               f"{r['label_error']:.2%}, frame error {r['frame_error']:.2%}; within {3.0 * ppm / 200:g} px: "
-              f"{rs['label_error']:.2%}, {rs['frame_error']:.2%}; scale estimated x{st.scale_median:.3f} "
+              f"{rs['label_error']:.2%}, {rs['frame_error']:.2%}; hidden parts labelled where they are "
+              f"counted right: {r['label_error_hidden_found']:.2%}; scale estimated x{st.scale_median:.3f} "
               f"(true x{ppm / 200:.3f}){own}", flush=True)
         rows.append(row)
     results.extend(rows)
@@ -568,7 +569,8 @@ def main():
                        if sel and "label_error_native" in sel[0] else "")
                 print(f"    {ppm} px/m, {cam}: label error {np.mean([r['label_error'] for r in sel]):.2%} "
                       f"(worst {max(r['label_error'] for r in sel):.2%}), within {3.0 * ppm / 200:g} px "
-                      f"{np.mean([r['label_error_scaled_radius'] for r in sel]):.2%}{own}")
+                      f"{np.mean([r['label_error_scaled_radius'] for r in sel]):.2%}, hidden found counted right "
+                      f"{np.mean([r['label_error_hidden_found'] for r in sel]):.2%}{own}")
 
     save(results)
 
