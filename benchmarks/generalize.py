@@ -424,8 +424,9 @@ def main():
                     jobs.append(((name, az, cam_name, ppm), c, az, follow, ppm, size))
         videos = {}
         # v2: seeds from crc32 of the clip key; v3: with tracks; v4: cluster fit; v5: the tracker's
-        # gates grown with the markers' size; v6: split blobs refitted with a radius per disc
-        cache = Path(args.out) / f"videos-{frames}-v6.pkl"
+        # gates grown with the markers' size; v6: split blobs refitted with a radius per disc; v7: the
+        # synthetic walker's foot marker on the toe base
+        cache = Path(args.out) / f"videos-{frames}-v7.pkl"
         if cache.exists():  # rendered and detected videos of an earlier run with the same clips
             import pickle
 

@@ -69,6 +69,18 @@ def test_seeds_give_different_plausible_people():
     np.testing.assert_array_equal(synthesize("walk", seed=3).positions, synthesize("walk", seed=3).positions)
 
 
+@pytest.mark.parametrize("path", ["cmu/35_01.amc", "cmu/12_01_240.bvh"])
+def test_synthetic_foot_marker_sits_where_motion_capture_puts_it(path):
+    """The foot part is the toe base in every motion-capture source; a synthetic walker's foot
+    marker is as far from its ankle, relative to the stature, as the bundled CMU subjects'."""
+    real = load_motion(SAMPLE / path)
+    ratio = lambda m: np.nanmedian(np.linalg.norm(m.part("left_foot") - m.part("left_ankle"), axis=1)) / m.stature()
+    r_real = ratio(real)
+    for seed in range(4):
+        r_syn = ratio(synthesize("walk", seed=seed))
+        assert abs(r_syn - r_real) < 0.25 * r_real, (seed, r_syn, r_real)
+
+
 def test_walk_turns_changes_heading():
     m = synthesize("walk-turns", seed=2, n_frames=900)
     d = np.diff(pelvis(m)[:, [0, 2]], axis=0)

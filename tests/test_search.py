@@ -54,6 +54,16 @@ def _clutter(truth, t, n, rng):
     return np.concatenate([pos, vel], 1)
 
 
+def _forced_cost(cm, cands, assignment: dict) -> float:
+    """The cost (nats) of one labelling of a frame: the DP with every part forced onto its state
+    (a candidate index, or len(cands) for missing)."""
+    u, p = frame_tables(cm.stacks[True], cands)
+    pen = np.full((len(cm.parts), len(cands) + 1), np.inf)
+    for i, part in enumerate(cm.parts):
+        pen[i, assignment[part]] = 0.0
+    return float(dp_single(cm.stacks[True], u, p, pen, allow_missing=True)[0])
+
+
 def _crowded(truth, times, rng, *, keep: int, copies: int, jitter: float) -> list:
     """Frames of ``keep`` of a walker's points, each with ``copies`` jittered copies (σ
     ``jitter`` px): many parts want the same few candidates."""
@@ -303,17 +313,23 @@ def test_search_stops_once_a_frame_is_proven_below_the_person_threshold(default_
     got = solve_frames(cm, frames, allow_missing=True, max_nodes=100_000, person_threshold=DEFAULT_PERSON_THRESHOLD)
     full = solve_frames(cm, frames, allow_missing=True, max_nodes=100_000, person_threshold=None)
     assert all(r.exact for r in got + full)
-    stopped = 0
-    for g, f in zip(got, full):
+    stopped = ties = 0
+    for i, (g, f) in enumerate(zip(got, full)):
         assert g.person == (f.score >= DEFAULT_PERSON_THRESHOLD)
         if g.person:
-            assert g.assignment == f.assignment and g.cost == pytest.approx(f.cost, abs=1e-9)
+            assert g.cost == pytest.approx(f.cost, abs=1e-9)
+            if g.assignment != f.assignment:  # only another optimum: distinct, and as cheap when forced
+                used = [c for c in g.assignment.values() if c >= 0]
+                assert len(used) == len(set(used))
+                forced = {p: (c if c >= 0 else len(frames[i])) for p, c in g.assignment.items()}
+                assert _forced_cost(cm, frames[i], forced) == pytest.approx(f.cost, abs=1e-9)
+                ties += 1
         else:
             assert all(c == -1 for c in g.assignment.values())
             assert f.score <= g.score < DEFAULT_PERSON_THRESHOLD  # the score recorded bounds the best labelling's
             stopped += 1 < g.nodes < f.nodes  # searched, and stopped before the full search's end
     assert sum(g.person for g in got[:20]) == 20 and sum(not g.person for g in got[20:]) >= 30
-    assert stopped >= 3
+    assert stopped >= 3 and ties <= 2
     assert sum(g.nodes for g in got) < 0.5 * sum(f.nodes for f in full)
 
 

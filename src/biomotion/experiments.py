@@ -148,7 +148,10 @@ def evaluation_data(seq: Sequence, azimuth: float, *, from_pixels: bool, cache: 
         return cands, truth
     import zlib
 
-    key = f"{seq.name}-{zlib.crc32(seq.source.encode()):08x}-az{azimuth:+04.0f}-n{max_frames or 0}"
+    # the key holds a checksum of the motion itself, so that a cache written by a version whose
+    # synthetic gaits differ (e.g. before the foot marker moved to the toe base) is not reused
+    digest = zlib.crc32(b"".join(np.ascontiguousarray(m.positions, np.float64).tobytes() for m in seq.motions))
+    key = f"{seq.name}-{zlib.crc32(seq.source.encode()):08x}-{digest:08x}-az{azimuth:+04.0f}-n{max_frames or 0}"
     if cache is not None and (cache / f"{key}.c.csv").exists():
         from .tracks import read_candidates, read_truth
 

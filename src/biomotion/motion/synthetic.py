@@ -4,7 +4,7 @@ A person is a kinematic chain driven by joint angles, so every bone keeps its le
 
 * pelvis: position on a ground path (constant speed along a heading), yaw oscillation;
 * legs: hip flexion/abduction, knee flexion, ankle dorsiflexion in the pelvis frame; the foot is a
-  rigid (ankle, toe, heel) triangle;
+  rigid (ankle, toe, heel) triangle, its marker on the toe base (`TOE_BASE`);
 * trunk: forward lean, counter-rotation and lateral sway; the shoulders and head hang rigidly off
   the neck; arms: shoulder flexion/abduction and elbow flexion in the trunk frame.
 
@@ -33,7 +33,7 @@ from ..body import PARTS
 from ..errors import BiomotionError
 from .core import Motion
 
-__all__ = ["STYLES", "synthesize"]
+__all__ = ["STYLES", "TOE_BASE", "synthesize"]
 
 STYLES = ("walk", "walk-turns", "happy-walk", "dance")
 
@@ -43,6 +43,14 @@ _SEGMENTS = {
     "heel": 0.035, "torso": 0.30, "neck_shoulder_drop": 0.025, "shoulder_half": 0.118,
     "head": 0.105, "upper_arm": 0.186, "forearm": 0.146,
 }
+
+#: Where the foot marker sits along the foot, as a fraction of the ankle-to-toe-tip length
+#: (``foot``): the toe base (the metatarsophalangeal joint), about 0.14 m from the ankle of a
+#: 1.75 m person. Every motion-capture source maps its foot part to that joint (CMU ``ltoes``,
+#: ``LeftToeBase``, Bandai-Namco ``Toes_L``: 0.10-0.13 m from the ankle in the fifteen people
+#: of docs/GENERALISATION.md); until 2026-12-22 the marker was at the toe tip (0.21 m from the
+#: ankle), a foot 60% longer than any of theirs.
+TOE_BASE = 0.7
 
 
 def _rot_y(a: np.ndarray) -> np.ndarray:
@@ -224,7 +232,9 @@ def synthesize(style: str = "walk", *, seed: int = 0, n_frames: int = 300, fps: 
         d_foot = _apply(r_pelvis, np.stack([np.cos(foot_ang), np.sin(foot_ang), zeros], -1))
         n_down = _apply(r_pelvis, np.stack([np.sin(foot_ang), -np.cos(foot_ang), zeros], -1))
         pos[f"{name}_hip"], pos[f"{name}_knee"], pos[f"{name}_ankle"] = hip, knee, ankle
-        pos[f"{name}_foot"] = ankle + seg["foot"] * d_foot + 0.5 * seg["ankle_h"] * n_down
+        # the foot marker on the toe base (where every motion-capture source puts its "toe" joint),
+        # the soles below still reach the toe tip
+        pos[f"{name}_foot"] = ankle + TOE_BASE * seg["foot"] * d_foot + 0.5 * seg["ankle_h"] * n_down
         pos[f"_{name}_toe_sole"] = ankle + seg["foot"] * d_foot + seg["ankle_h"] * n_down
         pos[f"_{name}_heel_sole"] = ankle - seg["heel"] * d_foot + seg["ankle_h"] * n_down
 
