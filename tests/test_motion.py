@@ -73,9 +73,10 @@ def test_seeds_give_different_plausible_people():
 def test_synthetic_foot_marker_sits_where_motion_capture_puts_it(path):
     """The foot part is the toe base in every motion-capture source; a synthetic walker's foot
     marker is as far from its ankle, relative to the stature, as the bundled CMU subjects'."""
-    real = load_motion(SAMPLE / path)
-    ratio = lambda m: np.nanmedian(np.linalg.norm(m.part("left_foot") - m.part("left_ankle"), axis=1)) / m.stature()
-    r_real = ratio(real)
+    def ratio(m: Motion) -> float:
+        return float(np.nanmedian(np.linalg.norm(m.part("left_foot") - m.part("left_ankle"), axis=1)) / m.stature())
+
+    r_real = ratio(load_motion(SAMPLE / path))
     for seed in range(4):
         r_syn = ratio(synthesize("walk", seed=seed))
         assert abs(r_syn - r_real) < 0.25 * r_real, (seed, r_syn, r_real)
