@@ -11,9 +11,11 @@ from biomotion.camera import subject_camera, project_motion
 from biomotion.corrupt import corrupt
 from biomotion.errors import BiomotionError
 from biomotion.label import compile_model, fit_model, load_model, save_model
-from biomotion.label.fullbody import FullBodyGaussian, check_leg_swaps, fit_full_body, leg_swap
+from biomotion.label.fullbody import (FullBodyGaussian, check_leg_swaps, fit_full_body,
+                                      give_merged_blobs_to_nearer, leg_swap)
 from biomotion.label.run import label_candidates, training_truths
 from biomotion.motion import synthesize
+from biomotion.pipeline.evaluate import evaluate_labels
 
 
 def _random_body(rng, n=4):
@@ -48,6 +50,98 @@ def test_density_needs_two_parts_and_rejects_bad_shapes():
         FullBodyGaussian(tuple(PARTS[:4]), np.zeros(5), np.eye(5), 10)
     with pytest.raises(BiomotionError, match="positive definite"):
         FullBodyGaussian(tuple(PARTS[:4]), np.zeros(12), -np.eye(12), 10)
+
+
+@pytest.mark.parametrize("present", [(True, True, False, True), (False, True, True, False), (False, True, False, True)])
+def test_conditional_position_is_the_regression_of_sampled_bodies(present):
+    """E[(x, y) of a missing part | the present ones] equals the least-squares regression of
+    that part's position, relative to the first present part, on the present parts'
+    differences, fitted on bodies sampled from the Gaussian (Monte Carlo)."""
+    rng = np.random.default_rng(2)
+    body = _random_body(rng)
+    z = rng.multivariate_normal(body.mean, body.cov, size=200_000)
+    x = np.concatenate([np.zeros((len(z), 1, 4)), z.reshape(len(z), 3, 4)], 1)
+    x = x + rng.normal(size=(len(z), 1, 4)) * 5.0                   # anywhere in the image: only differences matter
+    present = np.array(present)
+    idx = np.flatnonzero(present)
+    target = int(np.flatnonzero(~present)[0])
+    y = np.concatenate([(x[:, idx[1:]] - x[:, idx[:1]]).reshape(len(z), -1), np.ones((len(z), 1))], 1)
+    w = x[:, target, :2] - x[:, idx[0], :2]
+    coef, *_ = np.linalg.lstsq(y, w, rcond=None)
+    values = x[7].copy()
+    values[~present] = 1e6                                            # absent parts are ignored
+    want = values[idx[0], :2] + np.append((values[idx[1:]] - values[idx[:1]]).reshape(-1), 1.0) @ coef
+    got, cov = body.conditional_position(values, present, target)
+    np.testing.assert_allclose(got, want, atol=0.05)
+    resid = w - y @ coef                                              # the regression's residual covariance
+    np.testing.assert_allclose(cov, np.cov(resid, rowvar=False), rtol=0.02, atol=0.02)
+    assert np.isnan(body.conditional_position(values, present, int(idx[0]))[0]).all()  # a present target
+
+
+@pytest.fixture(scope="module")
+def walkers_front():
+    """Tracks of 6 synthetic walkers at 80–100° (relative to the subject) and a new walker at 90°."""
+    train = training_truths([synthesize("walk", seed=s, n_frames=240) for s in range(30, 36)], [80, 90, 100],
+                            px_per_m=200)
+    m = synthesize("walk", seed=78, n_frames=120)
+    cam, _ = subject_camera(m, azimuth=90, px_per_m=200, follow=True)
+    return train, project_motion(m, cam)
+
+
+def test_a_blob_two_parts_share_goes_to_the_nearer_one(walkers_front):
+    """Seen from the front the toe base is ahead of the ankle, so nearer the camera: a frame that
+    puts the ankle on the candidate where the two coincide and leaves the foot missing gets the
+    foot there instead; seen from the back (or with the ankle elsewhere, or from the side, or
+    with no view) nothing changes."""
+    train, test = walkers_front
+    body = fit_full_body(train, PARTS)
+    a, f = PART_INDEX["left_ankle"], PART_INDEX["left_foot"]
+    gap = np.linalg.norm(test.xy[:, a] - test.xy[:, f], axis=1)
+    close = np.flatnonzero(gap < 2.0)
+    assert len(close) >= 10                                           # the two coincide in many frames
+    T = test.n_frames
+    base = np.concatenate([test.xy, test.v], -1)
+
+    def merged():
+        cand = np.tile(np.arange(16), (T, 1))
+        vals = base.copy()
+        cand[close, f] = -1                                           # the shared blob given to the ankle
+        vals[close, f] = np.nan
+        return cand, vals
+
+    cand, vals = merged()
+    assert give_merged_blobs_to_nearer(body, cand, vals, azimuth=90.0) == len(close)
+    assert (cand[close, f] == a).all() and (cand[close, a] == -1).all()
+    np.testing.assert_allclose(vals[close, f], base[close, a])
+    assert np.isnan(vals[close, a]).all()
+    for azimuth in (270.0, 0.0, 180.0, None):                         # the ankle nearer, a side view, unknown
+        cand, vals = merged()
+        assert give_merged_blobs_to_nearer(body, cand, vals, azimuth=azimuth) == 0
+    cand, vals = merged()
+    vals[close, a, :2] += 40.0                                        # the ankle's candidate is not where the foot would be
+    assert give_merged_blobs_to_nearer(body, cand, vals, azimuth=90.0) == 0
+    cand, vals = merged()
+    vals[:, :, :2] *= 2.5                                             # shown 2.5x larger: divided by the scale first
+    assert give_merged_blobs_to_nearer(body, cand, vals, scale=2.5, azimuth=90.0) == len(close)
+
+
+def test_labeller_gives_coinciding_blobs_to_the_nearer_part_when_it_knows_the_view(walkers_front):
+    """Through `label_candidates`: a front-view walker whose far markers are hidden behind nearer
+    ones (as rendered) is labelled with fewer errors when the component's view is known, and
+    the stats count the blobs given; without the view, or without the full-body check, none."""
+    train, _ = walkers_front
+    cm = compile_model(fit_model(train, GRAPH_A, features="relative"))
+    m = synthesize("walk", seed=78, n_frames=120)
+    (test,) = training_truths([m], [90], px_per_m=200, occlusion_radius_m=0.03)
+    cands, _, kept = corrupt(test)
+    runs = {}
+    for name, kw in (("view", dict(view_azimuths=[90.0])), ("none", {}),
+                     ("off", dict(view_azimuths=[90.0], body_check=False))):
+        lab, st = label_candidates(cm, cands, allow_missing=True, person_threshold=None, max_nodes=500,
+                                   time_budget=None, **kw)
+        runs[name] = (evaluate_labels(lab, kept)["label_error"], st.blobs_to_nearer)
+    assert runs["view"][1] > 0 and runs["none"][1] == 0 and runs["off"][1] == 0
+    assert runs["view"][0] < runs["none"][0]
 
 
 def test_leg_swap_exchanges_knee_ankle_and_foot():

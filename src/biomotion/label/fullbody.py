@@ -45,13 +45,18 @@ from ..body import PART_INDEX
 from ..errors import BiomotionError
 from .gaussian import floor_covariance
 
-__all__ = ["FULL_BODY_VAR_FLOOR", "LEG_PAIRS", "FullBodyGaussian", "fit_full_body", "leg_swap",
-           "check_leg_swaps"]
+__all__ = ["FULL_BODY_VAR_FLOOR", "LEG_PAIRS", "FORE_AFT_PAIRS", "FullBodyGaussian",
+           "fit_full_body", "leg_swap", "check_leg_swaps", "give_merged_blobs_to_nearer"]
 
 #: Eigenvalue floor of the full-body covariance, px² and (px/frame)² (σ 1 px).
 FULL_BODY_VAR_FLOOR = 1.0
 #: The left/right pairs a leg swap exchanges.
 LEG_PAIRS = (("left_knee", "right_knee"), ("left_ankle", "right_ankle"), ("left_foot", "right_foot"))
+
+#: Pairs (aft, fore) of parts that one behind the other along the subject's facing can project onto
+#: one spot: the toe base is ahead of the ankle (`give_merged_blobs_to_nearer`).
+FORE_AFT_PAIRS = (("left_ankle", "left_foot"), ("right_ankle", "right_foot"))
+
 
 
 @dataclass
@@ -137,6 +142,40 @@ class FullBodyGaussian:
             out[rows] = const - 0.5 * np.einsum("ij,ij->i", w, w)
         return out
 
+    def conditional_position(self, values: np.ndarray, present: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+        """The Gaussian conditional of part ``target``'s (x, y) given the present parts' values.
+
+        With r the first present part, y = M z the present parts' differences to r and
+        w = (x, y)_target − (x, y)_r = T z: E[w | y] = T μ + K (y − M μ) and
+        Cov[w | y] = T Σ Tᵀ − K M Σ Tᵀ, K = T Σ Mᵀ (M Σ Mᵀ)⁻¹; the position's mean is
+        (x, y)_r + E[w | y].
+
+        Parameters
+        ----------
+        values : ndarray (n, 4), (x, y, vx, vy) of each of ``parts`` (ignored where not present)
+        present : ndarray (n,) bool; ``target`` must not be present
+        target : int, index into ``parts``
+
+        Returns
+        -------
+        (mean (2,), cov (2, 2)), pixels and pixels²; NaN when fewer than two parts are present
+        or the target is.
+        """
+        idx = np.flatnonzero(present)
+        if len(idx) < 2 or present[target]:
+            return np.full(2, np.nan), np.full((2, 2), np.nan)
+        d = len(self.mean)
+        embed = np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
+        rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, d)
+        tgt = (embed[target] - embed[idx[0]])[:2]
+        y = (values[idx[1:]] - values[idx[:1]]).reshape(-1)
+        sig = rows @ self.cov @ rows.T
+        cross = tgt @ self.cov @ rows.T                                           # T Σ Mᵀ
+        gain = np.linalg.solve((sig + sig.T) / 2, cross.T).T                      # K
+        mean = values[idx[0], :2] + tgt @ self.mean + gain @ (y - rows @ self.mean)
+        cov = tgt @ self.cov @ tgt.T - gain @ cross.T
+        return mean, (cov + cov.T) / 2
+
     def to_dict(self) -> dict:
         return {"parts": list(self.parts), "reference": self.parts[0], "mean": self.mean.tolist(),
                 "cov": self.cov.tolist(), "n_samples": self.n_samples}
@@ -219,3 +258,66 @@ def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.nd
         candidate[swap[:, None], cols] = candidate[swap][:, swapped_cols]
         values[swap[:, None], cols] = values[swap][:, swapped_cols]
     return int(len(swap))
+
+
+def give_merged_blobs_to_nearer(body: FullBodyGaussian, candidate: np.ndarray, values: np.ndarray, *,
+                                scale: float = 1.0, azimuth: float | None, mass: float = 0.99) -> int:
+    """Give a blob that two coinciding parts share to the one nearer the camera (in place).
+
+    Seen from the front or the back, the ankle and the toe base can project within a marker's
+    radius of each other, as one blob; the nearer marker is the one seen (the renderer, like a
+    camera, hides a marker more than half covered by a nearer one). The triangles do not know
+    depth, and graph (a) holds the ankle in three triangles and the foot in one, so they give
+    such a blob to the ankle and leave the foot missing, whichever is in front. The component's
+    view says which is: at subject-relative azimuth a (0° the subject's right side, 90° its
+    front) the subject's forward axis points towards the camera by sin a, so where sin a ≥ ½ the
+    fore part of each `FORE_AFT_PAIRS` pair (the toe base) is the nearer, where sin a ≤ −½ the
+    aft part (the ankle); nearer the side views nothing is done. For a frame that labels the
+    farther part on a candidate c and leaves the nearer missing, the full-body Gaussian's
+    conditional of the nearer part's position given every other labelled part (the farther one
+    left out; `FullBodyGaussian.conditional_position`) says where the nearer part would be:
+    when c lies inside its ellipse of probability ``mass`` (the 99% of the triangles' missing
+    parts, `biomotion.label.model`), c is given to the nearer part and the farther is labelled
+    missing.
+
+    Parameters
+    ----------
+    body : FullBodyGaussian of the model that labelled the frames
+    candidate : ndarray (T, 16) int, candidate per part (−1 missing), over `biomotion.body.PARTS`
+    values : ndarray (T, 16, 4), the chosen candidates' (x, y, vx, vy), image pixels (NaN where missing)
+    scale : the frames' scale (values are divided by it, as the DP's candidates were)
+    azimuth : the component's subject-relative view azimuth, degrees (None: unknown, nothing done)
+    mass : probability of the ellipse
+
+    Returns
+    -------
+    int, the number of blobs given to the other part.
+    """
+    if azimuth is None:
+        return 0
+    toward = float(np.sin(np.deg2rad(azimuth)))
+    if abs(toward) < 0.5:
+        return 0
+    index = {p: i for i, p in enumerate(body.parts)}
+    pairs = [(index[aft], index[fore]) for aft, fore in FORE_AFT_PAIRS if aft in index and fore in index]
+    if not pairs:
+        return 0
+    limit = -2.0 * np.log1p(-mass)                                  # χ²₂ quantile: 9.21 for 0.99
+    cols = np.array([PART_INDEX[p] for p in body.parts])
+    changed = 0
+    for aft, fore in pairs:
+        near, far = (fore, aft) if toward > 0 else (aft, fore)
+        todo = np.flatnonzero((candidate[:, cols[far]] >= 0) & (candidate[:, cols[near]] < 0))
+        for t in todo:
+            others = candidate[t, cols] >= 0
+            others[far] = False
+            x = np.nan_to_num(values[t, cols]) / scale
+            mean, cov = body.conditional_position(x, others, near)
+            if not np.isfinite(mean).all():
+                continue
+            r = x[far, :2] - mean
+            if r @ np.linalg.solve(cov, r) < limit:
+                candidate[t, cols[near]], candidate[t, cols[far]] = candidate[t, cols[far]], -1
+                values[t, cols[near]], values[t, cols[far]] = values[t, cols[far]], np.nan
+                changed += 1
+    return changed

@@ -26,7 +26,7 @@ from ..limits import limit
 from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD,
                        DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
 from .dp import CompiledModel, nobody, solve_frames
-from .fullbody import check_leg_swaps
+from .fullbody import check_leg_swaps, give_merged_blobs_to_nearer
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
@@ -61,6 +61,8 @@ class LabelStats:
     temporal_changed : int     frames whose labels the track prior changed
     legs_exchanged : int       frames whose legs the full-body check exchanged
                                (`biomotion.label.fullbody`)
+    blobs_to_nearer : int      ankle/toe-base blobs given to the part nearer the camera
+                               (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
     """
 
     frames: int = 0
@@ -79,6 +81,7 @@ class LabelStats:
     temporal_resolved: int = 0
     temporal_changed: int = 0
     legs_exchanged: int = 0
+    blobs_to_nearer: int = 0
 
     @property
     def fps(self) -> float:
@@ -286,6 +289,7 @@ class SequenceLabeller:
         body = self.cms[k].model.full_body
         if self.body_check and body is not None and n:
             st.legs_exchanged += check_leg_swaps(body, win.candidate, win.values, scale=s)
+        self._merged_to_nearer(win)
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
                                                       component=k))
@@ -385,6 +389,15 @@ class SequenceLabeller:
             self._store(win, t, res, frames[t], pr)
         st.temporal_resolved += len(redo)
         st.temporal_changed += int((win.candidate[redo] != before).any(1).sum())
+        self._merged_to_nearer(win)  # the frames labelled again are the DP's again
+
+    def _merged_to_nearer(self, win: LabelledWindow) -> None:
+        """Give each ankle/toe-base blob of ``win`` to the part nearer the camera, by the view of
+        its component (`give_merged_blobs_to_nearer`; with the full-body check only)."""
+        body = self.cms[win.component].model.full_body
+        if self.body_check and body is not None and len(win.candidate):
+            self.stats.blobs_to_nearer += give_merged_blobs_to_nearer(
+                body, win.candidate, win.values, scale=win.scale, azimuth=win.view)
 
 
 def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missing: bool = False,
