@@ -78,14 +78,20 @@ def test_conditional_position_is_the_regression_of_sampled_bodies(present):
     assert np.isnan(body.conditional_position(values, present, int(idx[0]))[0]).all()  # a present target
 
 
+def _walkers(azimuth: float, seed: int):
+    """Tracks of 6 synthetic walkers at ``azimuth`` ± 10° (relative to the subject) and of a new
+    walker (``seed``) at ``azimuth``, 200 px/m."""
+    train = training_truths([synthesize("walk", seed=s, n_frames=240) for s in range(30, 36)],
+                            [azimuth - 10, azimuth, azimuth + 10], px_per_m=200)
+    m = synthesize("walk", seed=seed, n_frames=120)
+    cam, _ = subject_camera(m, azimuth=azimuth, px_per_m=200, follow=True)
+    return train, project_motion(m, cam)
+
+
 @pytest.fixture(scope="module")
 def walkers_front():
-    """Tracks of 6 synthetic walkers at 80–100° (relative to the subject) and a new walker at 90°."""
-    train = training_truths([synthesize("walk", seed=s, n_frames=240) for s in range(30, 36)], [80, 90, 100],
-                            px_per_m=200)
-    m = synthesize("walk", seed=78, n_frames=120)
-    cam, _ = subject_camera(m, azimuth=90, px_per_m=200, follow=True)
-    return train, project_motion(m, cam)
+    """A front view: training walkers at 80–100°, a new walker at 90°."""
+    return _walkers(90, 78)
 
 
 def test_a_blob_two_parts_share_goes_to_the_nearer_one(walkers_front):
@@ -154,12 +160,8 @@ def test_leg_swap_exchanges_knee_ankle_and_foot():
 
 @pytest.fixture(scope="module")
 def walkers_150():
-    """Tracks of 6 synthetic walkers at 140–160° (relative to the subject) and a new walker at 150°."""
-    train = training_truths([synthesize("walk", seed=s, n_frames=240) for s in range(30, 36)], [140, 150, 160],
-                            px_per_m=200)
-    m = synthesize("walk", seed=77, n_frames=120)
-    cam, _ = subject_camera(m, azimuth=150, px_per_m=200, follow=True)
-    return train, project_motion(m, cam)
+    """An oblique back view: training walkers at 140–160°, a new walker at 150°."""
+    return _walkers(150, 77)
 
 
 def test_check_puts_exchanged_legs_back_and_leaves_right_ones(walkers_150):
