@@ -96,3 +96,35 @@ def test_an_unknown_subject_or_missing_data_is_one_line(monkeypatch, tmp_path):
     monkeypatch.setattr(default, "find_mocap", lambda explicit: tmp_path)
     code, _, err = run_cli("experiment", "table1", "--subject", "bandai", "--quick")
     assert code == 2 and err.startswith("biomotion: error:") and "BIOMOTION_MOCAP" in err and err.count("\n") == 1
+
+
+def test_the_rendered_cache_is_not_reused_across_detector_defaults(monkeypatch, tmp_path):
+    """`evaluation_data` caches detected clips under a key that holds the detector's default
+    settings: the same clip is read back while they stay, and detected again when one changes."""
+    from dataclasses import dataclass
+
+    import biomotion.detect as detect
+    import biomotion.experiments as ex
+    from biomotion.motion.synthetic import synthesize
+
+    calls = []
+    real = ex._rendered
+
+    def counted(motion, azimuth, *, seed):
+        calls.append(seed)
+        return real(motion, azimuth, seed=seed)
+
+    monkeypatch.setattr(ex, "_rendered", counted)
+    seq = ex.Sequence("walk", [synthesize("walk", seed=5, n_frames=6)], "synthetic")
+    first = ex.evaluation_data(seq, 45, from_pixels=True, cache=tmp_path)
+    again = ex.evaluation_data(seq, 45, from_pixels=True, cache=tmp_path)
+    assert len(calls) == 1  # read back (to the CSV's 6 decimals)
+    assert np.allclose(np.concatenate(first[0].frames), np.concatenate(again[0].frames), rtol=0, atol=1e-6)
+
+    @dataclass
+    class OtherTrackParams(detect.TrackParams):
+        coast_frames: int = detect.TrackParams().coast_frames + 1
+
+    monkeypatch.setattr(detect, "TrackParams", OtherTrackParams)
+    ex.evaluation_data(seq, 45, from_pixels=True, cache=tmp_path)
+    assert len(calls) == 2 and len(list(tmp_path.glob("*.c.csv"))) == 2

@@ -148,10 +148,17 @@ def evaluation_data(seq: Sequence, azimuth: float, *, from_pixels: bool, cache: 
         return cands, truth
     import zlib
 
+    from dataclasses import asdict
+
+    from .detect import BlobParams, TrackParams
+
     # the key holds a checksum of the motion itself, so that a cache written by a version whose
-    # synthetic gaits differ (e.g. before the foot marker moved to the toe base) is not reused
+    # synthetic gaits differ (e.g. before the foot marker moved to the toe base) is not reused,
+    # and one of the detector's default settings (a cache detected with other defaults is not reused either)
     digest = zlib.crc32(b"".join(np.ascontiguousarray(m.positions, np.float64).tobytes() for m in seq.motions))
-    key = f"{seq.name}-{zlib.crc32(seq.source.encode()):08x}-{digest:08x}-az{azimuth:+04.0f}-n{max_frames or 0}"
+    detector = zlib.crc32(repr((asdict(BlobParams()), asdict(TrackParams()))).encode())
+    key = (f"{seq.name}-{zlib.crc32(seq.source.encode()):08x}-{digest:08x}-{detector:08x}-az{azimuth:+04.0f}"
+           f"-n{max_frames or 0}")
     if cache is not None and (cache / f"{key}.c.csv").exists():
         from .tracks import read_candidates, read_truth
 
