@@ -113,6 +113,9 @@ def test_detect_options_change_what_they_say(clip, tmp_path):
     assert code == 0 and m, out + err  # every marker "larger" than 2 px: both gates grown by d / 2
     assert float(m.group(2)) == pytest.approx(float(m.group(1)) / 2, abs=0.03)  # printed to 0.1 px, 0.01
     assert float(m.group(3)) == pytest.approx(5 * float(m.group(2)), rel=0.005)
+    from biomotion.detect.tracking import lk_levels
+
+    assert f"Lucas-Kanade on {lk_levels(1, float(m.group(2)))} pyramid levels" in out  # one more per doubling
     assert "px across" not in run_cli("detect", clip, "--out", tmp_path / "c.csv")[1]
     _, c = _detect(clip, tmp_path, "--predict-gate", "0", "--fb-max", "0")
     assert c["Lucas-Kanade"] < c0["Lucas-Kanade"] + c0["predicted"]

@@ -304,6 +304,27 @@ def test_motion_distances_grow_with_the_markers():
     assert st_small.marker_px == pytest.approx(10.0, abs=1.0) and st_small.motion_scale == 1.0
 
 
+def test_lucas_kanade_reaches_further_for_larger_markers(monkeypatch):
+    # Three 30 px markers (a person at ~500 px/m) moving 38 px a frame from the first frame on,
+    # as a foot in swing that enters the picture: no earlier velocity to predict from, further
+    # than the nearest-neighbour gate (12 px x 30/13), and beyond what Lucas-Kanade follows with
+    # the pyramid of 13 px markers. With it, every velocity is 0 and stays so (each frame's
+    # prediction is the last position); with one more pyramid level, every one is right.
+    import biomotion.detect.tracking as tracking
+
+    assert [tracking.lk_levels(1, s) for s in (0.5, 1.0, 1.4, 1.5, 2.3, 2.9, 4.0)] == [1, 1, 1, 2, 2, 3, 3]
+    speed, lanes = 38.0, (30.0, 90.0, 150.0)
+    xs = [40 + speed * t for t in range(9)]
+    big = [_disc_image([(x, y) for y in lanes], r=15.0, size=(180, 420), ss=2) for x in xs]
+    cands, st = detect_video(big, blob=BlobParams(noise_sigma=1.0))
+    assert st.motion_scale == pytest.approx(30.0 / 13, abs=0.05) and st.lk_levels == TrackParams().levels + 1
+    assert all(np.abs(c[:, 2] - speed).max() < 0.1 for c in cands.frames)
+    monkeypatch.setattr(tracking, "lk_levels", lambda levels, scale: levels)
+    same, st_same = detect_video(big, blob=BlobParams(noise_sigma=1.0))
+    assert st_same.lk_levels == TrackParams().levels and st_same.untracked == st_same.detections
+    assert all(np.abs(c[:, 2:]).max() == 0 for c in same.frames)
+
+
 def test_predicted_links_are_the_least_total_distance_matching():
     from biomotion.detect.tracking import _predicted_links
 

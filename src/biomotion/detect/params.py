@@ -43,7 +43,8 @@ class TrackParams:
     across (the defaults were chosen on 200 px/m walks, whose markers are 12.6–12.8 px
     across), and `iter_candidates` multiplies both by d / ``marker_px`` for larger markers, d
     being the median blob diameter 2√(area/π) of the first frame with three or more blobs
-    (``marker_px = 0``: never).
+    (``marker_px = 0``: never); Lucas-Kanade's pyramid gets one more level for each doubling of
+    that factor (`biomotion.detect.tracking.lk_levels`), each level doubling the motion it follows.
     """
 
     predict_gate_px: float = 5.0

@@ -55,7 +55,7 @@ from ..tracks import Candidates
 from .blobs import detect_blobs, estimate_noise
 from .params import BlobParams, TrackParams
 
-__all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "DetectStats", "marker_scale"]
+__all__ = ["TrackParams", "velocities", "iter_candidates", "detect_video", "DetectStats", "marker_scale", "lk_levels"]
 
 
 @dataclass
@@ -72,6 +72,7 @@ class DetectStats:
     noise_sigma: float = 0.0
     marker_px: float | None = None  # the first frame's median blob diameter (None: not measured)
     motion_scale: float = 1.0  # the factor applied to predict_gate_px and nn_max (TrackParams)
+    lk_levels: int | None = None  # Lucas-Kanade's pyramid levels used (`lk_levels`; None: not yet known)
 
 
 def marker_scale(area: np.ndarray, tp: TrackParams) -> tuple[float | None, float]:
@@ -83,6 +84,13 @@ def marker_scale(area: np.ndarray, tp: TrackParams) -> tuple[float | None, float
         return None, 1.0
     d = float(2 * np.sqrt(np.median(area) / np.pi))
     return d, (max(1.0, d / tp.marker_px) if tp.marker_px > 0 else 1.0)
+
+
+def lk_levels(levels: int, motion_scale: float) -> int:
+    """Lucas-Kanade's pyramid levels for markers ``motion_scale`` times the reference size:
+    one more level for each doubling, ``levels + max(0, round(log2(motion_scale)))`` (a level
+    doubles the motion LK can follow; `marker_scale`). 1.0–1.41: as given; 1.41–2.83: one more."""
+    return int(levels + max(0, round(float(np.log2(motion_scale))))) if motion_scale > 0 else int(levels)
 
 
 def _lk(half_a: np.ndarray, half_b: np.ndarray, pts: np.ndarray, tp: TrackParams):
@@ -310,7 +318,9 @@ def iter_candidates(frames, *, blob: BlobParams | None = None, track: TrackParam
             sized = stats.marker_px is not None
             if stats.motion_scale != 1.0:
                 track = replace(track, predict_gate_px=track.predict_gate_px * stats.motion_scale,
-                                nn_max=track.nn_max * stats.motion_scale)
+                                nn_max=track.nn_max * stats.motion_scale,
+                                levels=lk_levels(track.levels, stats.motion_scale))
+            stats.lk_levels = track.levels
         ready = []
         if t == 0:
             pending = (img, pts, xy)

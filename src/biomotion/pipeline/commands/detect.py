@@ -126,7 +126,8 @@ def main(args) -> int:
     if st.motion_scale != 1.0:
         say(f"markers {st.marker_px:.1f} px across (first frame's median blob): the prediction gate and the "
             f"nearest-neighbour gate x{st.motion_scale:.2f} ({track.predict_gate_px * st.motion_scale:.1f} and "
-            f"{track.nn_max * st.motion_scale:.1f} px; --marker-px 0 keeps them as given)")
+            f"{track.nn_max * st.motion_scale:.1f} px), Lucas-Kanade on {st.lk_levels} pyramid levels "
+            f"(--marker-px 0 keeps them as given)")
     say(f"detected {st.detections} candidates in {st.frames} frames ({st.detections / n:.1f} per frame; noise "
         f"sigma {st.noise_sigma:.2f}{'' if args.noise_sigma is None else ', as given'}); velocities: {st.predicted} predicted, {st.resumed} resumed, {st.lk_tracked} Lucas-Kanade, {st.nn_fallback} nearest "
         f"neighbour, {st.untracked} untracked (v=0); {st.frames / wall if wall > 0 else 0:.0f} frames/s with "
