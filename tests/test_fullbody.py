@@ -12,7 +12,7 @@ from biomotion.corrupt import corrupt
 from biomotion.errors import BiomotionError
 from biomotion.label import compile_model, fit_model, load_model, save_model
 from biomotion.label.fullbody import (FullBodyGaussian, check_leg_swaps, fit_full_body,
-                                      give_merged_blobs_to_nearer, leg_swap)
+                                      give_merged_blobs_to_nearer, leg_swap, nearer_pairs)
 from biomotion.label.run import label_candidates, training_truths
 from biomotion.motion import synthesize
 from biomotion.pipeline.evaluate import evaluate_labels
@@ -129,6 +129,49 @@ def test_a_blob_two_parts_share_goes_to_the_nearer_one(walkers_front):
     cand, vals = merged()
     vals[:, :, :2] *= 2.5                                             # shown 2.5x larger: divided by the scale first
     assert give_merged_blobs_to_nearer(body, cand, vals, scale=2.5, azimuth=90.0) == len(close)
+
+
+def test_which_twin_is_nearer_by_the_view():
+    def named(azimuth):
+        return {(PARTS[a], PARTS[b]) for a, b in nearer_pairs(PARTS, azimuth)}
+
+    fore = {("left_foot", "left_ankle"), ("right_foot", "right_ankle")}
+    right = {("right_" + p[5:], p) for p in PARTS if p.startswith("left_")}
+    assert named(90.0) == fore and named(270.0) == {(b, a) for a, b in fore}       # front, back
+    assert named(0.0) == right and named(180.0) == {(b, a) for a, b in right}     # right side, left side
+    assert named(45.0) == fore | right and named(225.0) == {(b, a) for a, b in fore | right}
+    for azimuth in (30.0, 150.0):                                                 # exactly 30 deg from the side: no fore-aft
+        assert not named(azimuth) & (fore | {(b, a) for a, b in fore})
+    for azimuth in (60.0, 120.0, 240.0, 300.0):                                   # exactly 30 deg from the front or back
+        assert not named(azimuth) & (right | {(b, a) for a, b in right})
+    assert named(None) == set()
+
+
+def test_a_blob_the_far_twin_took_goes_to_the_near_one():
+    """Seen obliquely from the right (45°) the right knee is the nearer: a frame that gives the
+    right knee's candidate to the left knee and leaves the right one missing gets it back; seen
+    from the left, from the front, or with no view, nothing changes."""
+    train, test = _walkers(45, 79)
+    body = fit_full_body(train, PARTS)
+    left, right = PART_INDEX["left_knee"], PART_INDEX["right_knee"]
+    close = np.flatnonzero(np.linalg.norm(test.xy[:, left] - test.xy[:, right], axis=1) < 6.0)
+    assert len(close) >= 8
+    base = np.concatenate([test.xy, test.v], -1)
+
+    def taken():
+        cand = np.tile(np.arange(16), (test.n_frames, 1))
+        vals = base.copy()
+        cand[close, left], vals[close, left] = right, base[close, right]
+        cand[close, right], vals[close, right] = -1, np.nan
+        return cand, vals
+
+    for azimuth, moved in ((45.0, True), (0.0, True), (315.0, True), (135.0, False), (225.0, False),
+                           (90.0, False), (None, False)):
+        cand, vals = taken()
+        assert give_merged_blobs_to_nearer(body, cand, vals, azimuth=azimuth) == (len(close) if moved else 0)
+        if moved:
+            assert (cand[close, right] == right).all() and (cand[close, left] == -1).all()
+            np.testing.assert_allclose(vals[close, right], base[close, right])
 
 
 def test_labeller_gives_coinciding_blobs_to_the_nearer_part_when_it_knows_the_view(walkers_front):

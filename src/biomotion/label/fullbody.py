@@ -41,12 +41,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from ..body import PART_INDEX
+from ..body import LEFT_RIGHT_PAIRS, PART_INDEX
 from ..errors import BiomotionError
 from .gaussian import floor_covariance
 
 __all__ = ["FULL_BODY_VAR_FLOOR", "LEG_PAIRS", "FORE_AFT_PAIRS", "FullBodyGaussian",
-           "fit_full_body", "leg_swap", "check_leg_swaps", "give_merged_blobs_to_nearer"]
+           "fit_full_body", "leg_swap", "check_leg_swaps", "nearer_pairs", "give_merged_blobs_to_nearer"]
 
 #: Eigenvalue floor of the full-body covariance, px² and (px/frame)² (σ 1 px).
 FULL_BODY_VAR_FLOOR = 1.0
@@ -260,25 +260,44 @@ def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.nd
     return int(len(swap))
 
 
+def nearer_pairs(parts: tuple[str, ...], azimuth: float | None) -> list[tuple[int, int]]:
+    """(near, far) index pairs into ``parts`` of the twins one of which hides the other when they
+    coincide, seen from subject-relative ``azimuth`` (degrees; 0 the subject's right side, 90 its
+    front): the fore-aft pairs (`FORE_AFT_PAIRS`) where |sin a| > ½, the toe base nearer where
+    sin a > 0; the left/right pairs (`biomotion.body.LEFT_RIGHT_PAIRS`) where |cos a| > ½, the
+    right part nearer where cos a > 0. Empty for an unknown view."""
+    if azimuth is None:
+        return []
+    index = {p: i for i, p in enumerate(parts)}
+    out = []
+    for pairs, toward in ((FORE_AFT_PAIRS, np.sin(np.deg2rad(azimuth))),
+                          (LEFT_RIGHT_PAIRS, np.cos(np.deg2rad(azimuth)))):
+        if abs(toward) > 0.5 + 1e-9:  # more than 30° from square to the axis (exactly 30°: not)
+            out += [(index[b], index[a]) if toward > 0 else (index[a], index[b])
+                    for a, b in pairs if a in index and b in index]
+    return out
+
+
 def give_merged_blobs_to_nearer(body: FullBodyGaussian, candidate: np.ndarray, values: np.ndarray, *,
                                 scale: float = 1.0, azimuth: float | None, mass: float = 0.99) -> int:
     """Give a blob that two coinciding parts share to the one nearer the camera (in place).
 
-    Seen from the front or the back, the ankle and the toe base can project within a marker's
-    radius of each other, as one blob; the nearer marker is the one seen (the renderer, like a
-    camera, hides a marker more than half covered by a nearer one). The triangles do not know
-    depth, and graph (a) holds the ankle in three triangles and the foot in one, so they give
-    such a blob to the ankle and leave the foot missing, whichever is in front. The component's
-    view says which is: at subject-relative azimuth a (0° the subject's right side, 90° its
-    front) the subject's forward axis points towards the camera by sin a, so where sin a ≥ ½ the
-    fore part of each `FORE_AFT_PAIRS` pair (the toe base) is the nearer, where sin a ≤ −½ the
-    aft part (the ankle); nearer the side views nothing is done. For a frame that labels the
-    farther part on a candidate c and leaves the nearer missing, the full-body Gaussian's
-    conditional of the nearer part's position given every other labelled part (the farther one
-    left out; `FullBodyGaussian.conditional_position`) says where the nearer part would be:
-    when c lies inside its ellipse of probability ``mass`` (the 99% of the triangles' missing
-    parts, `biomotion.label.model`), c is given to the nearer part and the farther is labelled
-    missing.
+    Two markers one behind the other project within a marker's radius of each other, as one
+    blob, and the nearer is the one seen (the renderer, like a camera, hides a marker more than
+    half covered by a nearer one): the ankle and the toe base seen from the front or the back,
+    and a left part and its right twin seen from the side or obliquely, as the knees are where
+    they cross in every stride. The triangles do not know depth, so they may give such a blob
+    to the farther part and leave the nearer missing (graph (a) holds the ankle in three
+    triangles and the foot in one, and gives the blob to the ankle whichever is in front). The
+    component's view says which is nearer (`nearer_pairs`: at subject-relative azimuth a the
+    subject's forward axis points towards the camera by sin a and its right axis by cos a;
+    within 30° of square to an axis, its pairs are left alone). For a frame
+    that labels the farther part on a candidate c and leaves the nearer missing, the full-body
+    Gaussian's conditional of the nearer part's position given every other labelled part (the
+    farther one left out; `FullBodyGaussian.conditional_position`) says where the nearer part
+    would be: when c lies inside its ellipse of probability ``mass`` (the 99% of the triangles'
+    missing parts, `biomotion.label.model`), c is given to the nearer part and the farther is
+    labelled missing. The fore-aft pairs are done first.
 
     Parameters
     ----------
@@ -293,20 +312,13 @@ def give_merged_blobs_to_nearer(body: FullBodyGaussian, candidate: np.ndarray, v
     -------
     int, the number of blobs given to the other part.
     """
-    if azimuth is None:
-        return 0
-    toward = float(np.sin(np.deg2rad(azimuth)))
-    if abs(toward) < 0.5:
-        return 0
-    index = {p: i for i, p in enumerate(body.parts)}
-    pairs = [(index[aft], index[fore]) for aft, fore in FORE_AFT_PAIRS if aft in index and fore in index]
+    pairs = nearer_pairs(body.parts, azimuth)
     if not pairs:
         return 0
     limit = -2.0 * np.log1p(-mass)                                  # χ²₂ quantile: 9.21 for 0.99
     cols = np.array([PART_INDEX[p] for p in body.parts])
     changed = 0
-    for aft, fore in pairs:
-        near, far = (fore, aft) if toward > 0 else (aft, fore)
+    for near, far in pairs:
         todo = np.flatnonzero((candidate[:, cols[far]] >= 0) & (candidate[:, cols[near]] < 0))
         for t in todo:
             others = candidate[t, cols] >= 0

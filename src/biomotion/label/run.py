@@ -61,7 +61,8 @@ class LabelStats:
     temporal_changed : int     frames whose labels the track prior changed
     legs_exchanged : int       frames whose legs the full-body check exchanged
                                (`biomotion.label.fullbody`)
-    blobs_to_nearer : int      ankle/toe-base blobs given to the part nearer the camera
+    blobs_to_nearer : int      blobs of two coinciding markers (ankle and toe base, left and right twins)
+                               given to the part nearer the camera
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
     """
 
@@ -392,8 +393,8 @@ class SequenceLabeller:
         self._merged_to_nearer(win)  # the frames labelled again are the DP's again
 
     def _merged_to_nearer(self, win: LabelledWindow) -> None:
-        """Give each ankle/toe-base blob of ``win`` to the part nearer the camera, by the view of
-        its component (`give_merged_blobs_to_nearer`; with the full-body check only)."""
+        """Give each blob of two coinciding markers in ``win`` to the part nearer the camera, by the
+        view of its component (`give_merged_blobs_to_nearer`; with the full-body check only)."""
         body = self.cms[win.component].model.full_body
         if self.body_check and body is not None and len(win.candidate):
             self.stats.blobs_to_nearer += give_merged_blobs_to_nearer(
