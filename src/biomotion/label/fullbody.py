@@ -58,7 +58,6 @@ LEG_PAIRS = (("left_knee", "right_knee"), ("left_ankle", "right_ankle"), ("left_
 FORE_AFT_PAIRS = (("left_ankle", "left_foot"), ("right_ankle", "right_foot"))
 
 
-
 @dataclass
 class FullBodyGaussian:
     """N(μ, Σ) over the (x, y, vx, vy) of ``parts[1:]`` minus those of ``parts[0]``.
@@ -90,17 +89,20 @@ class FullBodyGaussian:
         if np.linalg.eigvalsh((self.cov + self.cov.T) / 2).min() <= 0:
             raise BiomotionError("full-body Gaussian: covariance is not positive definite")
 
+    def _embedding(self) -> np.ndarray:
+        """(n, 4, d): each part's (x, y, vx, vy) as a linear map of the stored vector z (zero for
+        ``parts[0]``, a slice of z for the rest)."""
+        d = len(self.mean)
+        return np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
+
     def _marginal(self, present: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """(M μ, L⁻¹, log normaliser) of the present parts' differences, ``present`` (n,) bool,
         with L the Cholesky factor of M Σ Mᵀ; cached per presence pattern."""
         key = present.tobytes()
         got = self._marginals.get(key)
         if got is None:
-            idx = np.flatnonzero(present)
-            d = len(self.mean)
-            # each part's (x, y, vx, vy) as a linear map of z: zero for parts[0], a slice of z for the rest
-            embed = np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
-            rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, d)          # M: differences to the first present
+            embed, idx = self._embedding(), np.flatnonzero(present)
+            rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, len(self.mean))  # M: differences to the first present
             sig = rows @ self.cov @ rows.T
             chol = np.linalg.cholesky((sig + sig.T) / 2)
             inv = solve_triangular(chol, np.eye(len(chol)), lower=True)
@@ -164,9 +166,8 @@ class FullBodyGaussian:
         idx = np.flatnonzero(present)
         if len(idx) < 2 or present[target]:
             return np.full(2, np.nan), np.full((2, 2), np.nan)
-        d = len(self.mean)
-        embed = np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
-        rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, d)
+        embed = self._embedding()
+        rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, len(self.mean))
         tgt = (embed[target] - embed[idx[0]])[:2]
         y = (values[idx[1:]] - values[idx[:1]]).reshape(-1)
         sig = rows @ self.cov @ rows.T
