@@ -31,6 +31,20 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   states of the edge's second part at once (`_min_plus_row`: each row entry read once for four
   independent minima): the DP 0.62 → 0.52 ms on the same kind of frame (a slower sitting,
   medians of 12 alternating rounds, 2026-12-18), the same numbers bit for bit.
+  The forward pass no longer records which presence pattern gave each minimum (an int64 per
+  stage and state pair, written in the innermost loop, which kept that loop from
+  vectorising): the edge states (b, c) fix the edge parts' presence, so only the free part's
+  is open, and the backtracking computes both numbers again for the one (b, c) of each stage
+  it visits (`_pattern_value`: the same sums in the same order, ties to the pattern the forward
+  pass met first); `_min_plus_row` is inlined into the forward pass (numba calls between
+  compiled functions are not free); message
+  slots are stored on their first write instead of zeroed and added to. One sitting,
+  2026-12-22, old and new alternating, min of 7 × 200 runs of `dp_single` on one frame (a
+  walker seen at 90° by the default model's component there, with m − 16 spurious points):
+  the DP with the missing state at m = 16 / 32 / 64 92 / 251 / 1115 → 86 / 206 / 805 µs,
+  without it 36 / 121 / 621 → 33 / 102 / 534 µs, `min_marginals` at m = 32 773 → 714 µs; the
+  same costs, states and min-marginals bit for bit on 1,920 DP runs (four m from 16 to 48,
+  person and clutter frames, the eight components, random added costs and forbidden states).
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
@@ -417,7 +431,7 @@ def _stage_ranges(g, m, k):  # pragma: no cover - compiled
     return ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi
 
 
-@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"}, inline="always")
 def _min_plus_row(rb, col, clist, nc, na, acc):  # pragma: no cover - compiled
     """acc[z] = min_n rb[n] + col[clist[z], n] for z < nc (one row of a min-plus product).
 
@@ -451,24 +465,64 @@ def _min_plus_row(rb, col, clist, nc, na, acc):  # pragma: no cover - compiled
         z += 1
 
 
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+def _pattern_value(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, const, edge, flip, real, n_real,
+                   miss_ok, mlist, m, k, one_b, one_c, own):  # pragma: no cover - compiled
+    """A non-final stage s in presence pattern g at the edge states (b, c): the number the forward
+    pass compared for it (the least over the free part's states of its terms, plus the (b, c)
+    terms, summed in the same order, so the same bits) and the free part's state that gives it
+    (the first of the least); (+inf, −1) where the pattern does not apply."""
+    cst = const[s, g]
+    if not np.isfinite(cst):
+        return np.inf, -1
+    if not _stage_ranges(g, m, k)[0]:
+        return np.inf, -1
+    alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
+    if na == 0:
+        return np.inf, -1
+    u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
+    t = cst
+    if u1 >= 0:
+        t += u[u1, b]
+    if not t < np.inf:
+        return np.inf, -1
+    if u2 >= 0:
+        t += u[u2, c]
+    if p12 >= 0:
+        t += p[p12, b, c]
+    one_b[0], one_c[0] = b, c
+    _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1, own)
+    lo = np.inf
+    la = -1
+    for n in range(na):
+        v = row[b, n] + col[c, n]
+        if v < lo:
+            lo = v
+            la = alist[n]
+    return lo + t, la
+
+
 # fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros;
 # the inner min over the free part is `_fmin`, which vectorises; no reassociation, so every sum
 # is the same as without it and the argmin recomputed in the backtracking finds the same candidate
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
 def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
-             news, garg, row, col):  # pragma: no cover - compiled
+             news, row, col):  # pragma: no cover - compiled
     """The DP's forward pass: for each stage and presence pattern, row[b, a] holds the free
     part's own terms and those it shares with a, col[c, a] those it shares with b; the stage's
-    message is min_a row + col plus the (b, c) terms, garg[s] the pattern of each of its
-    minima, and it is added to the stage's output slot (and kept in news[s] when ``news`` has a
-    row per stage; with one row it is a scratch); the final stage's minimum is returned
-    as (cost, pattern, b, c), with the message slots. Each part runs over the states its penalty
-    allows only (``real``, ``n_real``, ``miss_ok``, `_allowed_states`)."""
+    message is min_a row + col plus the (b, c) terms, and it is added to the
+    stage's output slot (and kept in news[s] when ``news`` has a row per stage; with one row it
+    is a scratch); the final stage's minimum is returned as (cost, pattern, b, c), with the
+    message slots. Each part runs over the states its penalty allows only (``real``, ``n_real``,
+    ``miss_ok``, `_allowed_states`). Which pattern gave each minimum is not kept: the (b, c)
+    states fix the edge parts' presence, so only the free part's is open, and the backtracking
+    computes both numbers again for the one (b, c) it needs (`_pattern_value`)."""
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]
-    msg = np.zeros((n_slots, k, k))
-    msgt = np.zeros((n_slots, k, k))  # each slot transposed (`_free_terms` reads the free part last)
+    msg = np.empty((n_slots, k, k))   # each slot is written before any stage reads it
+    msgt = np.empty((n_slots, k, k))  # each slot transposed (`_free_terms` reads the free part last)
+    written = np.zeros(n_slots, dtype=np.bool_)
     own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
     acc = np.empty(k)  # `_min_plus_row`'s output
     best_cost = np.inf
@@ -496,6 +550,8 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
             u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
             _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc,
                         own)
+            c0 = clist[0]
+            dense_c = clist[nc - 1] - c0 == nc - 1
             for y in range(nb):
                 b = blist[y]
                 ub = cst
@@ -506,6 +562,20 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                 if not ub < np.inf:
                     continue
                 _min_plus_row(row[b], col, clist, nc, na, acc)
+                if not final:  # new[b, c] = min(new[b, c], acc + t): t summed as `_pattern_value` sums it;
+                    if dense_c and u2 >= 0 and p12 >= 0:  # along contiguous states without indirection
+                        for z in range(nc):
+                            new[b, c0 + z] = _fmin(acc[z] + ((ub + u[u2, c0 + z]) + p[p12, b, c0 + z]), new[b, c0 + z])
+                    else:
+                        for z in range(nc):
+                            c = clist[z]
+                            t = ub
+                            if u2 >= 0:
+                                t += u[u2, c]
+                            if p12 >= 0:
+                                t += p[p12, b, c]
+                            new[b, c] = _fmin(acc[z] + t, new[b, c])
+                    continue
                 for z in range(nc):
                     c = clist[z]
                     t = ub
@@ -513,29 +583,26 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                         t += u[u2, c]
                     if p12 >= 0:
                         t += p[p12, b, c]
-                    if final:
-                        t += pen[kk, c]
-                        if e2 >= 0:
-                            t += msg[e2, c, b] if flip[s, 2] else msg[e2, b, c]
+                    t += pen[kk, c]
+                    if e2 >= 0:
+                        t += msg[e2, c, b] if flip[s, 2] else msg[e2, b, c]
                     lo = acc[z] + t  # +inf when either is: never below a finite minimum
-                    if final:
-                        if lo < best_cost:
-                            best_cost = lo
-                            bg, bb, bc = g, b, c
-                    elif lo < new[b, c]:
-                        new[b, c] = lo
-                        garg[s, b, c] = g
+                    if lo < best_cost:
+                        best_cost = lo
+                        bg, bb, bc = g, b, c
         if out_slot >= 0:
+            first = not written[out_slot]  # a slot's first message is stored, later ones added
+            written[out_slot] = True
             if flip[s, 2]:
                 for b in range(k):
                     for c in range(k):
-                        msg[out_slot, c, b] += new[b, c]
-                        msgt[out_slot, b, c] += new[b, c]
+                        msg[out_slot, c, b] = new[b, c] if first else msg[out_slot, c, b] + new[b, c]
+                        msgt[out_slot, b, c] = new[b, c] if first else msgt[out_slot, b, c] + new[b, c]
             else:
                 for b in range(k):
                     for c in range(k):
-                        msg[out_slot, b, c] += new[b, c]
-                        msgt[out_slot, c, b] += new[b, c]
+                        msg[out_slot, b, c] = new[b, c] if first else msg[out_slot, b, c] + new[b, c]
+                        msgt[out_slot, c, b] = new[b, c] if first else msgt[out_slot, c, b] + new[b, c]
     return msg, msgt, best_cost, bg, bb, bc
 
 
@@ -552,13 +619,12 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]
-    garg = np.full((n_st, k, k), -1, dtype=np.int64)
     news = np.empty((1, k, k))
     row = np.empty((k, k))
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
     msg, msgt, best_cost, bg, bb, bc = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing,
-                                          real, n_real, miss_ok, news, garg, row, col)
+                                          real, n_real, miss_ok, news, row, col)
     state = np.full(pen.shape[0], -1, dtype=np.int64)
     if bg < 0:
         return np.inf, state
@@ -568,12 +634,17 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     one_c = np.empty(1, dtype=np.int64)
     for s in range(n_st - 1, -1, -1):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
-        if s == n_st - 1:
-            g, b, c = bg, bb, bc
-            state[j], state[kk] = b, c
-        else:
-            b, c = state[j], state[kk]
-            g = garg[s, b, c]
+        if s < n_st - 1:  # the pattern is the free part's presence that gives the lesser number, the
+            b, c = state[j], state[kk]  # one that is missing on a tie (the forward pass met it first)
+            g = (2 if b < m else 0) + (1 if c < m else 0)
+            v0, a0 = _pattern_value(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, const, edge, flip,
+                                    real, n_real, miss_ok, mlist, m, k, one_b, one_c, own)
+            v1, a1 = _pattern_value(row, col, u, p, pen, msg, msgt, s, g + 4, i, b, c, ucol, pcol, const, edge, flip,
+                                    real, n_real, miss_ok, mlist, m, k, one_b, one_c, own)
+            state[i] = a1 if v1 < v0 else a0
+            continue
+        g, b, c = bg, bb, bc
+        state[j], state[kk] = b, c
         alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
         one_b[0], one_c[0] = b, c
         _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1,
@@ -604,13 +675,12 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
     n_st = parts.shape[0]
     n_parts = pen.shape[0]
     news = np.empty((n_st, k, k))
-    garg = np.empty((n_st, k, k), dtype=np.int64)
     row = np.empty((k, k))
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
     mlist = np.full(1, m, dtype=np.int64)
     msg, msgt = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
-                         news, garg, row, col)[:2]
+                         news, row, col)[:2]
     own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
     out = np.full((n_parts, k), np.inf)
     em = np.full((n_slots, k, k), np.inf)   # least total cost of each state of each message slot's edge
