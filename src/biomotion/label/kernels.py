@@ -36,15 +36,18 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   vectorising): the edge states (b, c) fix the edge parts' presence, so only the free part's
   is open, and the backtracking computes both numbers again for the one (b, c) of each stage
   it visits (`_pattern_value`: the same sums in the same order, ties to the pattern the forward
-  pass met first); `_min_plus_row` is inlined into the forward pass (numba calls between
-  compiled functions are not free); message
-  slots are stored on their first write instead of zeroed and added to. One sitting,
-  2026-12-22, old and new alternating, min of 7 × 200 runs of `dp_single` on one frame (a
-  walker seen at 90° by the default model's component there, with m − 16 spurious points):
-  the DP with the missing state at m = 16 / 32 / 64 92 / 251 / 1115 → 86 / 206 / 805 µs,
-  without it 36 / 121 / 621 → 33 / 102 / 534 µs, `min_marginals` at m = 32 773 → 714 µs; the
-  same costs, states and min-marginals bit for bit on 1,920 DP runs (four m from 16 to 48,
-  person and clutter frames, the eight components, random added costs and forbidden states).
+  pass met first). `_min_plus_row` is inlined into the forward pass (numba calls between
+  compiled functions are not free). Where a part's states are every real one in order, the
+  inner loops index by the loop counter itself (numba cannot know that a state read from a
+  list is ≥ 0, so it adds Python's wraparound of negative indices to every access, and that
+  kept the loops scalar). Message slots are stored on their first write instead of zeroed and
+  added to. One sitting, 2026-12-22, old and new alternating, min of 7 × 200 runs of
+  `dp_single` on one frame (a walker seen at 90° by the default model's component there, with
+  m − 16 spurious points): with the missing state at m = 16 / 32 / 64 93 / 253 / 1127 →
+  82 / 181 / 745 µs, without it 36 / 120 / 628 → 31 / 91 / 501 µs; `min_marginals` at m = 32
+  775 → 688 µs; the same costs, states and min-marginals bit for bit on 1,920 DP runs (m from
+  16 to 48, person and clutter frames, the eight components, random added costs and
+  forbidden states).
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
@@ -355,8 +358,17 @@ def _edge_terms(out, lst, cnt, init, p, r, has_p, msgs, q, has_e, alist, na):  #
     dense = na == p.shape[2] and alist[0] == 0
     for y in range(cnt):
         b = lst[y]
+        if dense:  # a = n: an index from range is known >= 0, so no wraparound, and the loop vectorises
+            for n in range(na):
+                v = init[n]
+                if has_p:
+                    v += p[r, b, n]
+                if has_e:
+                    v += msgs[q, b, n]
+                out[b, n] = v
+            continue
         for n in range(na):
-            a = n if dense else alist[n]
+            a = alist[n]
             v = init[n]
             if has_p:
                 v += p[r, b, a]
@@ -432,35 +444,35 @@ def _stage_ranges(g, m, k):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"}, inline="always")
-def _min_plus_row(rb, col, clist, nc, na, acc):  # pragma: no cover - compiled
-    """acc[z] = min_n rb[n] + col[clist[z], n] for z < nc (one row of a min-plus product).
+def _min_plus_row(row, b, col, clist, nc, na, acc):  # pragma: no cover - compiled
+    """acc[z] = min_n row[b, n] + col[clist[z], n] for z < nc (one row of a min-plus product).
 
-    Four of col's rows at a time: each rb[n] read serves four independent minima, each
+    Four of col's rows at a time: each row[b, n] read serves four independent minima, each
     vectorised along n (`_fmin`); the minimum is the same whichever order it is taken in, so
     every acc[z] is the number the one-row loop gives."""
     z = 0
     while z + 4 <= nc:
-        c0, c1, c2, c3 = col[clist[z]], col[clist[z + 1]], col[clist[z + 2]], col[clist[z + 3]]
+        c0, c1, c2, c3 = clist[z], clist[z + 1], clist[z + 2], clist[z + 3]
         l0 = np.inf
         l1 = np.inf
         l2 = np.inf
         l3 = np.inf
         for n in range(na):
-            r = rb[n]
-            l0 = _fmin(r + c0[n], l0)
-            l1 = _fmin(r + c1[n], l1)
-            l2 = _fmin(r + c2[n], l2)
-            l3 = _fmin(r + c3[n], l3)
+            r = row[b, n]
+            l0 = _fmin(r + col[c0, n], l0)
+            l1 = _fmin(r + col[c1, n], l1)
+            l2 = _fmin(r + col[c2, n], l2)
+            l3 = _fmin(r + col[c3, n], l3)
         acc[z] = l0
         acc[z + 1] = l1
         acc[z + 2] = l2
         acc[z + 3] = l3
         z += 4
     while z < nc:
-        cz = col[clist[z]]
+        cz = clist[z]
         lo = np.inf
         for n in range(na):
-            lo = _fmin(rb[n] + cz[n], lo)
+            lo = _fmin(row[b, n] + col[cz, n], lo)
         acc[z] = lo
         z += 1
 
@@ -550,8 +562,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
             u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
             _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc,
                         own)
-            c0 = clist[0]
-            dense_c = clist[nc - 1] - c0 == nc - 1
+            dense_c = clist[0] == 0 and clist[nc - 1] == nc - 1
             for y in range(nb):
                 b = blist[y]
                 ub = cst
@@ -561,11 +572,11 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                     ub += pen[j, b]
                 if not ub < np.inf:
                     continue
-                _min_plus_row(row[b], col, clist, nc, na, acc)
-                if not final:  # new[b, c] = min(new[b, c], acc + t): t summed as `_pattern_value` sums it;
-                    if dense_c and u2 >= 0 and p12 >= 0:  # along contiguous states without indirection
-                        for z in range(nc):
-                            new[b, c0 + z] = _fmin(acc[z] + ((ub + u[u2, c0 + z]) + p[p12, b, c0 + z]), new[b, c0 + z])
+                _min_plus_row(row, b, col, clist, nc, na, acc)
+                if not final:  # new[b, c] = min(new[b, c], acc + t): t summed as `_pattern_value` sums it
+                    if dense_c and u2 >= 0 and p12 >= 0:  # every real state in order: c = z, and the loop
+                        for z in range(nc):               # vectorises (z from range is known >= 0, so
+                            new[b, z] = _fmin(acc[z] + ((ub + u[u2, z]) + p[p12, b, z]), new[b, z])  # no wraparound)
                     else:
                         for z in range(nc):
                             c = clist[z]
