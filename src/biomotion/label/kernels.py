@@ -75,6 +75,12 @@ __all__ = ["batch_tables", "frame_tables", "dp_batch", "dp_single", "min_margina
 _INF = np.inf
 
 
+#: A state read from a list, ANDed with this, is the same number (states are >= 0), and numba
+#: then knows it is not negative: without it every array access through it carries Python's
+#: wraparound of negative indices (a compare and a select), which keeps the loop scalar.
+_NONNEG = 0x7FFFFFFFFFFFFFFF
+
+
 @intrinsic
 def _fmin(typingctx, a, b):  # pragma: no cover - compiled
     """min(a, b) of two float64 as LLVM's ``minnum`` (no NaNs: the tables hold finite values and
@@ -368,7 +374,7 @@ def _edge_terms(out, lst, cnt, init, p, r, has_p, msgs, q, has_e, alist, na):  #
                 out[b, n] = v
             continue
         for n in range(na):
-            a = alist[n]
+            a = alist[n] & _NONNEG
             v = init[n]
             if has_p:
                 v += p[r, b, a]
@@ -394,7 +400,7 @@ def _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip,
     u0, p01, p02 = ucol[s, g, 0], pcol[s, g, 0], pcol[s, g, 1]
     e0, e1 = edge[s, 0], edge[s, 1]
     for n in range(na):
-        a = alist[n]
+        a = alist[n] & _NONNEG
         v = pen[i, a]
         if u0 >= 0:
             v += u[u0, a]
@@ -579,7 +585,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                             new[b, z] = _fmin(acc[z] + ((ub + u[u2, z]) + p[p12, b, z]), new[b, z])  # no wraparound)
                     else:
                         for z in range(nc):
-                            c = clist[z]
+                            c = clist[z] & _NONNEG
                             t = ub
                             if u2 >= 0:
                                 t += u[u2, c]
