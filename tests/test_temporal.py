@@ -11,7 +11,8 @@ from biomotion.label import compile_model, fit_model
 from biomotion.label.bruteforce import assignment_costs, enumerate_assignments
 from biomotion.label.dp import solve_frames
 from biomotion.label.run import label_candidates, training_truths
-from biomotion.label.temporal import TemporalSettings, TrackVotes, frames_to_resolve, motion_priors, track_shares
+from biomotion.label.temporal import (PartCosts, TemporalSettings, TrackVotes, frames_to_resolve, motion_priors,
+                                      priors_from_shares, track_shares)
 from biomotion.motion import synthesize
 from biomotion.pipeline.evaluate import evaluate_labels
 from biomotion.tracks import Candidates, read_candidates, write_candidates
@@ -299,3 +300,25 @@ def test_track_shares_match_the_faded_sums_by_their_definition():
                             acc += lam ** abs(t - s) * vote(s, c2)
                 want = acc[:len(PARTS)] / (acc.sum() + ts.kappa)
                 np.testing.assert_allclose(got[t][c], want, rtol=1e-12, atol=1e-15)
+
+
+def test_track_priors_carry_their_table_and_resolve_as_plain_dicts_do():
+    """`priors_from_shares` gives a `PartCosts`: the same part -> costs as a dict, with the rows as
+    one array, and `frames_to_resolve` reads it (fast path) as it reads the plain dict."""
+    rng = np.random.default_rng(4)
+    parts = ["head", "neck", "left_shoulder"]
+    labels = np.full((6, 16), -1)
+    priors, plain = [], []
+    for t in range(6):
+        m = int(rng.integers(2, 6))
+        shares = rng.random((m, 16)) * (rng.random((m, 16)) < 0.5)
+        pr = priors_from_shares(shares, parts, 16.0)
+        assert isinstance(pr, PartCosts) and pr.table.shape == (3, m + 1)
+        for i, p in enumerate(parts):
+            assert np.array_equal(pr[p], pr.table[i]) and pr[p][-1] == 0.0
+            labels[t, PART_INDEX[p]] = int(np.argmin(pr[p][:-1])) if t % 2 else int(rng.integers(-1, m))
+        priors.append(pr)
+        plain.append({p: pr[p].copy() for p in parts})
+    got = frames_to_resolve(labels, priors, parts)
+    assert list(got) == list(frames_to_resolve(labels, plain, parts))
+    assert len(got) > 0 and not set(got) & {1, 3, 5}  # odd frames take each prior's best already

@@ -49,7 +49,7 @@ from numba import njit
 from ..body import PARTS
 from ..errors import BiomotionError
 
-__all__ = ["TEMPORAL_MODES", "TemporalSettings", "TrackVotes", "track_shares", "priors_from_shares",
+__all__ = ["TEMPORAL_MODES", "TemporalSettings", "TrackVotes", "PartCosts", "track_shares", "priors_from_shares",
            "motion_priors", "frames_to_resolve"]
 
 TEMPORAL_MODES = ("off", "online", "offline")
@@ -187,14 +187,37 @@ def track_shares(labels: np.ndarray, tracks: list, *, mode: str, settings: Tempo
     return [v[:, :len(PARTS)] / (v.sum(1, keepdims=True) + settings.kappa) for v in total]
 
 
-def priors_from_shares(shares: np.ndarray, parts, weight: float) -> dict:
-    """The track prior of one frame: part -> (m + 1,) costs, −β·w per candidate, 0 for missing."""
+class PartCosts(dict):
+    """A frame's prior, part -> (m + 1,) costs (the last for "missing"), whose rows are also held
+    as one array: ``table`` (n, m + 1), the rows of the parts ``parts`` in that order, and
+    ``cols`` (n,), their columns in `biomotion.body.PARTS`. It reads as the plain dict does;
+    `frames_to_resolve` and the search (`biomotion.label.search`) use the array."""
+
+    __slots__ = ("table", "parts", "cols")
+
+
+def _part_cols(parts) -> np.ndarray:
     from ..body import PART_INDEX
 
-    cols = [PART_INDEX[p] for p in parts]
+    key = tuple(parts)
+    cols = _PART_COLS.get(key)
+    if cols is None:
+        cols = _PART_COLS[key] = np.array([PART_INDEX[p] for p in key], dtype=np.int64)
+    return cols
+
+
+_PART_COLS: dict = {}
+
+
+def priors_from_shares(shares: np.ndarray, parts, weight: float) -> dict:
+    """The track prior of one frame: part -> (m + 1,) costs, −β·w per candidate, 0 for missing
+    (a `PartCosts`)."""
+    cols = _part_cols(parts)
     costs = np.zeros((len(cols), len(shares) + 1))
     costs[:, :-1] = -weight * shares[:, cols].T
-    return dict(zip(parts, costs))
+    out = PartCosts(zip(parts, costs))
+    out.table, out.parts, out.cols = costs, tuple(parts), cols
+    return out
 
 
 def _closeness(cands: np.ndarray, pred: np.ndarray, sigma: float, *, own_velocity: int) -> np.ndarray:
@@ -275,16 +298,17 @@ def combine_priors(*priors: list) -> list:
 def frames_to_resolve(labels: np.ndarray, priors: list, parts) -> np.ndarray:
     """Frames whose labelling does not already take, for every part, the least-cost option of
     its prior (then the prior cannot change it: it was the best without the prior too)."""
-    from ..body import PART_INDEX
-
     out = []
     for t, pr in enumerate(priors):
         if not pr:
             continue
-        names = list(pr)
-        costs = np.stack([pr[p] for p in names])                  # (k, m + 1), the last: missing
-        chosen = labels[t, [PART_INDEX[p] for p in names]]
-        taken = costs[np.arange(len(names)), np.where(chosen >= 0, chosen, costs.shape[1] - 1)]
+        if isinstance(pr, PartCosts):
+            costs, chosen = pr.table, labels[t, pr.cols]
+        else:
+            names = list(pr)
+            costs = np.stack([pr[p] for p in names])              # (k, m + 1), the last: missing
+            chosen = labels[t, _part_cols(names)]
+        taken = costs[np.arange(len(costs)), np.where(chosen >= 0, chosen, costs.shape[1] - 1)]
         if (taken > costs.min(1) + 1e-12).any():
             out.append(t)
     return np.array(out, dtype=int)
