@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import heapq
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -87,6 +87,8 @@ class FrameResult:
     person: bool = True
     seconds: float = 0.0
     bound: float = float("nan")  # a proven lower bound on the best distinct labelling's cost (inexact frames)
+    #: the assignment as an (n_parts,) array in the model's part order (−1 = missing), where the search made it
+    states: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def _empty_frame(cm: CompiledModel) -> tuple:
@@ -140,14 +142,17 @@ class _Frame:
         self.base = np.zeros((len(cm.parts), k)) if base is None else base
         self.index = {p: i for i, p in enumerate(cm.parts)}
 
-    def penalty(self, forbid: dict, force: dict | None = None, lam: np.ndarray | None = None) -> np.ndarray:
+    def penalty(self, forbid, force: dict | None = None, lam: np.ndarray | None = None) -> np.ndarray:
         """The DP's added costs (n_parts, k) under the constraints of `solve`."""
         pen = self.base
-        if forbid or force or lam is not None:
+        mask = isinstance(forbid, np.ndarray)
+        if (forbid is not None and (mask or forbid)) or force or lam is not None:
             pen = pen.copy()
             if lam is not None:
                 pen[:, :self.m] += lam
-            if forbid:  # every (part, candidate) forbidden, in one assignment
+            if mask:
+                pen[:, :self.m][forbid] = _INF
+            elif forbid:  # every (part, candidate) forbidden, in one assignment
                 index = self.index
                 rows = [index[part] for part, cs in forbid.items() for _ in cs]
                 cols = [c for cs in forbid.values() for c in cs]
@@ -159,15 +164,20 @@ class _Frame:
                 row[c] = keep
         return pen
 
-    def solve(self, forbid: dict, force: dict | None = None, lam: np.ndarray | None = None) -> FrameResult | None:
-        """The relaxed optimum with ``forbid`` (part -> candidates it may not take), ``force``
-        (part -> the candidate it must take) and ``lam`` ((m,) nats added to every part that
-        takes each candidate: the multipliers of `_lagrangian_search`); None when infeasible."""
+    def solve(self, forbid, force: dict | None = None, lam: np.ndarray | None = None) -> FrameResult | None:
+        """The relaxed optimum with ``forbid`` (part -> candidates it may not take, or an
+        (n_parts, m) bool mask of the (part, candidate) pairs forbidden, parts in the model's
+        order), ``force`` (part -> the candidate it must take) and ``lam`` ((m,) nats added to
+        every part that takes each candidate: the multipliers of `_lagrangian_search`); None
+        when infeasible."""
         pen = self.penalty(forbid, force, lam)
         cost, state = dp_single(self.stack, self.u, self.p, pen, allow_missing=self.allow_missing)
         if not np.isfinite(cost):
             return None
-        return FrameResult({p: (int(v) if v < self.m else -1) for p, v in zip(self.cm.parts, state)}, float(cost))
+        states = np.where(state < self.m, state, -1)
+        res = FrameResult(dict(zip(self.cm.parts, states.tolist())), float(cost))
+        res.states = states
+        return res
 
 
 def dp_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = False,
@@ -296,7 +306,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     tol = 1e-9
 
     def counts(res):
-        x = np.array([res.assignment[p] for p in parts_all])
+        x = res.states if res.states is not None else np.array([res.assignment[p] for p in parts_all])
         return np.bincount(x[x >= 0], minlength=m)
 
     def spent() -> bool:
@@ -366,23 +376,24 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
             return key, lam, None, False
         return lo, keep[0], keep[1], False
 
+    index = frame.index
+
     def children(forbid, force, res):
-        """The constraints of the children split on the most-shared candidate (docstring above)."""
+        """The constraints of the children split on the most-shared candidate (docstring above);
+        ``forbid`` is the (n_parts, m) mask of forbidden (part, candidate) pairs."""
         ps, cand = _conflict(res.assignment)
         out = []
         for keep_p in ps:
-            if keep_p in force or cand in forbid.get(keep_p, ()):
+            if keep_p in force or forbid[index[keep_p], cand]:
                 continue
-            f = {q: set(v) for q, v in forbid.items()}
-            for p in parts_all:
-                if p != keep_p:
-                    f.setdefault(p, set()).add(cand)
+            f = forbid.copy()
+            f[:, cand] = True
+            f[index[keep_p], cand] = False
             fo = dict(force)
             fo[keep_p] = cand
             out.append((f, fo))
-        f = {q: set(v) for q, v in forbid.items()}
-        for p in ps:
-            f.setdefault(p, set()).add(cand)
+        f = forbid.copy()
+        f[[index[p] for p in ps], cand] = True
         out.append((f, dict(force)))
         return out
 
@@ -399,7 +410,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         frame.base = np.where(done(mm - float(lam.sum())), _INF, frame.base)
         pruned_at = best.cost
 
-    heap = [(root.cost, 0, {}, {}, np.zeros(m), root)]
+    heap = [(root.cost, 0, np.zeros((len(parts_all), m), bool), {}, np.zeros(m), root)]
     counter = 1
     lower = root.cost
     root_lam = None
