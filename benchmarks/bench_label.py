@@ -18,10 +18,13 @@ threshold): frames per second at m = 16, 32, 64 with K = 1 and K = 8 components 
 360° model, on a walker the model never saw at 8 azimuths with m − 16 spurious points a frame
 ("person"), on clutter alone (m points a frame over the same body's box, moving like its
 parts: "clutter") and on the two windows alternating ("mixed"); the slowest frame, the share
-of frames not solved exactly and the share judged to hold no person beside each.
+of frames not solved exactly and the share judged to hold no person beside each. Each window
+is ``--mixture-frames`` long (30 by default, so the view is chosen every 30 frames: a stress
+on the view choice); ``--mixture-frames 240`` gives windows of the labeller's default chunk
+(`biomotion.label.run.DEFAULT_CHUNK`), each a person or clutter for its whole length.
 
 Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal] [--no-mixture]
-       python benchmarks/bench_label.py --mixture-only [--mixture-ms 32]   (the view-mixture table alone)
+       python benchmarks/bench_label.py --mixture-only [--mixture-ms 32] [--mixture-frames 240]   (the view-mixture table alone)
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
 """
 
