@@ -414,7 +414,10 @@ def _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip,
 @njit(cache=True, nogil=True)
 def _allowed_states(pen, m, missing):  # pragma: no cover - compiled
     """Each part's real states its penalty allows (+inf forbids), in order: (lists (n, m),
-    their lengths (n,), whether "missing" is allowed (n,))."""
+    their lengths (n,), whether "missing" is allowed (n,)). A part that allows more than three
+    quarters of its states gets all of them: the loops over every state in order vectorise,
+    and the forbidden ones cost +inf where the part's penalty is added, so the optimum is the
+    same number (the module docstring)."""
     n = pen.shape[0]
     real = np.empty((n, max(m, 1)), dtype=np.int64)
     n_real = np.zeros(n, dtype=np.int64)
@@ -425,6 +428,10 @@ def _allowed_states(pen, m, missing):  # pragma: no cover - compiled
             if pen[q, x] < np.inf:
                 real[q, cnt] = x
                 cnt += 1
+        if m > cnt > 3 * m // 4:  # most states allowed: all of them, in order (the module docstring)
+            for x in range(m):
+                real[q, x] = x
+            cnt = m
         n_real[q] = cnt
         miss_ok[q] = missing and pen[q, m] < np.inf
     return real, n_real, miss_ok
