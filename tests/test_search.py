@@ -108,6 +108,35 @@ def test_compiled_kernel_equals_the_numpy_dp(compiled, walk_truth, allow_missing
             assert again == pytest.approx(cost, rel=1e-9, abs=1e-7)
 
 
+def test_the_best_candidate_forbidden_to_its_part_is_never_taken(compiled, walk_truth):
+    """A part with one state forbidden runs over all its states (`kernels._allowed_states`);
+    forbidding each part's own true candidate in turn (every other state allowed) still gives
+    the numpy DP's optimum, and never that candidate for that part."""
+    rng = np.random.default_rng(8)
+    stack = compiled.stacks[True]
+    n = len(compiled.parts)
+    f = walk_truth.features()[7]
+    f = f[~np.isnan(f[:, 0])]
+    cands = np.concatenate([f, _clutter(walk_truth, 7, 16, rng)])
+    m = len(cands)
+    u, p = frame_tables(stack, cands)
+    batch = batch_tables(stack, [cands])
+    free = dp_single(stack, u, p, np.zeros((n, m + 1)), allow_missing=True)[1]
+    moved = 0
+    for i in range(n):
+        if free[i] >= m:
+            continue
+        pen = np.zeros((n, m + 1))
+        pen[i, free[i]] = np.inf  # the state the unconstrained optimum gave part i
+        cost, state = dp_single(stack, u, p, pen, allow_missing=True)
+        ref, _ = dp_batch(stack, batch, {part: pen[j:j + 1] for j, part in enumerate(compiled.parts)},
+                          allow_missing=True)
+        assert cost == pytest.approx(ref[0], rel=1e-9, abs=1e-7)
+        assert state[i] != free[i]
+        moved += 1
+    assert moved >= n // 2
+
+
 @pytest.mark.parametrize("allow_missing", [False, True])
 def test_frame_tables_hold_the_free_parts_pairs_transposed(compiled, walk_truth, allow_missing):
     """The one-frame tables are the batched ones, except that a stage's (free, ·) pair tables

@@ -19,7 +19,11 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
 * `frame_tables` and `dp_single` do the same for one frame in compiled code (numba): what the
   labeller runs. Every part runs over the states its penalty allows only (+inf forbids), in
   every stage it is in, so a part the search forces onto one candidate costs O(m²) at its
-  stage instead of O(m³), and parts the search has pruned to a few candidates cost a few.
+  stage instead of O(m³), and parts the search has pruned to a few candidates cost a few; a
+  part that allows more than three quarters of its states runs over all of them (the loops
+  over every state in order vectorise; a forbidden state costs +inf at the stage that adds
+  the part's penalty, its elimination or the final one, so no labelling through it is ever
+  the minimum: the same numbers).
   Every inner loop runs contiguously over the free part's states: the pair tables of a
   stage's (free, ·) pairs are stored with the free part last and each message slot is kept in
   both orientations, and the inner minimum is LLVM's ``minnum`` (`_fmin`), which vectorises
@@ -47,7 +51,11 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   82 / 181 / 745 µs, without it 36 / 120 / 628 → 31 / 91 / 501 µs; `min_marginals` at m = 32
   775 → 688 µs; the same costs, states and min-marginals bit for bit on 1,920 DP runs (m from
   16 to 48, person and clutter frames, the eight components, random added costs and
-  forbidden states).
+  forbidden states). A part with a few states forbidden, as every part but one has in the
+  search's children (one candidate forbidden to all parts but the one that keeps it), then
+  ran the scalar loops over its list: running such a part over all its states took that DP
+  run from 239 to 185 µs at m = 32 and from 972 to 757 µs at m = 64 (the same sitting), with
+  the same numbers.
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
