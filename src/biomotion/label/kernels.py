@@ -372,17 +372,8 @@ def _edge_terms(out, lst, cnt, init, p, r, has_p, msgs, q, has_e, alist, na):  #
     dense = na == p.shape[2] and alist[0] == 0
     for y in range(cnt):
         b = lst[y]
-        if dense:  # a = n: an index from range is known >= 0, so no wraparound, and the loop vectorises
-            for n in range(na):
-                v = init[n]
-                if has_p:
-                    v += p[r, b, n]
-                if has_e:
-                    v += msgs[q, b, n]
-                out[b, n] = v
-            continue
         for n in range(na):
-            a = alist[n] & _NONNEG
+            a = n if dense else alist[n] & _NONNEG  # masked: known >= 0, so no wraparound
             v = init[n]
             if has_p:
                 v += p[r, b, a]
@@ -523,6 +514,17 @@ def _pattern_value(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, co
         t += u[u2, c]
     if p12 >= 0:
         t += p[p12, b, c]
+    lo, la = _free_argmin(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, edge, flip, alist, na, one_b,
+                          one_c, own)
+    return lo + t, la
+
+
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
+def _free_argmin(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, edge, flip, alist, na, one_b, one_c,
+                 own):  # pragma: no cover - compiled
+    """Stage s, pattern g, at the edge states (b, c): the least of the free part's terms over its
+    states ``alist[:na]`` (the sums the forward pass took its minimum over, `_free_terms`) and
+    the first state that gives it (−1 when none is finite)."""
     one_b[0], one_c[0] = b, c
     _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1, own)
     lo = np.inf
@@ -532,7 +534,7 @@ def _pattern_value(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, co
         if v < lo:
             lo = v
             la = alist[n]
-    return lo + t, la
+    return lo, la
 
 
 # fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros;
@@ -678,17 +680,8 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
         g, b, c = bg, bb, bc
         state[j], state[kk] = b, c
         alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
-        one_b[0], one_c[0] = b, c
-        _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1,
-                    own)
-        lo = np.inf
-        la = -1
-        for n in range(na):
-            v = row[b, n] + col[c, n]
-            if v < lo:
-                lo = v
-                la = alist[n]
-        state[i] = la
+        state[i] = _free_argmin(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, edge, flip, alist, na, one_b,
+                                one_c, own)[1]
     return best_cost, state
 
 
