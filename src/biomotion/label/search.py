@@ -142,21 +142,16 @@ class _Frame:
         self.base = np.zeros((len(cm.parts), k)) if base is None else base
         self.index = {p: i for i, p in enumerate(cm.parts)}
 
-    def penalty(self, forbid, force: dict | None = None, lam: np.ndarray | None = None) -> np.ndarray:
+    def penalty(self, forbid: np.ndarray | None, force: dict | None = None,
+                lam: np.ndarray | None = None) -> np.ndarray:
         """The DP's added costs (n_parts, k) under the constraints of `solve`."""
         pen = self.base
-        mask = isinstance(forbid, np.ndarray)
-        if (forbid is not None and (mask or forbid)) or force or lam is not None:
+        if forbid is not None or force or lam is not None:
             pen = pen.copy()
             if lam is not None:
                 pen[:, :self.m] += lam
-            if mask:
+            if forbid is not None:
                 pen[:, :self.m][forbid] = _INF
-            elif forbid:  # every (part, candidate) forbidden, in one assignment
-                index = self.index
-                rows = [index[part] for part, cs in forbid.items() for _ in cs]
-                cols = [c for cs in forbid.values() for c in cs]
-                pen[rows, cols] = _INF
             for part, c in (force or {}).items():
                 row = pen[self.index[part]]
                 keep = row[c]
@@ -164,12 +159,12 @@ class _Frame:
                 row[c] = keep
         return pen
 
-    def solve(self, forbid, force: dict | None = None, lam: np.ndarray | None = None) -> FrameResult | None:
-        """The relaxed optimum with ``forbid`` (part -> candidates it may not take, or an
-        (n_parts, m) bool mask of the (part, candidate) pairs forbidden, parts in the model's
-        order), ``force`` (part -> the candidate it must take) and ``lam`` ((m,) nats added to
-        every part that takes each candidate: the multipliers of `_lagrangian_search`); None
-        when infeasible."""
+    def solve(self, forbid: np.ndarray | None, force: dict | None = None,
+              lam: np.ndarray | None = None) -> FrameResult | None:
+        """The relaxed optimum with ``forbid`` ((n_parts, m) bool mask of the (part, candidate)
+        pairs forbidden, parts in the model's order; None: none), ``force`` (part -> the
+        candidate it must take) and ``lam`` ((m,) nats added to every part that takes each
+        candidate: the multipliers of `_lagrangian_search`); None when infeasible."""
         pen = self.penalty(forbid, force, lam)
         cost, state = dp_single(self.stack, self.u, self.p, pen, allow_missing=self.allow_missing)
         if not np.isfinite(cost):
@@ -192,7 +187,13 @@ def dp_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = Fals
         Add the "missing" state for every part.
     forbid : dict part -> candidate indices that part may not take.
     """
-    res = _Frame(cm, np.asarray(cands, float).reshape(-1, 4), allow_missing, None).solve(forbid or {})
+    frame = _Frame(cm, np.asarray(cands, float).reshape(-1, 4), allow_missing, None)
+    mask = None
+    if forbid:
+        mask = np.zeros((len(cm.parts), frame.m), bool)
+        for part, cs in forbid.items():
+            mask[frame.index[part], list(cs)] = True
+    res = frame.solve(mask)
     if res is None:
         raise BiomotionError("no feasible labelling (fewer candidates than parts; use allow_missing)",
                              params=("allow_missing",))
@@ -221,7 +222,7 @@ def _distinct_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameResu
         assign[p] = -1 if (c >= 0 and c in seen) else c
         if c >= 0:
             seen.add(c)
-    forced = frame.solve({}, {p: (c if c >= 0 else frame.m) for p, c in assign.items()})
+    forced = frame.solve(None, {p: (c if c >= 0 else frame.m) for p, c in assign.items()})
     return FrameResult(assign, forced.cost if forced is not None else _INF, nodes + 1, False, True)
 
 
@@ -237,7 +238,7 @@ def _assignment_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameRe
     dist = ((chosen[:, None, :] - cands[None, :, :2]) ** 2).sum(-1)
     rows, cols = linear_sum_assignment(dist)
     assign = {parts[r]: int(c) for r, c in zip(rows, cols)}
-    forced = frame.solve({}, assign)
+    forced = frame.solve(None, assign)
     cost = forced.cost if forced is not None else _INF
     return FrameResult(assign, cost, nodes + 1, False, True)
 
@@ -305,8 +306,8 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     nodes = 1
     tol = 1e-9
 
-    def counts(res):
-        x = res.states if res.states is not None else np.array([res.assignment[p] for p in parts_all])
+    def counts(res):  # res from `_Frame.solve`, which holds the states
+        x = res.states
         return np.bincount(x[x >= 0], minlength=m)
 
     def spent() -> bool:
@@ -404,7 +405,7 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
         root's multipliers ``lam`` is no better than the best distinct labelling (module
         docstring; about two DP runs' work, counted as two)."""
         nonlocal nodes, pruned_at
-        mm = min_marginals(frame.stack, frame.u, frame.p, frame.penalty({}, None, lam),
+        mm = min_marginals(frame.stack, frame.u, frame.p, frame.penalty(None, None, lam),
                            allow_missing=frame.allow_missing)
         nodes += 2
         frame.base = np.where(done(mm - float(lam.sum())), _INF, frame.base)
@@ -516,7 +517,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
             continue
         frame = _Frame(cm, cands, allow_missing, _prior_pen(cm, None if priors is None else priors[b], len(cands),
                                                             allow_missing))
-        res = frame.solve({})
+        res = frame.solve(None)
         if res is None:  # pragma: no cover - every frame here has a feasible labelling
             res = FrameResult({p: -1 for p in cm.parts}, _INF, 1, True, False)
         bound = (c_ref - res.cost) / n_parts

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..body import PARTS
+from ..body import PART_INDEX, PARTS
 from ..errors import BiomotionError
 
 __all__ = ["TEMPORAL_MODES", "TemporalSettings", "TrackVotes", "PartCosts", "track_shares", "priors_from_shares",
@@ -189,16 +189,15 @@ def track_shares(labels: np.ndarray, tracks: list, *, mode: str, settings: Tempo
 
 class PartCosts(dict):
     """A frame's prior, part -> (m + 1,) costs (the last for "missing"), whose rows are also held
-    as one array: ``table`` (n, m + 1), the rows of the parts ``parts`` in that order, and
-    ``cols`` (n,), their columns in `biomotion.body.PARTS`. It reads as the plain dict does;
-    `frames_to_resolve` and the search (`biomotion.label.search`) use the array."""
+    as one array: ``table`` (n, m + 1), the rows in the dict's order, and ``cols`` (n,), their
+    parts' columns in `biomotion.body.PARTS`. It reads as the plain dict does;
+    `frames_to_resolve` uses the array."""
 
-    __slots__ = ("table", "parts", "cols")
+    __slots__ = ("table", "cols")
 
 
 def _part_cols(parts) -> np.ndarray:
-    from ..body import PART_INDEX
-
+    """The columns in `biomotion.body.PARTS` of ``parts`` (cached per tuple of names)."""
     key = tuple(parts)
     cols = _PART_COLS.get(key)
     if cols is None:
@@ -216,7 +215,7 @@ def priors_from_shares(shares: np.ndarray, parts, weight: float) -> dict:
     costs = np.zeros((len(cols), len(shares) + 1))
     costs[:, :-1] = -weight * shares[:, cols].T
     out = PartCosts(zip(parts, costs))
-    out.table, out.parts, out.cols = costs, tuple(parts), cols
+    out.table, out.cols = costs, cols
     return out
 
 
@@ -248,8 +247,6 @@ def motion_priors(values: np.ndarray, frames: list, parts, *, mode: str, setting
     frames : list of T (m_t, 4) candidate arrays
     before : ndarray (16, 4), optional, the labels of the frame before the first (streaming)
     """
-    from ..body import PART_INDEX
-
     if mode not in ("online", "offline"):
         raise BiomotionError(f"temporal mode must be online or offline here, got {mode!r}", params=("mode",))
     T = len(frames)
