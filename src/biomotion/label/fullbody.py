@@ -89,11 +89,13 @@ class FullBodyGaussian:
         if np.linalg.eigvalsh((self.cov + self.cov.T) / 2).min() <= 0:
             raise BiomotionError("full-body Gaussian: covariance is not positive definite")
 
-    def _embedding(self) -> np.ndarray:
-        """(n, 4, d): each part's (x, y, vx, vy) as a linear map of the stored vector z (zero for
-        ``parts[0]``, a slice of z for the rest)."""
+    def _differences(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(embed, M): ``embed`` (n, 4, d) each part's (x, y, vx, vy) as a linear map of the stored
+        vector z (zero for ``parts[0]``, a slice of z for the rest), and M (4·(len(idx) − 1), d)
+        the map to the differences of parts ``idx[1:]`` to ``idx[0]``."""
         d = len(self.mean)
-        return np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
+        embed = np.concatenate([np.zeros((4, d)), np.eye(d)]).reshape(len(self.parts), 4, d)
+        return embed, (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, d)
 
     def _marginal(self, present: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """(M μ, L⁻¹, log normaliser) of the present parts' differences, ``present`` (n,) bool,
@@ -101,8 +103,7 @@ class FullBodyGaussian:
         key = present.tobytes()
         got = self._marginals.get(key)
         if got is None:
-            embed, idx = self._embedding(), np.flatnonzero(present)
-            rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, len(self.mean))  # M: differences to the first present
+            _, rows = self._differences(np.flatnonzero(present))  # M: differences to the first present
             sig = rows @ self.cov @ rows.T
             chol = np.linalg.cholesky((sig + sig.T) / 2)
             inv = solve_triangular(chol, np.eye(len(chol)), lower=True)
@@ -166,8 +167,7 @@ class FullBodyGaussian:
         idx = np.flatnonzero(present)
         if len(idx) < 2 or present[target]:
             return np.full(2, np.nan), np.full((2, 2), np.nan)
-        embed = self._embedding()
-        rows = (embed[idx[1:]] - embed[idx[:1]]).reshape(-1, len(self.mean))
+        embed, rows = self._differences(idx)
         tgt = (embed[target] - embed[idx[0]])[:2]
         y = (values[idx[1:]] - values[idx[:1]]).reshape(-1)
         sig = rows @ self.cov @ rows.T
