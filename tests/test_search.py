@@ -16,7 +16,7 @@ from biomotion.label.default import default_model_path
 from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables, min_marginals
 from biomotion.label.mixture import load_labeller
 from biomotion.errors import BiomotionError
-from biomotion.label.run import DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
+from biomotion.label.run import DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
 from biomotion.label.search import clutter_cost, none_cost
 from biomotion.motion import synthesize
 from biomotion.tracks import write_candidates
@@ -322,7 +322,14 @@ def test_person_present_decision(default_components, walk_truth):
     assert person.person.mean() >= 0.95
     assert (~empty.person).mean() >= 0.8
     assert (empty.candidate[~empty.person] == -1).all()
-    assert (empty.score[~empty.person] < DEFAULT_PERSON_THRESHOLD).all()
+    # each frame's decision is that of the median of the exact scores of every frame; a frame
+    # left unsearched because no decision needed it records its relaxed optimum's score, above
+    # its exact one
+    exact = np.array([r.score for r in solve_frames(cms[empty.component], clutter, allow_missing=True,
+                                                    max_nodes=100_000)])
+    np.testing.assert_array_equal(empty.person, person_decisions(exact, DEFAULT_PERSON_THRESHOLD,
+                                                                 DEFAULT_PERSON_SMOOTH))
+    assert (empty.score >= exact - 1e-9).all()
     assert np.median(person.score) > np.median(empty.score) + 1.0
     assert seq.stats.empty_frames == int((~person.person).sum() + (~empty.person).sum())
     off = SequenceLabeller(cms, allow_missing=True, view_azimuths=azimuths, scale=None, person_threshold=None)
@@ -360,6 +367,50 @@ def test_search_stops_once_a_frame_is_proven_below_the_person_threshold(default_
     assert sum(g.person for g in got[:20]) == 20 and sum(not g.person for g in got[20:]) >= 30
     assert stopped >= 3 and ties <= 2
     assert sum(g.nodes for g in got) < 0.5 * sum(f.nodes for f in full)
+
+
+def test_smoothed_decisions_search_only_the_frames_a_decision_needs(default_components, walk_truth, monkeypatch):
+    """With ``person_smooth`` the decisions, labellings and costs are those of searching every
+    frame and taking the median of the exact scores, while frames whose search no decision
+    needs are left unsearched (one DP run), judged empty and scored by their relaxed optimum,
+    an upper bound on their own score; the same when no tables may be kept for later."""
+    import biomotion.label.search as search
+
+    cms, azimuths = default_components
+    cm = cms[azimuths.index(60.0)]
+    rng = np.random.default_rng(21)
+    cands, _, _ = corrupt(walk_truth, spurious=8, jitter=0.5, seed=4)
+    walker = list(cands.frames)
+    frames = (walker[:20] + [_clutter(walk_truth, t, int(rng.integers(16, 33)), rng) for t in range(50)]
+              + walker[40:52] + [_clutter(walk_truth, 52, 24, rng)] + walker[53:60])
+    kw = dict(allow_missing=True, max_nodes=100_000)
+    full = solve_frames(cm, frames, **kw)
+    scores = np.array([r.score for r in full])
+    want = person_decisions(scores, DEFAULT_PERSON_THRESHOLD, 2)
+    assert want[:20].all() and not want[25:65].any() and want[70:].all()  # the lone clutter frame 82 outvoted
+    runs = {}
+    for keep in (search._DEFER_BYTES, 0):
+        monkeypatch.setattr(search, "_DEFER_BYTES", keep)
+        got = solve_frames(cm, frames, person_threshold=DEFAULT_PERSON_THRESHOLD, person_smooth=2, **kw)
+        assert all(r.exact for r in got)
+        np.testing.assert_array_equal([r.person for r in got], want)
+        for g, f in zip(got, full):
+            if g.person:
+                assert g.cost == pytest.approx(f.cost, abs=1e-9)
+                used = [c for c in g.assignment.values() if c >= 0]
+                assert len(used) == len(set(used))
+            else:
+                assert all(c == -1 for c in g.assignment.values())
+                assert g.score >= f.score - 1e-9
+        # judged empty on one DP run though the relaxed optimum scores above the threshold:
+        # a search (more DP runs, as every frame's exact score took) was left out
+        left = [not g.person and g.nodes == 1 and g.score >= DEFAULT_PERSON_THRESHOLD for g in got]
+        assert sum(left) >= 3, "no search was left out"
+        assert all(f.nodes > 1 for f, l in zip(full, left) if l)
+        runs[keep] = [(r.assignment, r.cost, r.person, r.nodes) for r in got]
+    assert runs[0] == runs[search._DEFER_BYTES]
+    with pytest.raises(BiomotionError, match="person_smooth"):
+        solve_frames(cm, frames[:2], person_smooth=1.5)
 
 
 def test_person_decisions_follow_the_median_of_neighbouring_scores():

@@ -25,7 +25,8 @@ from ..errors import BiomotionError
 from ..limits import limit
 from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD,
                        DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
-from .dp import CompiledModel, nobody, solve_frames
+from .dp import CompiledModel, solve_frames
+from .search import person_decisions
 from .fullbody import check_leg_swaps, give_merged_blobs_to_nearer
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
@@ -139,28 +140,6 @@ class LabelledWindow:
             self.score = np.full(n, np.nan)
         if self.person is None:
             self.person = np.ones(n, bool)
-
-
-def person_decisions(scores: np.ndarray, threshold: float, half: int) -> np.ndarray:
-    """Whether each frame holds a person: the median of the person scores (nats per part,
-    `biomotion.label.search`) of the frames within ``half`` frames of it (fewer at the ends),
-    at least ``threshold``. ``half = 0`` is each frame's own decision.
-
-    Parameters
-    ----------
-    scores : ndarray (T,), one window's scores (−inf for a frame that cannot be labelled)
-    threshold : float
-    half : int, frames either side
-
-    Returns
-    -------
-    ndarray (T,) bool
-    """
-    scores = np.asarray(scores, float)
-    if half <= 0 or len(scores) == 0:
-        return scores >= threshold
-    windows = np.lib.stride_tricks.sliding_window_view(np.pad(scores, half, mode="edge"), 2 * half + 1)
-    return np.median(windows, axis=1) >= threshold
 
 
 class SequenceLabeller:
@@ -278,15 +257,14 @@ class SequenceLabeller:
         st = self.stats
         for t, res in enumerate(solve_frames(self.cms[k], shown, allow_missing=self.allow_missing,
                                              max_nodes=self.max_nodes, time_budget=self.time_budget,
-                                             person_threshold=self.person_threshold)):
+                                             person_threshold=self.person_threshold,
+                                             person_smooth=self.person_smooth if self._smoothed else 0)):
             st.infeasible_frames += not res.feasible
             st.inexact_frames += not res.exact
             st.empty_frames += not res.person
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             st.dp_runs += res.nodes
             self._store(win, t, res, frames[t])
-        if self._smoothed and n:
-            self._smooth_decisions(win, shown, frames)
         body = self.cms[k].model.full_body
         if self.body_check and body is not None and n:
             st.legs_exchanged += check_leg_swaps(body, win.candidate, win.values, scale=s)
@@ -339,30 +317,8 @@ class SequenceLabeller:
 
     @property
     def _smoothed(self) -> bool:
-        """Whether the person decision reads a running median (`_smooth_decisions`)."""
+        """Whether the person decision reads a running median (`person_decisions`)."""
         return self.person_threshold is not None and self.person_smooth > 0
-
-    def _smooth_decisions(self, win: LabelledWindow, shown: list, frames: list) -> None:
-        """The person decision from the running median of the window's scores
-        (`person_decisions`): a frame judged empty alone but not by its neighbours is searched
-        and labelled (scored exactly), one judged a person alone is labelled all missing."""
-        st = self.stats
-        cm = self.cms[win.component]
-        person = person_decisions(win.score, self.person_threshold, self.person_smooth)
-        found = np.flatnonzero(person & ~win.person)
-        for t, res in zip(found, solve_frames(cm, [shown[t] for t in found], allow_missing=self.allow_missing,
-                                              max_nodes=self.max_nodes, time_budget=self.time_budget,
-                                              person_threshold=None)):
-            st.dp_runs += res.nodes
-            st.inexact_frames += not res.exact
-            st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
-            if res.feasible:
-                st.empty_frames -= 1
-                self._store(win, t, res, frames[t])
-        for t in np.flatnonzero(~person & win.person):
-            st.inexact_frames -= not win.exact[t]
-            st.empty_frames += 1
-            self._store(win, t, nobody(cm, win.score[t]), frames[t])
 
     def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
         """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose

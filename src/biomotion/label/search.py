@@ -62,7 +62,7 @@ from ..errors import BiomotionError
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables, min_marginals
 
-__all__ = ["FrameResult", "solve_frame", "solve_frames", "dp_frame", "none_cost", "clutter_cost", "nobody"]
+__all__ = ["FrameResult", "solve_frame", "solve_frames", "person_decisions", "dp_frame", "none_cost", "clutter_cost", "nobody"]
 
 _INF = np.inf
 
@@ -477,8 +477,57 @@ def nobody(cm: CompiledModel, score: float) -> FrameResult:
     return FrameResult({p: -1 for p in cm.parts}, none_cost(cm), 1, True, True, score, False)
 
 
-def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200, time_budget: float | None = None, priors: list | None = None,
-                 person_threshold: float | None = None) -> list[FrameResult]:
+def person_decisions(scores: np.ndarray, threshold: float, half: int) -> np.ndarray:
+    """Whether each frame holds a person: the median of the person scores (nats per part) of
+    the frames within ``half`` frames of it (the ends padded with the end frames' scores), at
+    least ``threshold``. ``half = 0`` is each frame's own decision.
+
+    The median of 2·half + 1 scores is at least the threshold exactly when half + 1 of them are,
+    so the decision reads only which frames score at least the threshold (`solve_frames` uses
+    this to leave out searches whose outcome no decision depends on).
+
+    Parameters
+    ----------
+    scores : ndarray (T,), one window's scores (−inf for a frame that cannot be labelled)
+    threshold : float
+    half : int, frames either side
+
+    Returns
+    -------
+    ndarray (T,) bool
+    """
+    scores = np.asarray(scores, float)
+    if half <= 0 or len(scores) == 0:
+        return scores >= threshold
+    windows = np.lib.stride_tricks.sliding_window_view(np.pad(scores, half, mode="edge"), 2 * half + 1)
+    return np.median(windows, axis=1) >= threshold
+
+
+def _majority(flags: np.ndarray, half: int) -> np.ndarray:
+    """`person_decisions` of frames whose only known is whether each scores at least the
+    threshold (``flags``, (T,) bool)."""
+    return person_decisions(np.where(flags, 1.0, -1.0), 0.0, half)
+
+
+#: Tables (bytes) a window may keep for frames whose search waits on their neighbours
+#: (`solve_frames` with ``person_smooth``); past it such a frame's tables are built again if
+#: its search is needed (at m = 32 a frame's tables are 0.7 MB).
+_DEFER_BYTES = 64 << 20
+
+
+class _Deferred:
+    """A frame whose relaxed optimum shares candidates and scores at least the threshold, its
+    search left until the neighbours show whether any decision needs it."""
+
+    __slots__ = ("cands", "pen", "frame", "root", "seconds")
+
+    def __init__(self, cands, pen, frame, root, seconds):
+        self.cands, self.pen, self.frame, self.root, self.seconds = cands, pen, frame, root, seconds
+
+
+def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200,
+                 time_budget: float | None = None, priors: list | None = None,
+                 person_threshold: float | None = None, person_smooth: int = 0) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
 
     Parameters
@@ -499,45 +548,151 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     person_threshold : float, optional
         Frames whose person score (nats per part, module docstring) is below it are labelled all
         missing (``person=False``); None: every frame holds a person.
+    person_smooth : int
+        With a threshold, the decision compares with it the median of the scores of the frames
+        within this many frames of each (`person_decisions`; 0: each frame's own score): a frame
+        judged empty alone but not by its neighbours is searched and labelled, one judged a
+        person alone is labelled all missing. A frame whose relaxed optimum scores at least the
+        threshold but shares candidates is searched only when some decision depends on its
+        outcome (below); otherwise it is labelled all missing with the relaxed optimum's score,
+        an upper bound on its own.
 
     Returns
     -------
     list of FrameResult, one per frame. A frame with fewer candidates than parts and no missing
-    state is returned infeasible (all missing, cost inf).
+    state is returned infeasible (all missing, cost inf). ``nodes`` and ``seconds`` count all
+    the work done on the frame; one frame's work shares one ``time_budget``.
+
+    Notes
+    -----
+    The smoothed decision of frame t is True exactly when half + 1 of the 2·half + 1 frames
+    around it (`person_decisions`) score at least the threshold. The relaxed DP settles that for
+    most frames: its score bounds the frame's from above, so a frame below the threshold is
+    known to be below it, and a frame whose relaxed optimum uses every candidate once has its
+    exact score. Only a frame whose relaxed optimum shares candidates needs the search. Such
+    frames are searched at once when none of the ``half`` frames before them is known to be
+    below the threshold (inside a person). The others wait: while some frame's decision is
+    open (it is True if the waiting frames score at least the threshold and False if they do
+    not), the waiting frame in most open decisions is searched; a waiting frame whose
+    decision is already True is searched for its labelling. The remaining waiting frames are
+    judged empty whatever their searches would find, so the decisions are those of searching
+    every frame. On clutter-only frames of the default model (m = 32), 63 of 254 such frames
+    were searched (`benchmarks/bench_label.py`).
     """
+    if int(person_smooth) != person_smooth or person_smooth < 0:
+        raise BiomotionError(f"person_smooth must be a whole number of frames, 0 or more, got {person_smooth!r}",
+                             params=("person_smooth",))
     n_parts = len(cm.parts)
     c_ref = clutter_cost(cm)
     _load_kernels(cm)
-    results: list = []
+    threshold = person_threshold
+    half = int(person_smooth) if threshold is not None else 0
+
+    def finish(frame: _Frame, root: FrameResult, start: float, thr: float | None) -> FrameResult:
+        """The frame's labelling from its relaxed optimum ``root`` (counted in ``nodes``), its
+        search timed from ``start``, judged against ``thr`` (None: a person)."""
+        bound = (c_ref - root.cost) / n_parts
+        if thr is not None and bound < thr:
+            return nobody(cm, bound)
+        res = root
+        if _conflict(root.assignment) is not None:
+            give_up = _INF if thr is None else c_ref - thr * n_parts
+            base = frame.base  # the search prunes into frame.base: kept for a later search
+            res = _lagrangian_search(frame, root, max_nodes=max_nodes, time_budget=time_budget, start=start,
+                                     give_up=give_up)
+            frame.base = base
+        if not res.assignment:  # proven to score below the threshold: scored just below it
+            nodes = res.nodes
+            res = nobody(cm, float(np.nextafter(thr, -_INF)))
+            res.nodes = nodes
+            return res
+        res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
+        if thr is not None and res.score < thr:
+            nodes = res.nodes
+            res = nobody(cm, res.score)
+            res.nodes = nodes
+        return res
+
+    def root_of(b: int, cands: np.ndarray):
+        """(frame, relaxed optimum, prior penalty) of frame ``b``."""
+        pen = _prior_pen(cm, None if priors is None else priors[b], len(cands), allow_missing)
+        frame = _Frame(cm, cands, allow_missing, pen)
+        res = frame.solve(None)
+        if res is None:  # pragma: no cover - every frame here has a feasible labelling
+            res = FrameResult({p: -1 for p in cm.parts}, _INF, 1, True, False)
+        return frame, res, pen
+
+    n = len(frames)
+    results: list = [None] * n
+    own = np.zeros(n, np.int8)  # 1: scores at least the threshold, 0: below, -1: waiting (smoothed)
+    waiting: dict = {}
+    kept = 0
     for b, cands in enumerate(frames):
         start = time.perf_counter()
         cands = np.asarray(cands, float).reshape(-1, 4)
         if not allow_missing and len(cands) < n_parts:
-            results.append(FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False, -_INF, False))
+            results[b] = FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False, -_INF, False)
             continue
-        frame = _Frame(cm, cands, allow_missing, _prior_pen(cm, None if priors is None else priors[b], len(cands),
-                                                            allow_missing))
-        res = frame.solve(None)
-        if res is None:  # pragma: no cover - every frame here has a feasible labelling
-            res = FrameResult({p: -1 for p in cm.parts}, _INF, 1, True, False)
-        bound = (c_ref - res.cost) / n_parts
-        if person_threshold is not None and bound < person_threshold:
-            res = nobody(cm, bound)
-        else:
-            if _conflict(res.assignment) is not None:
-                give_up = _INF if person_threshold is None else c_ref - person_threshold * n_parts
-                res = _lagrangian_search(frame, res, max_nodes=max_nodes, time_budget=time_budget, start=start,
-                                         give_up=give_up)
-            if not res.assignment:  # proven to score below the threshold: scored just below it
-                nodes = res.nodes
-                res = nobody(cm, float(np.nextafter(person_threshold, -_INF)))
-                res.nodes = nodes
-            else:
-                res.score = (c_ref - (res.cost if res.exact else res.bound)) / n_parts
-                if person_threshold is not None and res.score < person_threshold:
-                    res = nobody(cm, res.score)
+        frame, root, pen = root_of(b, cands)
+        if (half and np.isfinite(root.cost) and (c_ref - root.cost) / n_parts >= threshold
+                and _conflict(root.assignment) is not None and (own[max(0, b - half):b] == 0).any()):
+            keep = kept + frame.u.nbytes + frame.p.nbytes <= _DEFER_BYTES
+            kept += keep * (frame.u.nbytes + frame.p.nbytes)
+            waiting[b] = _Deferred(cands, pen, frame if keep else None, root, time.perf_counter() - start)
+            own[b] = -1
+            continue
+        res = finish(frame, root, start, threshold)
         res.seconds = time.perf_counter() - start
-        results.append(res)
+        results[b] = res
+        own[b] = res.person
+
+    def search(b: int, thr: float | None) -> FrameResult:
+        """Search waiting frame ``b`` now (its budget less the time its relaxed DP took)."""
+        w = waiting.pop(b)
+        start = time.perf_counter()
+        frame = w.frame if w.frame is not None else _Frame(cm, w.cands, allow_missing, w.pen)
+        res = finish(frame, w.root, start - w.seconds, thr)
+        res.seconds = w.seconds + time.perf_counter() - start
+        own[b] = res.score >= threshold if thr is None else res.person
+        results[b] = res
+        return res
+
+    while waiting:
+        sure = _majority(own == 1, half)
+        must = [b for b in waiting if sure[b]]
+        if must:  # a person whatever the rest: its labelling is needed
+            search(must[0], None)
+            continue
+        open_ = np.flatnonzero(sure != _majority(own != 0, half))
+        if not len(open_):
+            break
+        depends = {b: int(((open_ >= b - half) & (open_ <= b + half)).sum()) for b in waiting}
+        search(max(depends, key=lambda b: (depends[b], -b)), threshold)
+    for b, w in waiting.items():  # no decision depends on them: empty, scored by the relaxed DP
+        res = nobody(cm, (c_ref - w.root.cost) / n_parts)
+        res.seconds = w.seconds
+        results[b] = res
+        own[b] = 0
+    if not half:
+        return results
+    person = _majority(own == 1, half)
+    for b in np.flatnonzero(person):
+        res = results[b]
+        if res.person or not res.feasible:
+            continue
+        start = time.perf_counter() - res.seconds  # the frame's work so far counts in its budget
+        cands = np.asarray(frames[b], float).reshape(-1, 4)
+        frame, root, _ = root_of(b, cands)
+        found = finish(frame, root, start, None)
+        found.nodes += res.nodes
+        found.seconds = time.perf_counter() - start
+        results[b] = found
+    for b in np.flatnonzero(~person):
+        res = results[b]
+        if res.person:
+            empty = nobody(cm, res.score)
+            empty.nodes, empty.seconds = res.nodes, res.seconds
+            results[b] = empty
     return results
 
 
