@@ -53,6 +53,7 @@ that of the labelling returned.
 from __future__ import annotations
 
 import heapq
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -167,7 +168,7 @@ class _Frame:
         candidate: the multipliers of `_lagrangian_search`); None when infeasible."""
         pen = self.penalty(forbid, force, lam)
         cost, state = dp_single(self.stack, self.u, self.p, pen, allow_missing=self.allow_missing)
-        if not np.isfinite(cost):
+        if not math.isfinite(cost):
             return None
         states = np.where(state < self.m, state, -1)
         res = FrameResult(dict(zip(self.cm.parts, states.tolist())), float(cost))
@@ -352,19 +353,20 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
                 if res is None:
                     return _INF, lam, None, True
             n = counts(res)
+            shared, on = n > 1, lam > 0
             d = res.cost - float(lam.sum())
             if d > lo + 1e-12:
-                lo, keep, stall = d, (lam.copy(), res), 0
+                lo, keep, stall = d, (lam, res), 0  # lam is never changed in place
             else:
                 stall += 1
                 theta *= 0.5
-            g = np.where((lam > 0) | (n > 1), n - 1.0, 0.0)
-            if not (n > 1).any():
+            g = np.where(on | shared, n - 1.0, 0.0)
+            if not shared.any():
                 own = res.cost - float(lam @ n)
                 offer(res.assignment, own)
                 if not g.any():  # complementary slackness: optimal in this node
                     return own, lam, res, True
-            if step_no == 0 and (n > 1).sum() < _LAG_MIN_SHARED and not (lam > 0).any():
+            if step_no == 0 and not on.any() and int(shared.sum()) < _LAG_MIN_SHARED:
                 break  # few shared candidates: branching resolves them
             if done(lo) or stall >= _LAG_STALL or step_no == _LAG_STEPS:
                 break
