@@ -21,10 +21,13 @@ parts: "clutter") and on the two windows alternating ("mixed"); the slowest fram
 of frames not solved exactly and the share judged to hold no person beside each. Each window
 is ``--mixture-frames`` long (30 by default, so the view is chosen every 30 frames: a stress
 on the view choice); ``--mixture-frames 240`` gives windows of the labeller's default chunk
-(`biomotion.label.run.DEFAULT_CHUNK`), each a person or clutter for its whole length.
+(`biomotion.label.run.DEFAULT_CHUNK`), each a person or clutter for its whole length. Each row
+is run on 1 and on 2 threads (``--threads``: `SequenceLabeller` ``threads``, each window's frames
+on that many threads; the labels do not depend on it).
 
 Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal] [--no-mixture]
-       python benchmarks/bench_label.py --mixture-only [--mixture-ms 32] [--mixture-frames 240]   (the view-mixture table alone)
+       python benchmarks/bench_label.py --mixture-only [--mixture-ms 32] [--mixture-frames 240] [--threads 1,2]
+       (the view-mixture table alone)
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
 """
 
@@ -127,10 +130,13 @@ def main():
     ap.add_argument("--mixture-frames", type=int, default=30, help="frames per azimuth in the mixture table")
     ap.add_argument("--mixture-ms", default="16,32,64", help="candidates a frame in the mixture table")
     ap.add_argument("--mixture-only", action="store_true", help="the view-mixture table alone")
+    ap.add_argument("--threads", default="1,2",
+                    help="threads the mixture table's labeller runs on (SequenceLabeller threads), comma-separated")
     args = ap.parse_args()
+    threads = [int(v) for v in args.threads.split(",")]
     mixture_ms = [int(v) for v in args.mixture_ms.split(",")]
     if args.mixture_only:
-        mixture_rate(mixture_ms, args.mixture_frames)
+        mixture_rate(mixture_ms, args.mixture_frames, threads)
         return
     ms = [int(v) for v in args.ms.split(",")]
     tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
@@ -169,11 +175,12 @@ def main():
     if not args.no_temporal:
         temporal_cost(cm, args.repeats)
     if not args.no_mixture:
-        mixture_rate(mixture_ms, args.mixture_frames)
+        mixture_rate(mixture_ms, args.mixture_frames, threads)
 
 
-def mixture_rate(ms: list, n_frames: int) -> None:
-    """The streaming labeller with K = 1 and K = 8 view components of the default model."""
+def mixture_rate(ms: list, n_frames: int, threads: list = (1,)) -> None:
+    """The streaming labeller with K = 1 and K = 8 view components of the default model, on each
+    number of ``threads``."""
     from biomotion.camera import subject_camera
     from biomotion.label.default import default_model_path
     from biomotion.label.mixture import load_labeller
@@ -192,7 +199,8 @@ def mixture_rate(ms: list, n_frames: int) -> None:
         truths.append(t)
     print(f"view mixture (default model's components; {len(truths)} azimuths x {n_frames} frames; windows of "
           f"{n_frames}; missing allowed):")
-    print(f"{'video':>8} {'m':>4} {'K':>3} {'frames/s':>9} {'slowest ms':>11} {'inexact':>8} {'no person':>10}")
+    print(f"{'video':>8} {'m':>4} {'K':>3} {'threads':>7} {'frames/s':>9} {'slowest ms':>11} {'inexact':>8} "
+          f"{'no person':>10}")
     for m in ms:
         person = [corrupt(t, spurious=m - 16, jitter=0.5, seed=m + i)[0].frames for i, t in enumerate(truths)]
         clutter = [corrupt(t, spurious=m, drop=1.0, jitter=0.5, seed=100 + m + i)[0].frames
@@ -201,16 +209,17 @@ def mixture_rate(ms: list, n_frames: int) -> None:
         for name, windows in videos.items():
             for k in (1, 8):
                 pick = [3] if k == 1 else [int(round(i * len(comps) / k)) % len(comps) for i in range(k)]
-                seq = SequenceLabeller([comps[i] for i in pick], allow_missing=True, scale=None,
-                                       view_azimuths=[mix.azimuths[i] for i in pick])
-                t0 = time.perf_counter()
-                for w in windows:
-                    seq.label_window(list(w))
-                dt = time.perf_counter() - t0
-                st = seq.stats
-                print(f"{name:>8} {m:>4} {k:>3} {st.frames / dt:>9.0f} {1000 * st.max_frame_seconds:>11.1f} "
-                      f"{100 * st.inexact_frames / st.frames:>7.1f}% {100 * st.empty_frames / st.frames:>9.1f}%",
-                      flush=True)
+                for n_threads in threads:
+                    seq = SequenceLabeller([comps[i] for i in pick], allow_missing=True, scale=None,
+                                           view_azimuths=[mix.azimuths[i] for i in pick], threads=n_threads)
+                    t0 = time.perf_counter()
+                    for w in windows:
+                        seq.label_window(list(w))
+                    dt = time.perf_counter() - t0
+                    st = seq.stats
+                    print(f"{name:>8} {m:>4} {k:>3} {n_threads:>7} {st.frames / dt:>9.0f} "
+                          f"{1000 * st.max_frame_seconds:>11.1f} {100 * st.inexact_frames / st.frames:>7.1f}% "
+                          f"{100 * st.empty_frames / st.frames:>9.1f}%", flush=True)
 
 
 def temporal_cost(cm, repeats: int) -> None:

@@ -409,8 +409,14 @@ def test_smoothed_decisions_search_only_the_frames_a_decision_needs(default_comp
         assert all(f.nodes > 1 for f, l in zip(full, left) if l)
         runs[keep] = [(r.assignment, r.cost, r.person, r.nodes) for r in got]
     assert runs[0] == runs[search._DEFER_BYTES]
+    # on threads (runs of frames, each waiting on its own frames only): the same labels and decisions
+    monkeypatch.setattr(search, "_DEFER_BYTES", keep)
+    threaded = solve_frames(cm, frames, person_threshold=DEFAULT_PERSON_THRESHOLD, person_smooth=2, threads=3, **kw)
+    assert [(r.assignment, r.cost, r.person) for r in threaded] == [r[:3] for r in runs[0]]
     with pytest.raises(BiomotionError, match="person_smooth"):
         solve_frames(cm, frames[:2], person_smooth=1.5)
+    with pytest.raises(BiomotionError, match="threads"):
+        solve_frames(cm, frames[:2], threads=0)
 
 
 def test_person_decisions_follow_the_median_of_neighbouring_scores():
@@ -497,6 +503,26 @@ def test_cli_frames_out_and_person_options(tmp_path, walk_truth):
     assert not (tmp_path / "l4.csv").exists()
     code, _, err = run_cli(*common, tmp_path / "l5.csv", "--frames-out", cpath)
     assert code != 0 and "overwrite" in err
+
+
+def test_cli_label_threads_change_the_threads_not_the_labels(tmp_path, walk_truth):
+    """`label --threads N` labels each window's frames on N threads and says so; the labels and
+    frame records are those of one thread (the search bounded by DP runs only, so that neither
+    follows the machine's load); a count below 1 is one clear error."""
+    cpath = _write_mixed(tmp_path, walk_truth)
+    common = ["label", "--candidates", cpath, "--allow-missing", "--scale", "none", "--time-budget", "0", "--out"]
+    got = {}
+    for n in (1, 3):
+        code, out, err = run_cli(*common, tmp_path / f"l{n}.csv", "--frames-out", tmp_path / f"f{n}.csv",
+                                 "--threads", n)
+        assert code == 0, err
+        assert ("on 3 threads" in out + err) == (n == 3)
+        rows = [{k: v for k, v in r.items()} for r in _frames_csv(tmp_path / f"f{n}.csv")]
+        got[n] = ((tmp_path / f"l{n}.csv").read_text(), [(r["frame"], r["person"], r["cost"]) for r in rows])
+    assert got[1] == got[3]
+    code, _, err = run_cli(*common, tmp_path / "l0.csv", "--threads", "0")
+    assert code != 0 and err.count("\n") == 1 and "--threads" in err and "Traceback" not in err
+    assert not (tmp_path / "l0.csv").exists()
 
 
 def test_run_and_batch_write_the_frame_record(tmp_path):

@@ -177,13 +177,17 @@ class SequenceLabeller:
         Check each frame's legs with the model's full-body Gaussian, when it has one
         (`biomotion.label.fullbody`), before the temporal prior; False labels with the
         triangles alone (the paper's model).
+    threads : int
+        Threads each window's frames are labelled on (`solve_frames` ``threads``; the labels
+        do not depend on it). 1 by default: ``run`` and ``batch`` keep the cores busy with
+        their stages and workers already.
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
                  search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES,
                  time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | None = DEFAULT_PERSON_THRESHOLD,
                  temporal: str = "off", temporal_settings: TemporalSettings | None = None,
-                 person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True):
+                 person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True, threads: int = 1):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -206,6 +210,9 @@ class SequenceLabeller:
             raise BiomotionError(f"person_smooth must be a whole number of frames, 0 or more, got {person_smooth!r}",
                                  params=("person_smooth",))
         self.person_smooth = int(person_smooth)
+        if int(threads) != threads or threads < 1:
+            raise BiomotionError(f"threads must be a whole number, 1 or more, got {threads!r}", params=("threads",))
+        self.threads = int(threads)
         if temporal not in ("off", "online"):
             raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",
                                  params=("temporal",))
@@ -258,7 +265,8 @@ class SequenceLabeller:
         for t, res in enumerate(solve_frames(self.cms[k], shown, allow_missing=self.allow_missing,
                                              max_nodes=self.max_nodes, time_budget=self.time_budget,
                                              person_threshold=self.person_threshold,
-                                             person_smooth=self.person_smooth if self._smoothed else 0)):
+                                             person_smooth=self.person_smooth if self._smoothed else 0,
+                                             threads=self.threads)):
             st.infeasible_frames += not res.feasible
             st.inexact_frames += not res.exact
             st.empty_frames += not res.person
@@ -338,7 +346,8 @@ class SequenceLabeller:
         for t, pr, res in zip(redo, priors, solve_frames(self.cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
-                                                         person_threshold=None if self._smoothed else self.person_threshold)):
+                                                         person_threshold=None if self._smoothed else self.person_threshold,
+                                                         threads=self.threads)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
             st.empty_frames += int(not res.person) - int(not win.person[t])
@@ -364,7 +373,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                      person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, temporal: str = "off",
                      temporal_settings: TemporalSettings | None = None,
                      windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH,
-                     body_check: bool = True) -> tuple[Labels, LabelStats]:
+                     body_check: bool = True, threads: int = 1) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -373,7 +382,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -403,7 +412,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
     seq = SequenceLabeller(cm, allow_missing=allow_missing, scale=scale, search=search,
                            view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
                            person_threshold=person_threshold, temporal="online" if temporal == "online" else "off",
-                           temporal_settings=temporal_settings, person_smooth=person_smooth, body_check=body_check)
+                           temporal_settings=temporal_settings, person_smooth=person_smooth, body_check=body_check,
+                           threads=threads)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []

@@ -55,6 +55,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -511,6 +512,9 @@ def _majority(flags: np.ndarray, half: int) -> np.ndarray:
     return person_decisions(np.where(flags, 1.0, -1.0), 0.0, half)
 
 
+#: Frames a thread takes at least (`solve_frames` ``threads``): fewer are labelled on one.
+_MIN_RUN = 8
+
 #: Tables (bytes) a window may keep for frames whose search waits on their neighbours
 #: (`solve_frames` with ``person_smooth``); past it such a frame's tables are built again if
 #: its search is needed (at m = 32 a frame's tables are 0.7 MB).
@@ -529,7 +533,8 @@ class _Deferred:
 
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200,
                  time_budget: float | None = None, priors: list | None = None,
-                 person_threshold: float | None = None, person_smooth: int = 0) -> list[FrameResult]:
+                 person_threshold: float | None = None, person_smooth: int = 0,
+                 threads: int = 1) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
 
     Parameters
@@ -558,6 +563,11 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         threshold but shares candidates is searched only when some decision depends on its
         outcome (below); otherwise it is labelled all missing with the relaxed optimum's score,
         an upper bound on its own.
+    threads : int
+        Threads the frames' relaxed DPs and searches run on (the compiled DP releases the GIL):
+        the frames are cut into up to 4 · threads runs of at least 8, taken by the threads as
+        they come free; a frame waits (below) only on frames of its own run. The decisions and labels do
+        not depend on it (with ``time_budget``, only as much as on the machine's load).
 
     Returns
     -------
@@ -581,6 +591,8 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     every frame. On clutter-only frames of the default model (m = 32), 63 of 254 such frames
     were searched (`benchmarks/bench_label.py`).
     """
+    if int(threads) != threads or threads < 1:
+        raise BiomotionError(f"threads must be a whole number, 1 or more, got {threads!r}", params=("threads",))
     if int(person_smooth) != person_smooth or person_smooth < 0:
         raise BiomotionError(f"person_smooth must be a whole number of frames, 0 or more, got {person_smooth!r}",
                              params=("person_smooth",))
@@ -627,26 +639,42 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     n = len(frames)
     results: list = [None] * n
     own = np.zeros(n, np.int8)  # 1: scores at least the threshold, 0: below, -1: waiting (smoothed)
-    waiting: dict = {}
-    kept = 0
-    for b, cands in enumerate(frames):
-        start = time.perf_counter()
-        cands = np.asarray(cands, float).reshape(-1, 4)
-        if not allow_missing and len(cands) < n_parts:
-            results[b] = FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False, -_INF, False)
-            continue
-        frame, root, pen = root_of(b, cands)
-        if (half and np.isfinite(root.cost) and (c_ref - root.cost) / n_parts >= threshold
-                and _conflict(root.assignment) is not None and (own[max(0, b - half):b] == 0).any()):
-            keep = kept + frame.u.nbytes + frame.p.nbytes <= _DEFER_BYTES
-            kept += keep * (frame.u.nbytes + frame.p.nbytes)
-            waiting[b] = _Deferred(cands, pen, frame if keep else None, root, time.perf_counter() - start)
-            own[b] = -1
-            continue
-        res = finish(frame, root, start, threshold)
-        res.seconds = time.perf_counter() - start
-        results[b] = res
-        own[b] = res.person
+
+    def first_pass(lo: int, hi: int, room: int) -> dict:
+        """Frames lo..hi−1: each relaxed DP, and the search of each frame that does not wait;
+        returns the waiting frames (their tables kept while they take at most ``room`` bytes).
+        A frame waits only on frames of its own run, so runs on threads do not race."""
+        waiting, kept = {}, 0
+        for b in range(lo, hi):
+            start = time.perf_counter()
+            cands = np.asarray(frames[b], float).reshape(-1, 4)
+            if not allow_missing and len(cands) < n_parts:
+                results[b] = FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False, -_INF, False)
+                continue
+            frame, root, pen = root_of(b, cands)
+            if (half and np.isfinite(root.cost) and (c_ref - root.cost) / n_parts >= threshold
+                    and _conflict(root.assignment) is not None and (own[max(lo, b - half):b] == 0).any()):
+                size = frame.u.nbytes + frame.p.nbytes
+                keep = kept + size <= room
+                kept += keep * size
+                waiting[b] = _Deferred(cands, pen, frame if keep else None, root, time.perf_counter() - start)
+                own[b] = -1
+                continue
+            res = finish(frame, root, start, threshold)
+            res.seconds = time.perf_counter() - start
+            results[b] = res
+            own[b] = res.person
+        return waiting
+
+    runs = min(4 * int(threads), n // _MIN_RUN) if threads > 1 else 1  # more runs than threads: they balance
+    if runs > 1:  # the DP kernels release the GIL: runs of frames on threads
+        edges = np.linspace(0, n, runs + 1).astype(int)
+        with ThreadPoolExecutor(min(int(threads), runs)) as pool:
+            parts = list(pool.map(lambda e: first_pass(int(e[0]), int(e[1]), _DEFER_BYTES // runs),
+                                  zip(edges[:-1], edges[1:])))
+        waiting = {b: w for part in parts for b, w in part.items()}
+    else:
+        waiting = first_pass(0, n, _DEFER_BYTES)
 
     def search(b: int, thr: float | None) -> FrameResult:
         """Search waiting frame ``b`` now (its budget less the time its relaxed DP took)."""

@@ -81,11 +81,12 @@ def labeller_from(args, *, graph: str | None = None):
     return cms, labeller.azimuths, name, scale
 
 
-def report(st, *, n_parts: int, model_name: str, scale, out: str) -> None:
+def report(st, *, n_parts: int, model_name: str, scale, out: str, threads: int = 1) -> None:
     """The one-line summary and the warnings of a labelling run (`LabelStats`)."""
     views = sorted({v for v in st.views if v is not None})
     say(f"labelled {st.frames} frames ({st.mean_candidates:.1f} candidates per frame) in "
-        f"{st.seconds:.2f} s ({st.fps:.0f} frames/s) with {model_name}"
+        f"{st.seconds:.2f} s ({st.fps:.0f} frames/s" + (f" on {threads} threads" if threads > 1 else "")
+        + f") with {model_name}"
         f"; scale x{st.scale_median:.3g} of the model's" + (" (estimated)" if scale == "auto" else "")
         + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "")
         + f"; {st.empty_frames} frame(s) judged to hold no person"
@@ -125,6 +126,9 @@ def add_parser(sub):
                    help="candidates CSV (frame,candidate,x,y,vx,vy[,track])")
     add_label_args(p, offline=True)
     p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="label each window's frames on N threads (the labels do not depend on it; default: "
+                        "the cores this process may use)")
     p.add_argument("--out", required=True, metavar="labels.csv", help="output labels CSV")
     p.add_argument("--frames-out", default=None, metavar="F.csv",
                    help="also write one row per frame: frame, score (person-present, nats per part), person "
@@ -136,7 +140,10 @@ def add_parser(sub):
 def main(args) -> int:
     from ...label.run import label_candidates
     from ...tracks import read_candidates, write_frame_records, write_labels
+    from ..batch import usable_cores
 
+    if args.threads is not None and args.threads < 1:
+        raise BiomotionError(f"--threads must be at least 1, got {args.threads}", params=("threads",))
     cms, azimuths, name, scale = labeller_from(args, graph=args.graph)
     cands = read_candidates(args.candidates)
     if cands.n_frames == 0:
@@ -150,12 +157,13 @@ def main(args) -> int:
 
         temporal = DEFAULT_TEMPORAL_FILE
     windows: list = []
+    threads = args.threads or usable_cores()
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
-                                  temporal=temporal, windows=windows, **search_settings(args))
+                                  temporal=temporal, windows=windows, threads=threads, **search_settings(args))
     if args.frames_out:
         write_frame_records(windows, [len(f) for f in cands.frames], args.frames_out,
                             frame_numbers=cands.frame_numbers)
     write_labels(labels, args.out)
-    report(st, n_parts=len(cms[0].parts), model_name=name, scale=scale, out=args.out)
+    report(st, n_parts=len(cms[0].parts), model_name=name, scale=scale, out=args.out, threads=threads)
     return 0
