@@ -126,9 +126,10 @@ def add_parser(sub):
                    help="candidates CSV (frame,candidate,x,y,vx,vy[,track])")
     add_label_args(p, offline=True)
     p.add_argument("--graph", default=None, choices=["a", "b"], help="check that the model is for this graph")
-    p.add_argument("--threads", type=int, default=None, metavar="N",
-                   help="label each window's frames on N threads (the labels do not depend on it; default: "
-                        "the cores this process may use)")
+    p.add_argument("--threads", type=int, default=1, metavar="N",
+                   help="label each window's frames on N threads: faster on long videos with several cores; "
+                        "the labels are the same, except that frames near --time-budget cross it more often "
+                        "(with --time-budget 0 they are the same) (default 1)")
     p.add_argument("--out", required=True, metavar="labels.csv", help="output labels CSV")
     p.add_argument("--frames-out", default=None, metavar="F.csv",
                    help="also write one row per frame: frame, score (person-present, nats per part), person "
@@ -140,9 +141,8 @@ def add_parser(sub):
 def main(args) -> int:
     from ...label.run import label_candidates
     from ...tracks import read_candidates, write_frame_records, write_labels
-    from ..batch import usable_cores
 
-    if args.threads is not None and args.threads < 1:
+    if args.threads < 1:
         raise BiomotionError(f"--threads must be at least 1, got {args.threads}", params=("threads",))
     cms, azimuths, name, scale = labeller_from(args, graph=args.graph)
     cands = read_candidates(args.candidates)
@@ -157,7 +157,7 @@ def main(args) -> int:
 
         temporal = DEFAULT_TEMPORAL_FILE
     windows: list = []
-    threads = args.threads or usable_cores()
+    threads = args.threads
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
                                   temporal=temporal, windows=windows, threads=threads, **search_settings(args))
