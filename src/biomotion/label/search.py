@@ -582,8 +582,8 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     most frames: its score bounds the frame's from above, so a frame below the threshold is
     known to be below it, and a frame whose relaxed optimum uses every candidate once has its
     exact score. Only a frame whose relaxed optimum shares candidates needs the search. Such
-    frames are searched at once when none of the ``half`` frames before them is known to be
-    below the threshold (inside a person). The others wait: while some frame's decision is
+    frames are searched at once when none of the ``half`` frames before them (in their run, on
+    threads) is known to be below the threshold (inside a person). The others wait: while some frame's decision is
     open (it is True if the waiting frames score at least the threshold and False if they do
     not), the waiting frame in most open decisions is searched; a waiting frame whose
     decision is already True is searched for its labelling. The remaining waiting frames are
