@@ -413,6 +413,8 @@ def test_smoothed_decisions_search_only_the_frames_a_decision_needs(default_comp
     monkeypatch.setattr(search, "_DEFER_BYTES", keep)
     threaded = solve_frames(cm, frames, person_threshold=DEFAULT_PERSON_THRESHOLD, person_smooth=2, threads=3, **kw)
     assert [(r.assignment, r.cost, r.person) for r in threaded] == [r[:3] for r in runs[0]]
+    once = solve_frames(cm, iter(frames), person_threshold=DEFAULT_PERSON_THRESHOLD, person_smooth=2, **kw)
+    assert [(r.assignment, r.cost, r.person, r.nodes) for r in once] == runs[0]  # frames from an iterator
     with pytest.raises(BiomotionError, match="person_smooth"):
         solve_frames(cm, frames[:2], person_smooth=1.5)
     with pytest.raises(BiomotionError, match="threads"):

@@ -636,6 +636,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
             res = FrameResult({p: -1 for p in cm.parts}, _INF, 1, True, False)
         return frame, res, pen
 
+    frames = list(frames)  # any sequence of frames (each is read by index)
     n = len(frames)
     results: list = [None] * n
     own = np.zeros(n, np.int8)  # 1: scores at least the threshold, 0: below, -1: waiting (smoothed)
