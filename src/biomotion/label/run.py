@@ -179,8 +179,9 @@ class SequenceLabeller:
         triangles alone (the paper's model).
     threads : int
         Threads each window's frames are labelled on (`solve_frames` ``threads``; the labels
-        do not depend on it). 1 by default: ``run`` and ``batch`` keep the cores busy with
-        their stages and workers already.
+        do not depend on it, but on threads frames near the wall-time budget cross it more
+        often). 1 by default; ``run`` and ``batch`` keep the cores busy with their stages and
+        workers already.
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
