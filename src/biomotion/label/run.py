@@ -26,7 +26,7 @@ from ..limits import limit
 from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD,
                        DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
 from .dp import CompiledModel, solve_frames
-from .search import person_decisions
+from .search import check_whole, person_decisions
 from .fullbody import check_leg_swaps, give_merged_blobs_to_nearer
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
@@ -207,12 +207,9 @@ class SequenceLabeller:
                                  params=("person_threshold",))
         self.time_budget = None if time_budget is None else float(time_budget)
         self.person_threshold = None if person_threshold is None else float(person_threshold)
-        if int(person_smooth) != person_smooth or person_smooth < 0:
-            raise BiomotionError(f"person_smooth must be a whole number of frames, 0 or more, got {person_smooth!r}",
-                                 params=("person_smooth",))
+        check_whole(person_smooth, "person_smooth", least=0, unit=" of frames")
         self.person_smooth = int(person_smooth)
-        if int(threads) != threads or threads < 1:
-            raise BiomotionError(f"threads must be a whole number, 1 or more, got {threads!r}", params=("threads",))
+        check_whole(threads, "threads", least=1)
         self.threads = int(threads)
         if temporal not in ("off", "online"):
             raise BiomotionError(f"a streaming labeller's temporal mode is off or online, got {temporal!r}",

@@ -64,7 +64,7 @@ from ..errors import BiomotionError
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables, min_marginals
 
-__all__ = ["FrameResult", "solve_frame", "solve_frames", "person_decisions", "dp_frame", "none_cost", "clutter_cost", "nobody"]
+__all__ = ["FrameResult", "solve_frame", "solve_frames", "person_decisions", "check_whole", "dp_frame", "none_cost", "clutter_cost", "nobody"]
 
 _INF = np.inf
 
@@ -510,6 +510,12 @@ def person_decisions(scores: np.ndarray, threshold: float, half: int) -> np.ndar
     return np.median(windows, axis=1) >= threshold
 
 
+def check_whole(value, name: str, *, least: int, unit: str = "") -> None:
+    """Raise `BiomotionError` (parameter ``name``) unless ``value`` is a whole number ≥ ``least``."""
+    if int(value) != value or value < least:
+        raise BiomotionError(f"{name} must be a whole number{unit}, {least} or more, got {value!r}", params=(name,))
+
+
 def _majority(flags: np.ndarray, half: int) -> np.ndarray:
     """`person_decisions` of frames whose only known is whether each scores at least the
     threshold (``flags``, (T,) bool)."""
@@ -525,14 +531,17 @@ _MIN_RUN = 8
 _DEFER_BYTES = 64 << 20
 
 
+@dataclass(slots=True)
 class _Deferred:
     """A frame whose relaxed optimum shares candidates and scores at least the threshold, its
-    search left until the neighbours show whether any decision needs it."""
+    search left until the neighbours show whether any decision needs it: its candidates, prior
+    penalty, tables (None past `_DEFER_BYTES`), relaxed optimum and seconds spent so far."""
 
-    __slots__ = ("cands", "pen", "frame", "root", "seconds")
-
-    def __init__(self, cands, pen, frame, root, seconds):
-        self.cands, self.pen, self.frame, self.root, self.seconds = cands, pen, frame, root, seconds
+    cands: np.ndarray
+    pen: np.ndarray | None
+    frame: "_Frame | None"
+    root: FrameResult
+    seconds: float
 
 
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200,
@@ -595,11 +604,8 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
     every frame. On clutter-only frames of the default model (m = 32), 63 of 254 such frames
     were searched (`benchmarks/bench_label.py`).
     """
-    if int(threads) != threads or threads < 1:
-        raise BiomotionError(f"threads must be a whole number, 1 or more, got {threads!r}", params=("threads",))
-    if int(person_smooth) != person_smooth or person_smooth < 0:
-        raise BiomotionError(f"person_smooth must be a whole number of frames, 0 or more, got {person_smooth!r}",
-                             params=("person_smooth",))
+    check_whole(threads, "threads", least=1)
+    check_whole(person_smooth, "person_smooth", least=0, unit=" of frames")
     n_parts = len(cm.parts)
     c_ref = clutter_cost(cm)
     _load_kernels(cm)
@@ -613,12 +619,10 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         if thr is not None and bound < thr:
             return nobody(cm, bound)
         res = root
-        if _conflict(root.assignment) is not None:
-            give_up = _INF if thr is None else c_ref - thr * n_parts
-            base = frame.base  # the search prunes into frame.base: kept for a later search
+        if _conflict(root.assignment) is not None:  # (the search prunes into frame.base: each
+            give_up = _INF if thr is None else c_ref - thr * n_parts  # frame is searched once)
             res = _lagrangian_search(frame, root, max_nodes=max_nodes, time_budget=time_budget, start=start,
                                      give_up=give_up)
-            frame.base = base
         if not res.assignment:  # proven to score below the threshold: scored just below it
             nodes = res.nodes
             res = nobody(cm, float(np.nextafter(thr, -_INF)))

@@ -42,6 +42,7 @@ tracks, which carry no votes, so the per-frame DP labels them alone at once.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -198,14 +199,12 @@ class PartCosts(dict):
 
 def _part_cols(parts) -> np.ndarray:
     """The columns in `biomotion.body.PARTS` of ``parts`` (cached per tuple of names)."""
-    key = tuple(parts)
-    cols = _PART_COLS.get(key)
-    if cols is None:
-        cols = _PART_COLS[key] = np.array([PART_INDEX[p] for p in key], dtype=np.int64)
-    return cols
+    return _cols_of(tuple(parts))
 
 
-_PART_COLS: dict = {}
+@lru_cache(maxsize=None)
+def _cols_of(parts: tuple) -> np.ndarray:
+    return np.array([PART_INDEX[p] for p in parts], dtype=np.int64)
 
 
 def priors_from_shares(shares: np.ndarray, parts, weight: float) -> dict:
