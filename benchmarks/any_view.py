@@ -1,7 +1,7 @@
 """Any viewpoint (issue "Any viewpoint..."): an unseen synthetic walker from pixels, all round.
 
     python benchmarks/any_view.py [--frames 200] [--step 15] [--out benchmarks/results/any_view.txt]
-                                  [--model M] [--tune] [--azimuths A,B,...]
+                                  [--model M] [--tune] [--azimuths A,B,...] [--widen F]
 
 Renders walk (seed 41) at subject-relative azimuths 0, step, ..., 360 − step, and walk-turns
 (seed 42) and dance (seed 43) at 0, 90, 180 and 270 (following camera, 200 px/m, 640×480,
@@ -35,14 +35,16 @@ def _quiet(*argv) -> int:
         return cli([str(a) for a in argv])
 
 
-def one(work: Path, style: str, seed: int, azimuth: float, frames: int, model: str | None = None) -> dict:
+def one(work: Path, style: str, seed: int, azimuth: float, frames: int, model: str | None = None,
+        widen: float | None = None) -> dict:
     video = work / f"{style}-{seed}-{azimuth:03.0f}.mp4"
     code = _quiet("synth", "--motion", style, "--seed", seed, "--frames", frames, "--azimuth", azimuth, "--follow",
                   "--px-per-m", 200, "--noise", 6, "--texture", "--distractors", 6, "--out", video)
     assert code == 0, (style, azimuth)
     out = work / video.stem
     t0 = time.perf_counter()
-    code = _quiet("run", video, "--out", out, "--allow-missing", "--no-overlay", *(("--model", model) if model else ()))
+    code = _quiet("run", video, "--out", out, "--allow-missing", "--no-overlay", *(("--model", model) if model else ()),
+                  *(("--widen", widen) if widen is not None else ()))
     assert code == 0, (style, azimuth)
     rec = json.loads((out / "run.json").read_text())
     ev = json.loads((out / "eval.json").read_text())
@@ -63,6 +65,7 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None, help="model or mixture JSON (default: the packaged model)")
     ap.add_argument("--tune", action="store_true", help="the tuning seeds (walk 61, walk-turns 62, dance 63)")
     ap.add_argument("--azimuths", default=None, help="the walk's azimuths, comma-separated (default: every --step)")
+    ap.add_argument("--widen", type=float, default=None, help="run's --widen (default: run's default)")
     args = ap.parse_args(argv)
     seeds = (61, 62, 63) if args.tune else (41, 42, 43)
     out_file = args.out or f"benchmarks/results/any_view{'_tune' if args.tune else ''}.txt"
@@ -72,11 +75,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as d:
         work = Path(d)
         for az in azimuths:
-            rows.append(one(work, "walk", seeds[0], az, args.frames, args.model))
+            rows.append(one(work, "walk", seeds[0], az, args.frames, args.model, args.widen))
             print(rows[-1], flush=True)
         for style, seed in (("walk-turns", seeds[1]), ("dance", seeds[2])):
             for az in (0.0, 90.0, 180.0, 270.0):
-                rows.append(one(work, style, seed, az, args.frames, args.model))
+                rows.append(one(work, style, seed, az, args.frames, args.model, args.widen))
                 print(rows[-1], flush=True)
     lines = ["| motion | azimuth | label error | mod L/R | mod mirror | mod mirror, hidden found | frame error "
              "| inexact frames |", "|---|---|---|---|---|---|---|---|"]

@@ -23,10 +23,12 @@ is ``--mixture-frames`` long (30 by default, so the view is chosen every 30 fram
 on the view choice); ``--mixture-frames 240`` gives windows of the labeller's default chunk
 (`biomotion.label.run.DEFAULT_CHUNK`), each a person or clutter for its whole length. Each row
 is run on 1 and on 2 threads (``--threads``: `SequenceLabeller` ``threads``, each window's frames
-on that many threads; the labels do not depend on it).
+on that many threads; the labels do not depend on it), with the command line's covariance
+widening (``--widen``, `biomotion.label.defaults.DEFAULT_WIDEN`).
 
 Usage: python benchmarks/bench_label.py [--frames 200] [--ms 16,24,32,48,64] [--no-temporal] [--no-mixture]
        python benchmarks/bench_label.py --mixture-only [--mixture-ms 32] [--mixture-frames 240] [--threads 1,2]
+                                        [--widen F]
        (the view-mixture table alone)
 Run on one core: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (set below before numpy loads).
 """
@@ -130,13 +132,19 @@ def main():
     ap.add_argument("--mixture-frames", type=int, default=30, help="frames per azimuth in the mixture table")
     ap.add_argument("--mixture-ms", default="16,32,64", help="candidates a frame in the mixture table")
     ap.add_argument("--mixture-only", action="store_true", help="the view-mixture table alone")
+    ap.add_argument("--widen", type=float, default=None,
+                    help="the mixture table's covariance widening (default: the command line's, DEFAULT_WIDEN)")
     ap.add_argument("--threads", default="1,2",
                     help="threads the mixture table's labeller runs on (SequenceLabeller threads), comma-separated")
     args = ap.parse_args()
+    if args.widen is None:
+        from biomotion.label.defaults import DEFAULT_WIDEN
+
+        args.widen = DEFAULT_WIDEN
     threads = [int(v) for v in args.threads.split(",")]
     mixture_ms = [int(v) for v in args.mixture_ms.split(",")]
     if args.mixture_only:
-        mixture_rate(mixture_ms, args.mixture_frames, threads)
+        mixture_rate(mixture_ms, args.mixture_frames, threads, args.widen)
         return
     ms = [int(v) for v in args.ms.split(",")]
     tracks = training_truths([synthesize("walk", seed=s, n_frames=300) for s in (1, 2)], [45])
@@ -175,10 +183,10 @@ def main():
     if not args.no_temporal:
         temporal_cost(cm, args.repeats)
     if not args.no_mixture:
-        mixture_rate(mixture_ms, args.mixture_frames, threads)
+        mixture_rate(mixture_ms, args.mixture_frames, threads, args.widen)
 
 
-def mixture_rate(ms: list, n_frames: int, threads: list = (1,)) -> None:
+def mixture_rate(ms: list, n_frames: int, threads: list = (1,), widen: float = 1.0) -> None:
     """The streaming labeller with K = 1 and K = 8 view components of the default model, on each
     number of ``threads``."""
     from biomotion.camera import subject_camera
@@ -211,7 +219,8 @@ def mixture_rate(ms: list, n_frames: int, threads: list = (1,)) -> None:
                 pick = [3] if k == 1 else [int(round(i * len(comps) / k)) % len(comps) for i in range(k)]
                 for n_threads in threads:
                     seq = SequenceLabeller([comps[i] for i in pick], allow_missing=True, scale=None,
-                                           view_azimuths=[mix.azimuths[i] for i in pick], threads=n_threads)
+                                           view_azimuths=[mix.azimuths[i] for i in pick], threads=n_threads,
+                                           widen=widen)
                     t0 = time.perf_counter()
                     for w in windows:
                         seq.label_window(list(w))

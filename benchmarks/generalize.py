@@ -223,10 +223,10 @@ def held_out_training(group: dict, synth: list, name: str) -> list:
     return [m for other, ms in group.items() if other != name for m in ms] + synth
 
 
-def _loso_init(groups, azimuths, max_nodes, temporal):
+def _loso_init(groups, azimuths, max_nodes, temporal, widen):
     """Worker set-up: the training motions (per model component, a name -> motions dict and the
     synthetic training walkers it adds) and settings, sent once per process."""
-    _LOSO.update(groups=groups, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal)
+    _LOSO.update(groups=groups, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal, widen=widen)
 
 
 _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "label_error_mirror",
@@ -244,7 +244,8 @@ def _loso_subject(task):
 
     name, videos = task
     groups, azimuths = _LOSO["groups"], _LOSO["azimuths"]
-    kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"])
+    kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"],
+              widen=_LOSO["widen"])
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
     trains = [held_out_training(group, synth, name) for group, synth in groups]
@@ -299,7 +300,7 @@ def camera_motion(motions, aug, synth_aug, frames, args, results, *, az=45):
             for cam_name in ("static", "follow"):
                 cands, truth = videos[(name, az, cam_name, ppm)]
                 lab, _ = label_candidates(cm, cands, allow_missing=True, scale="auto", max_nodes=args.max_nodes,
-                                          time_budget=None, temporal=args.temporal)
+                                          time_budget=None, temporal=args.temporal, widen=args.widen)
                 err[cam_name] = evaluate(lab, truth)["label_error"]
                 results.append({"model": "camera", "subject": name, "azimuth": az, "camera": cam_name,
                                 "px_per_m": ppm, "label_error": err[cam_name]})
@@ -326,6 +327,9 @@ def main():
     ap.add_argument("--temporal", default="online", choices=["off", "online", "offline"],
                     help="temporal labelling (default online, as `run`)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
+    ap.add_argument("--widen", type=float, default=None,
+                    help="labelling's covariance widening factor (default: run's, DEFAULT_WIDEN; 1: the fitted "
+                    "models)")
     ap.add_argument("--no-extras", action="store_true", help="skip the same-person and scale sections")
     ap.add_argument("--extras-only", action="store_true", help="only the same-person and scale sections")
     ap.add_argument("--scale-walkers", default="1,2,3,4,5",
@@ -343,6 +347,10 @@ def main():
                     "the synthetic walkers); or one of the two alone. The camera-motion and scale sections "
                     "train on 'all' unless 'asf' is given")
     args = ap.parse_args()
+    if args.widen is None:
+        from biomotion.label.defaults import DEFAULT_WIDEN
+
+        args.widen = DEFAULT_WIDEN
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
         azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default")})
@@ -452,7 +460,7 @@ def main():
         # ---- leave one subject out: one held-out subject per task, in worker processes
         t0 = time.perf_counter()
         tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-        init = (groups, azimuths, args.max_nodes, args.temporal)
+        init = (groups, azimuths, args.max_nodes, args.temporal, args.widen)
         with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
             for name, rows in pool.imap_unordered(_loso_subject, tasks):
                 results += rows
@@ -488,7 +496,8 @@ def main():
                 cands, _, kept = corrupt(t, seed=i)
                 # the paper's setting: always a person; the search bounded by DP runs only (no time
                 # budget: the same labels on any machine and under any load)
-                lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=args.max_nodes, time_budget=None)
+                lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=args.max_nodes, time_budget=None,
+                                          widen=args.widen)
                 r = evaluate(lab, kept)
                 errs.append(r["label_error"])
                 n.append(r["frames"])
@@ -541,7 +550,7 @@ def main():
     for key, fr, tr in sorted(out, key=lambda x: (x[0][2], x[0][0], x[0][1])):
         ppm, follow, w = key
         lab, st = label_candidates(cm, Candidates(*fr), allow_missing=True, scale="auto", max_nodes=args.max_nodes,
-                                   time_budget=None, temporal=args.temporal)  # DP runs only: the same on any load
+                                   time_budget=None, temporal=args.temporal, widen=args.widen)  # DP runs only
         r = evaluate(lab, Truth(*tr))
         # the radius of a correct label as large, relative to the person, as 3 px at 200 px/m
         rs = evaluate_labels(lab, Truth(*tr), radius=3.0 * ppm / 200)
@@ -551,7 +560,8 @@ def main():
                "label_error_hidden_found": r["label_error_hidden_found"], "scale": st.scale_median}
         if ppm in native:
             lab_n, _ = label_candidates(native[ppm], Candidates(*fr), allow_missing=True, scale=1.0,
-                                        max_nodes=args.max_nodes, time_budget=None, temporal=args.temporal)
+                                        max_nodes=args.max_nodes, time_budget=None, temporal=args.temporal,
+                                        widen=args.widen)
             row["label_error_native"] = evaluate(lab_n, Truth(*tr))["label_error"]
             own = f"; model at {ppm} px/m: {row['label_error_native']:.2%}"
         print(f"  walker {w}, {ppm} px/m, {'following' if follow else 'static'} camera: label error "

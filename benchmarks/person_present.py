@@ -18,7 +18,7 @@ Prints the rates at the default threshold, a table against the threshold, the la
 the slowest frame, and writes the two error rates against the threshold as a PNG.
 
 Usage: python benchmarks/person_present.py [--frames 60] [--png benchmarks/results/person_present.png] [--tune]
-                                          [--model M]
+                                          [--model M] [--widen F]
 """
 
 from __future__ import annotations
@@ -36,8 +36,9 @@ from biomotion.camera import project_motion, subject_camera  # noqa: E402
 from biomotion.corrupt import corrupt  # noqa: E402
 from biomotion.label import compile_model  # noqa: E402
 from biomotion.label.default import default_model_path  # noqa: E402
+from biomotion.label.defaults import DEFAULT_WIDEN, person_threshold_for  # noqa: E402
 from biomotion.label.mixture import load_labeller  # noqa: E402
-from biomotion.label.run import (DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD, SequenceLabeller,  # noqa: E402
+from biomotion.label.run import (DEFAULT_PERSON_SMOOTH, SequenceLabeller,  # noqa: E402
                                  person_decisions)
 from biomotion.motion import synthesize  # noqa: E402
 from biomotion.motion.normalise import facing_azimuth, world_azimuth  # noqa: E402
@@ -63,10 +64,13 @@ def main() -> None:
     ap.add_argument("--tune", action="store_true",
                     help="the tuning walkers (walk 201, 202, happy walk 201) instead of the reported ones (41, 42)")
     ap.add_argument("--model", default=None, help="model or mixture JSON (default: the packaged model)")
+    ap.add_argument("--widen", type=float, default=DEFAULT_WIDEN,
+                    help=f"labelling's covariance widening factor (default {DEFAULT_WIDEN:g}, as the command line)")
     args = ap.parse_args()
     mix = load_labeller(args.model or default_model_path())
     cms = [compile_model(m) for m in mix.models]
-    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None, person_threshold=None)
+    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None, person_threshold=None,
+                           widen=args.widen)
     rng = np.random.default_rng(0)
     scores = {"person": [], "clutter": []}
     windows = {"person": [], "clutter": []}
@@ -89,7 +93,7 @@ def main() -> None:
                 windows[kind].append(np.asarray(win.score, float))
     slowest = seq.stats.max_frame_seconds
     person, clutter = np.array(scores["person"]), np.array(scores["clutter"])
-    th, half = DEFAULT_PERSON_THRESHOLD, DEFAULT_PERSON_SMOOTH
+    th, half = person_threshold_for(args.widen), DEFAULT_PERSON_SMOOTH
 
     def judged(kind, t):  # the labeller's decisions at threshold t, every frame of that kind
         return np.concatenate([person_decisions(w, t, half) for w in windows[kind]])
@@ -100,7 +104,7 @@ def main() -> None:
     print(f"  without judged 'no person':     {100 * (~judged('clutter', th)).mean():.2f}% "
           f"({100 * np.mean(clutter < th):.2f}%)")
     print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}   each frame alone: miss, false alarm")
-    grid = np.round(np.arange(3.0, 6.01, 0.05 if args.tune else 0.1), 2)
+    grid = np.round(np.arange(3.0, 8.01, 0.05 if args.tune else 0.1), 2)
     miss = [1 - judged("person", t).mean() for t in grid]
     fa = [judged("clutter", t).mean() for t in grid]
     for t, a, b in zip(grid, miss, fa):

@@ -402,3 +402,108 @@ def test_fine_grid_falls_back_to_every_part_present_when_its_best_is_at_the_edge
     monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.3, 0.3))  # both at the edge: flagged
     s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
     assert calls == [True, False] and not inside and s < 1.0
+
+
+def test_widened_model_scales_the_covariances_and_the_missing_volumes(relative_model):
+    from biomotion.label import widen_model
+
+    wide = widen_model(relative_model, 2.0)
+    assert widen_model(relative_model, 1.0) is relative_model
+    for a, b in zip(relative_model.triangles, wide.triangles):
+        assert np.allclose(b.cov, 2 * a.cov) and np.array_equal(b.mean, a.mean)
+        assert np.array_equal(b.presence, a.presence)
+        # the 99% ellipsoid of a 4-D (2-D) sub-vector grows by f^2 (f): log V by 2 log f (log f)
+        assert np.allclose(b.log_vol4, a.log_vol4 + 2 * np.log(2.0))
+        assert np.allclose(b.log_vol2, a.log_vol2 + np.log(2.0))
+    assert np.allclose(relative_model.triangles[0].cov, widen_model(relative_model, 3.0).triangles[0].cov / 3)
+    for bad in (0.5, 0.0, float("nan"), float("inf")):
+        with pytest.raises(BiomotionError, match="widening"):
+            widen_model(relative_model, bad)
+
+
+def _posed(style, seed=1):
+    test = synthesize(style, seed=seed, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=45, px_per_m=200, follow=True, width=4000, height=1000)
+    return corrupt(project_motion(test, cam), spurious=8, drop_per_frame=1, jitter=0.05, seed=0)
+
+
+def test_widening_labels_a_gait_the_model_has_not_seen_instead_of_leaving_it_missing(relative_model):
+    """A model of walkers labels a happy walk (bouncier, arms higher) with many visible parts
+    left missing; widened twice, far fewer, and fewer errors; on a walk it stays good."""
+    cm = compile_model(relative_model)
+    happy, _, happy_truth = _posed("happy-walk")
+    walk, _, walk_truth = _posed("walk")
+    err = {}
+    for f in (1.0, 2.0):
+        for name, cands, truth in (("happy", happy, happy_truth), ("walk", walk, walk_truth)):
+            lab, _ = label_candidates(cm, cands, allow_missing=True, time_budget=None, scale=None, widen=f)
+            err[name, f] = evaluate_labels(lab, truth)
+    assert err["happy", 2.0]["false_accept_rate"] < err["happy", 1.0]["false_accept_rate"] - 0.01
+    assert err["happy", 2.0]["label_error"] < err["happy", 1.0]["label_error"] - 0.03
+    assert err["walk", 2.0]["label_error"] < 0.03
+
+
+def test_widening_leaves_the_view_and_scale_choice_and_the_side_components_alone(relative_model):
+    from biomotion.label.run import widened_components
+
+    cm = compile_model(relative_model)
+    side, front, unknown = widened_components([cm, cm, cm], [180.0, 90.0, None], 2.0)
+    assert side is cm and front is not cm and unknown is not cm
+    assert np.allclose(front.model.triangles[0].cov, 2 * relative_model.triangles[0].cov)
+    assert widened_components([cm], [90.0], 1.0)[0] is cm
+    test = synthesize("walk", seed=1, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=45, px_per_m=400, follow=True, width=4000, height=2000)
+    cands, _, _ = corrupt(project_motion(test, cam), spurious=8, drop_per_frame=1, jitter=0.05, seed=0)
+    scales = [label_candidates(cm, cands, allow_missing=True, time_budget=None, scale="auto", chunk=60,
+                               widen=f)[1].scales for f in (1.0, 2.0)]
+    assert scales[0] == scales[1] and abs(scales[0][0] - 2.0) < 0.1
+
+
+def test_cli_widen_flag_changes_the_labels_and_refuses_a_factor_below_one(tmp_path, relative_model):
+    from biomotion.label import save_model
+
+    save_model(relative_model, tmp_path / "m.json")
+    cands, _, truth = _posed("happy-walk")
+    write_candidates(cands, tmp_path / "c.csv")
+    errs = {}
+    for f in ("1", "2"):
+        code, _, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
+                               "--allow-missing", "--scale", "none", "--time-budget", "0", "--widen", f,
+                               "--out", tmp_path / f"l{f}.csv")
+        assert code == 0, err
+        errs[f] = evaluate_labels(read_labels(tmp_path / f"l{f}.csv"), truth)["label_error"]
+    assert errs["2"] < errs["1"] - 0.03
+    code, _, err = run_cli("label", "--candidates", tmp_path / "c.csv", "--model", tmp_path / "m.json",
+                           "--widen", "0.5", "--out", tmp_path / "bad.csv")
+    assert code == 2 and err.count("\n") == 1 and "--widen" in err and "Traceback" not in err
+    assert not (tmp_path / "bad.csv").exists()
+
+
+def test_widening_changes_no_labels_when_every_part_must_be_present(relative_model):
+    """Every stage's Mahalanobis term is divided by the same factor and its constant raised by
+    the same amount, so without missing parts the cheapest labelling stays the cheapest."""
+    cm = compile_model(relative_model)
+    cands, _, _ = _posed("happy-walk")
+    got = [label_candidates(cm, cands, allow_missing=False, time_budget=None, scale=None, person_threshold=None,
+                            widen=f)[0].candidate for f in (1.0, 3.0)]
+    assert np.array_equal(got[0], got[1])
+    # with missing parts allowed it does change them (the test above measures how)
+    wide = label_candidates(cm, cands, allow_missing=True, time_budget=None, scale=None, person_threshold=None,
+                            widen=3.0)[0].candidate
+    assert not np.array_equal(wide, label_candidates(cm, cands, allow_missing=True, time_budget=None, scale=None,
+                                                     person_threshold=None)[0].candidate)
+
+
+def test_default_person_threshold_follows_the_widening(relative_model):
+    from biomotion.label.defaults import (DEFAULT_PERSON_THRESHOLD, WIDENED_PERSON_THRESHOLD,
+                                          person_threshold_for)
+    from biomotion.label.run import SequenceLabeller
+
+    cm = compile_model(relative_model)
+    assert SequenceLabeller(cm).person_threshold == DEFAULT_PERSON_THRESHOLD
+    assert SequenceLabeller(cm, widen=2.0).person_threshold == pytest.approx(WIDENED_PERSON_THRESHOLD)
+    assert SequenceLabeller(cm, widen=2.0, person_threshold=3.0).person_threshold == 3.0
+    assert SequenceLabeller(cm, widen=2.0, person_threshold=None).person_threshold is None
+    assert DEFAULT_PERSON_THRESHOLD < person_threshold_for(1.5) < WIDENED_PERSON_THRESHOLD
+    with pytest.raises(BiomotionError, match="person_threshold"):
+        SequenceLabeller(cm, person_threshold="high")

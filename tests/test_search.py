@@ -3,6 +3,7 @@ label/search.py), and the options that set them (`label --frames-out`, `--time-b
 `--person-threshold`, `--always-person`)."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from biomotion.label.default import default_model_path
 from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables, min_marginals
 from biomotion.label.mixture import load_labeller
 from biomotion.errors import BiomotionError
+from biomotion.label.defaults import WIDENED_PERSON_THRESHOLD
 from biomotion.label.run import DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
 from biomotion.label.search import clutter_cost, none_cost
 from biomotion.motion import synthesize
@@ -543,3 +545,14 @@ def test_run_and_batch_write_the_frame_record(tmp_path):
     assert code == 0, err
     rows = _frames_csv(tmp_path / "b" / "w" / "frames.csv")
     assert len(rows) == 30 and all(r["person"] == "1" for r in rows)
+    # the widening and the threshold it implies reach run.json; a factor below 1 is refused
+    settings = json.loads((tmp_path / "b" / "w" / "run.json").read_text())["settings"]
+    assert settings["widen"] == 1.0 and settings["person_threshold"] is None
+    settings = json.loads((tmp_path / "r" / "run.json").read_text())["settings"]
+    assert settings["widen"] == 1.0 and settings["person_threshold"] == 100.0
+    code, _, err = run_cli("run", video, "--out", tmp_path / "r2", "--no-overlay", "--widen", "2")
+    assert code == 0, err
+    settings = json.loads((tmp_path / "r2" / "run.json").read_text())["settings"]
+    assert settings["widen"] == 2.0 and settings["person_threshold"] == WIDENED_PERSON_THRESHOLD
+    code, _, err = run_cli("batch", video, "--out", tmp_path / "b2", "--no-overlay", "--widen", "0.9")
+    assert code == 2 and "--widen" in err and "Traceback" not in err

@@ -37,7 +37,7 @@ from .features import FEATURE_KINDS, pattern_projection, role_vectors, triangle_
 from .fullbody import FullBodyGaussian, fit_full_body
 from .gaussian import fit_gaussian, log_ellipsoid_volume
 
-__all__ = ["TriangleModel", "LabelModel", "fit_model", "save_model", "load_model", "model_to_dict", "model_from_dict",
+__all__ = ["TriangleModel", "LabelModel", "fit_model", "widen_model", "save_model", "load_model", "model_to_dict", "model_from_dict",
            "model_from_document",
            "READABLE_VERSIONS", "read_model_json", "MODEL_FORMAT",
            "MODEL_VERSION"]
@@ -241,6 +241,38 @@ def fit_model(truths: list[Truth], graph: Graph, *, var_floor: float = 0.25, pre
     body = fit_full_body(truths, graph.parts) if full_body else None
     return LabelModel(graph, tris, var_floor=var_floor, presence_floor=presence_floor, mass=mass, provenance=prov,
                       full_body=body)
+
+
+def widen_model(model: LabelModel, factor: float) -> LabelModel:
+    """The same model with every triangle's covariance multiplied by ``factor`` (≥ 1).
+
+    A model fit on a few people holds their spread, not a new person's: the new person's
+    triangles fall in the Gaussians' tails, where "missing" (uniform over the 99% ellipsoid)
+    becomes cheaper than the part itself. Widening Σ → f·Σ divides each stage's Mahalanobis
+    term by f and adds (d/2)·log f to its constant, d = 4 the stage's dimensions; the
+    missing-part volumes are those of the widened Gaussian (log V grows by 2·log f), so a part
+    seen near its mean costs the same against "missing" as before and one in the tails costs
+    less. The means, presence priors and full-body Gaussian are unchanged.
+
+    Parameters
+    ----------
+    model : LabelModel
+    factor : float
+        Covariance multiplier, ≥ 1; 1 returns ``model`` itself.
+
+    Returns
+    -------
+    LabelModel
+    """
+    if not (np.isfinite(factor) and factor >= 1):
+        raise BiomotionError(f"the covariance widening factor must be a number >= 1, got {factor!r}",
+                             params=("widen",))
+    if factor == 1:
+        return model
+    tris = [TriangleModel(t.parts, t.mean, t.cov * float(factor), t.n_samples, t.presence, mass=t.mass,
+                          features=t.features) for t in model.triangles]
+    return LabelModel(model.graph, tris, var_floor=model.var_floor, presence_floor=model.presence_floor,
+                      mass=model.mass, provenance=dict(model.provenance), full_body=model.full_body)
 
 
 def model_to_dict(model: LabelModel) -> dict:

@@ -24,7 +24,7 @@ from ..tracks import Candidates, Labels, Truth
 from ..errors import BiomotionError
 from ..limits import limit
 from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD,
-                       DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
+                       DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET, person_threshold_for)
 from .dp import CompiledModel, solve_frames
 from .search import check_whole, person_decisions
 from .fullbody import check_leg_swaps, give_merged_blobs_to_nearer
@@ -34,7 +34,36 @@ from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_pri
 
 __all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD", "DEFAULT_PERSON_SMOOTH",
            "person_decisions",
-           "DEFAULT_TEMPORAL_FILE", "DEFAULT_TEMPORAL_STREAM", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths"]
+           "DEFAULT_TEMPORAL_FILE", "DEFAULT_TEMPORAL_STREAM", "LabelStats", "LabelledWindow", "SequenceLabeller", "label_candidates", "training_truths",
+           "widened_components"]
+
+
+def widened_components(cms: list, view_azimuths: list, widen: float) -> list:
+    """The compiled components that label, given those that choose the view and scale.
+
+    Each component whose view is unknown (None) or more than 15° from a side view is compiled
+    again from its model with the covariances multiplied by ``widen``
+    (`biomotion.label.model.widen_model`); side views' components, and all of them when
+    ``widen`` is 1, are returned as they are.
+
+    Parameters
+    ----------
+    cms : list of CompiledModel
+    view_azimuths : list of float or None
+        Each component's azimuth, degrees.
+    widen : float
+        Covariance factor, ≥ 1.
+    """
+    from .dp import compile_model
+    from .mixture import is_side_view
+    from .model import widen_model
+
+    if not (np.isfinite(widen) and widen >= 1):
+        raise BiomotionError(f"widen must be a number >= 1, got {widen!r}", params=("widen",))
+    if widen == 1:
+        return list(cms)
+    return [cm if az is not None and is_side_view(az) else compile_model(widen_model(cm.model, widen))
+            for cm, az in zip(cms, view_azimuths)]
 
 
 @dataclass
@@ -162,9 +191,11 @@ class SequenceLabeller:
         Search budget per frame (DP runs), as `solve_frames`.
     time_budget : float or None
         Search budget per frame (seconds of wall time); None: DP runs only.
-    person_threshold : float or None
+    person_threshold : float, "auto" or None
         Person-present threshold (nats per part): frames below it are labelled all missing and
-        marked ``person=False``; None judges every frame to hold a person.
+        marked ``person=False``; None judges every frame to hold a person; "auto" (the default)
+        is the threshold tuned for ``widen`` (`biomotion.label.defaults.person_threshold_for`:
+        4.7 for the fitted model, 5.05 with the covariances doubled).
     person_smooth : int
         The decision compares with the threshold the median of the scores of the frames within
         this many frames of each (inside its window; `person_decisions`); 0: each frame's own.
@@ -182,13 +213,20 @@ class SequenceLabeller:
         do not depend on it, but on threads frames near the wall-time budget cross it more
         often). 1 by default; ``run`` and ``batch`` keep the cores busy with their stages and
         workers already.
+    widen : float
+        Label with every component's triangle covariances multiplied by this factor (≥ 1;
+        `biomotion.label.model.widen_model`), except components within 15° of a side view
+        (0 or 180°), whose labels it made worse; the view and scale are chosen with the fitted
+        covariances, since widened ones draw the likelihood's scale towards a smaller person.
+        1 (the default, the paper's model) labels with the fitted ones.
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
                  search: ScaleSearch | None = None, view_azimuths: list | None = None, max_nodes: int = DEFAULT_MAX_NODES,
-                 time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | None = DEFAULT_PERSON_THRESHOLD,
+                 time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | str | None = "auto",
                  temporal: str = "off", temporal_settings: TemporalSettings | None = None,
-                 person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True, threads: int = 1):
+                 person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True, threads: int = 1,
+                 widen: float = 1.0):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -202,6 +240,13 @@ class SequenceLabeller:
         if time_budget is not None and not (np.isfinite(time_budget) and time_budget > 0):
             raise BiomotionError(f"time_budget must be a positive number of seconds, got {time_budget!r}",
                                  params=("time_budget",))
+        if not (np.isfinite(widen) and widen >= 1):
+            raise BiomotionError(f"widen must be a number >= 1, got {widen!r}", params=("widen",))
+        if isinstance(person_threshold, str):
+            if person_threshold != "auto":
+                raise BiomotionError(f"person_threshold must be a number, 'auto' or None, got {person_threshold!r}",
+                                     params=("person_threshold",))
+            person_threshold = person_threshold_for(widen)
         if person_threshold is not None and not np.isfinite(person_threshold):
             raise BiomotionError(f"person_threshold must be a finite number, got {person_threshold!r}",
                                  params=("person_threshold",))
@@ -224,6 +269,9 @@ class SequenceLabeller:
         self.search = search
         self.max_nodes = int(max_nodes)
         self.cols = [PART_INDEX[p] for p in self.cms[0].parts]
+        self.widen = float(widen)
+        #: the components that label (the view and scale are chosen with ``cms``)
+        self.label_cms = widened_components(self.cms, self.view_azimuths, self.widen)
         self.labelled = np.zeros(len(PARTS), bool)
         self.labelled[self.cols] = True
         self.stats = LabelStats(temporal=temporal)
@@ -260,7 +308,7 @@ class SequenceLabeller:
                              np.full(n, np.inf), np.ones(n, bool), self.view_azimuths[k], s, k)
         shown = frames if s == 1.0 else [f / s for f in frames]
         st = self.stats
-        for t, res in enumerate(solve_frames(self.cms[k], shown, allow_missing=self.allow_missing,
+        for t, res in enumerate(solve_frames(self.label_cms[k], shown, allow_missing=self.allow_missing,
                                              max_nodes=self.max_nodes, time_budget=self.time_budget,
                                              person_threshold=self.person_threshold,
                                              person_smooth=self.person_smooth if self._smoothed else 0,
@@ -341,7 +389,7 @@ class SequenceLabeller:
         shown = [frames[t] if win.scale == 1.0 else frames[t] / win.scale for t in redo]
         before = win.candidate[redo].copy()
         st = self.stats
-        for t, pr, res in zip(redo, priors, solve_frames(self.cms[win.component], shown,
+        for t, pr, res in zip(redo, priors, solve_frames(self.label_cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
                                                          person_threshold=None if self._smoothed else self.person_threshold,
@@ -368,10 +416,10 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                      progress: bool = False, chunk: int = DEFAULT_CHUNK, scale: float | str | None = None,
                      search: ScaleSearch | None = None, view_azimuths: list | None = None,
                      max_nodes: int = DEFAULT_MAX_NODES, time_budget: float | None = DEFAULT_TIME_BUDGET,
-                     person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, temporal: str = "off",
+                     person_threshold: float | str | None = "auto", temporal: str = "off",
                      temporal_settings: TemporalSettings | None = None,
                      windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH,
-                     body_check: bool = True, threads: int = 1) -> tuple[Labels, LabelStats]:
+                     body_check: bool = True, threads: int = 1, widen: float = 1.0) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -380,7 +428,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads, widen
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -411,7 +459,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                            view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
                            person_threshold=person_threshold, temporal="online" if temporal == "online" else "off",
                            temporal_settings=temporal_settings, person_smooth=person_smooth, body_check=body_check,
-                           threads=threads)
+                           threads=threads, widen=widen)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []

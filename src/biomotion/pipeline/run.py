@@ -34,7 +34,8 @@ from tqdm import tqdm
 from .. import __version__
 from ..errors import BiomotionError
 from ..fileio import atomic_paths, atomic_write
-from ..label.run import DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET
+from ..label.defaults import DEFAULT_WIDEN
+from ..label.run import DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET
 from ..tracks import CANDIDATE_COLUMNS, FRAME_COLUMNS, LABEL_COLUMNS, candidate_lines, frame_record_rows, label_lines
 
 __all__ = ["RUN_FILES", "truth_beside", "run_video", "run_complete"]
@@ -108,7 +109,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
               blob=None, track=None, overlay: bool = True, truth: str | Path | None | bool = None,
               progress: bool = False, chunk: int | None = None, temporal: str = DEFAULT_TEMPORAL_STREAM,
               time_budget: float | None = DEFAULT_TIME_BUDGET,
-              person_threshold: float | None = DEFAULT_PERSON_THRESHOLD, threaded: bool = True) -> dict:
+              person_threshold: float | str | None = "auto", threaded: bool = True,
+              widen: float = DEFAULT_WIDEN) -> dict:
     """Process one video end to end; return the run record (what ``run.json`` holds).
 
     Parameters
@@ -120,7 +122,10 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     temporal : "online" (default: the track votes of earlier frames, `biomotion.label.temporal`)
         or "off" (each frame alone)
     time_budget, person_threshold : the search budget per frame (seconds) and the person-present
-        threshold (nats per part), as `SequenceLabeller` (None: no time limit, no decision)
+        threshold (nats per part, or "auto": the one tuned for ``widen``), as `SequenceLabeller`
+        (None: no time limit, no decision)
+    widen : the covariance widening factor of labelling, as `SequenceLabeller` (default
+        `DEFAULT_WIDEN`, 1: the fitted model)
     blob, track : `BlobParams`, `TrackParams` (None: defaults)
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
@@ -154,7 +159,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     labeller, compiled = _load_compiled(model_path)
     seq = SequenceLabeller(compiled, allow_missing=allow_missing, scale=scale,
                            view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal,
-                           time_budget=time_budget, person_threshold=person_threshold)
+                           time_budget=time_budget, person_threshold=person_threshold, widen=widen)
     blob = blob or BlobParams()
     track = track or TrackParams()
     if any((out_dir / f).resolve() == video.resolve() for f in RUN_FILES):
@@ -255,6 +260,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         "settings": {"model": "default" if not model else str(model_path), "model_file": str(model_path),
                      "allow_missing": seq.allow_missing, "scale": seq.scale, "max_nodes": seq.max_nodes,
                      "time_budget_s": seq.time_budget, "person_threshold": seq.person_threshold,
+                     "widen": seq.widen,
                      "chunk": chunk, "temporal": seq.temporal,
                      "overlay": bool(overlay), "blob": asdict(blob), "track": asdict(track)},
         "timings": {"seconds": t_pipeline, "fps": n / t_pipeline if t_pipeline > 0 else None,

@@ -15,7 +15,8 @@ def add_label_args(p, *, offline: bool = False) -> None:
     """Model and labelling options (shared with ``run`` and ``batch``, which stream and so
     offer no offline temporal mode)."""
     from ...label.defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_THRESHOLD, DEFAULT_TEMPORAL_FILE,
-                                   DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET)
+                                   DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET, DEFAULT_WIDEN,
+                                   WIDENED_PERSON_THRESHOLD)
 
     g = p.add_argument_group("labelling")
     g.add_argument("--model", default=None, metavar="model.json",
@@ -33,13 +34,22 @@ def add_label_args(p, *, offline: bool = False) -> None:
                    help="search budget per frame, in milliseconds of wall time; a frame that needs more is "
                         "given a distinct labelling that is not proven best and reported as inexact; 0: no "
                         f"time limit, only --max-nodes (default {DEFAULT_TIME_BUDGET * 1000:g})")
-    g.add_argument("--person-threshold", type=float, default=DEFAULT_PERSON_THRESHOLD, metavar="S",
+    g.add_argument("--person-threshold", type=float, default=None, metavar="S",
                    help="a frame whose person-present score (nats per part: how much better its best "
                         "labelling explains the candidates than clutter alone) is below S is judged to hold "
-                        f"no person and labelled all missing (default {DEFAULT_PERSON_THRESHOLD:g})")
+                        f"no person and labelled all missing (default: the threshold tuned for --widen, "
+                        f"{WIDENED_PERSON_THRESHOLD:g} at 2 and {DEFAULT_PERSON_THRESHOLD:g} at 1; between and "
+                        f"beyond, linear in log F)")
     g.add_argument("--always-person", action="store_true",
                    help="judge every frame to hold a person (the paper's setting): never label a frame all "
                         "missing for want of one")
+    g.add_argument("--widen", type=float, default=DEFAULT_WIDEN, metavar="F",
+                   help="label with the model's covariances multiplied by F (>= 1), so that a person whose "
+                        "proportions or gait differ from the training people's is labelled rather than left "
+                        "missing; not the side-view components (within 15 degrees of 0 or 180), and the view "
+                        "and scale are chosen with the fitted ones. Clutter then scores higher too: the default "
+                        "--person-threshold follows F, and at 2 rejects less clutter and searches more "
+                        f"(docs/MODEL.md, \"Widening\"). Default {DEFAULT_WIDEN:g}: the fitted model")
     if offline:
         temporal_help = (f"off: label each frame alone (the paper); online: label again with a prior from the "
                          f"labels earlier frames gave the same candidate tracks; offline: from all other frames "
@@ -54,13 +64,16 @@ def add_label_args(p, *, offline: bool = False) -> None:
 
 
 def search_settings(args) -> dict:
-    """The keyword settings of the search and the person-present decision from the options."""
+    """The keyword settings of the search, the person-present decision and the widening from the options."""
     budget = args.time_budget
     if not (budget >= 0 and budget < float("inf")):
         raise BiomotionError(f"--time-budget must be a number of milliseconds >= 0, got {budget}",
                              params=("time_budget",))
+    if not (args.widen >= 1 and args.widen < float("inf")):
+        raise BiomotionError(f"--widen must be a number >= 1, got {args.widen}", params=("widen",))
     return {"time_budget": budget / 1000 if budget > 0 else None,
-            "person_threshold": None if args.always_person else args.person_threshold}
+            "person_threshold": None if args.always_person else (
+                "auto" if args.person_threshold is None else args.person_threshold), "widen": args.widen}
 
 
 def labeller_from(args, *, graph: str | None = None):

@@ -1,0 +1,140 @@
+"""Development clips for choosing the covariance widening (`--widen`): never the reported subjects' clips.
+
+    python benchmarks/widen_dev.py [--azimuths 0,30,90,150] [--widen 1,1.5,2,3] [--person-threshold auto|S|none]
+
+The second clips of CMU 02, 03, 16, 131 and 60 (02_02, 03_02, 16_15, 131_02, 60_02; the
+leave-one-subject-out benchmark, `generalize.py`, reports the first ones) and synthetic walker
+61, 60 frames from the middle of each, rendered at each azimuth (noise 10, texture, 10
+distractors) with a static camera at 100 px/m and a following one at 250 px/m, and detected.
+Each is labelled by a one-component leave-one-subject-out model trained as `generalize.py`'s
+(every other subject's files, two augmented copies each, plus synthetic walkers 101–108, at the
+azimuth ± 10°, 200 px/m, graph (c) within 15° of a side view) at each widening factor, missing
+parts allowed, scale estimated, online temporal labeller, the search bounded by 200 DP runs
+(no time budget, so the numbers do not depend on the machine's load). Prints the label error
+modulo left/right and the false accept / reject rates per factor and azimuth, per subject too.
+Needs ``$BIOMOTION_MOCAP``. The rendered clips are cached in ``benchmarks/results/widen-dev-videos.pkl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import pickle
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import generalize as G  # noqa: E402
+
+DEV_CLIPS = {"cmu02": "02_02.amc", "cmu03": "03_02.amc", "cmu16": "16_15.amc", "cmu131": "131_02.bvh",
+             "cmu60": "60_02_scaled.bvh"}
+CAMERAS = [("static", False, 100, (640, 480)), ("follow", True, 250, (640, 560))]
+_STATE: dict = {}
+
+
+def _init(train, factors, threshold):
+    _STATE.update(train=train, factors=factors, threshold=threshold)
+
+
+def _label(task):
+    """Worker: train the held-out subject's model at one azimuth, label its clips at each factor."""
+    from biomotion.label import compile_model, fit_model
+    from biomotion.label.run import label_candidates, training_truths
+    from biomotion.tracks import Candidates, Truth
+
+    name, az, videos = task
+    graph, occlusion = G.loso_graph(az)
+    cm = compile_model(fit_model(training_truths(_STATE["train"][name], [az - 10, az, az + 10], px_per_m=200,
+                                                 dropout=0.02, occlusion_radius_m=occlusion), graph,
+                                 features="relative"))
+    rows = []
+    for f in _STATE["factors"]:
+        for key, (fr, tr) in videos.items():
+            windows = []
+            lab, _ = label_candidates(cm, Candidates(*fr), view_azimuths=[az], allow_missing=True, scale="auto",
+                                      max_nodes=200, time_budget=None, temporal="online", widen=f,
+                                      person_threshold=_STATE["threshold"], windows=windows)
+            r = G.evaluate(lab, Truth(*tr))
+            rows.append({"subject": name, "azimuth": az, "camera": key[2], "widen": f,
+                         "scores": [list(map(float, w.score)) for w in windows],
+                         **{k: r[k] for k in ("label_error_mod_swap", "false_accept_rate", "false_reject_rate")}})
+    return rows
+
+
+def main() -> int:
+    from biomotion.label.default import find_mocap
+    from biomotion.motion import synthesize
+    from biomotion.motion.augment import augment_motions
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--azimuths", default="0,30,90,150")
+    ap.add_argument("--widen", default="1,1.5,2,3", help="factors to compare, comma-separated")
+    ap.add_argument("--person-threshold", default="auto",
+                    help="'auto' (the one for each factor), a number, or 'none': no decision, and the share of "
+                    "these frames (each holds a person) that each threshold would judge empty is printed")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    azimuths = [int(a) for a in args.azimuths.split(",")]
+    factors = [float(f) for f in args.widen.split(",")]
+    threshold = {"auto": "auto", "none": None}.get(args.person_threshold) if args.person_threshold in ("auto", "none") \
+        else float(args.person_threshold)
+    mocap = find_mocap()
+    if mocap is None:
+        sys.exit("no motion-capture folder: set BIOMOTION_MOCAP=DIR")
+    motions = {n: [G.load(f) for f in fs] for n, fs in G.subjects(mocap).items()}
+    motions["synthetic"] = [synthesize("walk", seed=1, n_frames=300)]
+    aug = {n: augment_motions(ms, copies=2, seed=i) for i, (n, ms) in enumerate(motions.items())}
+    synth = augment_motions([synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)], copies=2, seed=99)
+    tests = {n: G.load(mocap / "cmu" / f) for n, f in DEV_CLIPS.items()}
+    tests["synthetic61"] = synthesize("walk", seed=61, n_frames=300)
+    train = {n: G.held_out_training(aug, synth, "synthetic" if n == "synthetic61" else n) for n in tests}
+    cache = Path("benchmarks/results/widen-dev-videos.pkl")
+    videos = pickle.loads(cache.read_bytes()) if cache.exists() else {}
+    jobs = [((n, az, cam, ppm), G.clip(m, 60), az, follow, ppm, size) for n, m in tests.items() for az in azimuths
+            for cam, follow, ppm, size in CAMERAS if (n, az, cam, ppm) not in videos]
+    t0 = time.perf_counter()
+    if jobs:
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            for key, fr, tr in pool.imap_unordered(G.render_and_detect, jobs):
+                videos[key] = (fr, tr)
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_bytes(pickle.dumps(videos))
+    print(f"{len(jobs)} clips rendered and detected in {time.perf_counter() - t0:.0f} s", flush=True)
+    tasks = [(n, az, {k: v for k, v in videos.items() if k[0] == n and k[1] == az}) for n in tests for az in azimuths]
+    rows = []
+    with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(train, factors, threshold)) as pool:
+        for got in pool.imap_unordered(_label, tasks):
+            rows += got
+    print(f"label error modulo left/right (false accepts / false rejects), mean over {len(tests)} subjects "
+          f"and the two cameras; person threshold {args.person_threshold}")
+    print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean (FA / FR) |")
+    print("|---|" + "---|" * (len(azimuths) + 1))
+    for f in factors:
+        sel = [r for r in rows if r["widen"] == f]
+        cells = [f"{np.mean([r['label_error_mod_swap'] for r in sel if r['azimuth'] == a]):.2%}" for a in azimuths]
+        print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r['label_error_mod_swap'] for r in sel]):.2%} "
+              f"({np.mean([r['false_accept_rate'] for r in sel]):.2%} / "
+              f"{np.mean([r['false_reject_rate'] for r in sel]):.2%}) |")
+    if threshold is None:
+        from biomotion.label.defaults import DEFAULT_PERSON_SMOOTH
+        from biomotion.label.search import person_decisions
+
+        print("frames judged to hold no person (median of 5) against the threshold, per factor:")
+        for f in factors:
+            wins = [np.asarray(w) for r in rows if r["widen"] == f for w in r["scores"]]
+            cells = [f"{t:.2f}: {1 - np.concatenate([person_decisions(w, t, DEFAULT_PERSON_SMOOTH) for w in wins]).mean():.2%}"
+                     for t in np.arange(4.0, 6.51, 0.1)]
+            print(f"  widen {f:g}: " + ", ".join(cells))
+    for f in factors:
+        for a in azimuths:
+            sel = [r for r in rows if r["widen"] == f and r["azimuth"] == a]
+            print(f"  widen {f:g}, {a:g}°: " + ", ".join(
+                f"{n} {np.mean([r['label_error_mod_swap'] for r in sel if r['subject'] == n]):.1%}" for n in tests))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
