@@ -49,6 +49,7 @@ from biomotion.body import GRAPH_A  # noqa: E402
 from biomotion.camera import OrthoCamera, project_motion  # noqa: E402
 from biomotion.corrupt import corrupt  # noqa: E402
 from biomotion.label import compile_model, fit_model, solve_frames  # noqa: E402
+from biomotion.label.defaults import DEFAULT_WIDEN  # noqa: E402
 from biomotion.label.features import FULL, PATTERNS, features_for_pattern  # noqa: E402
 from biomotion.label.run import training_truths  # noqa: E402
 from biomotion.motion import synthesize  # noqa: E402
@@ -132,15 +133,11 @@ def main():
     ap.add_argument("--mixture-frames", type=int, default=30, help="frames per azimuth in the mixture table")
     ap.add_argument("--mixture-ms", default="16,32,64", help="candidates a frame in the mixture table")
     ap.add_argument("--mixture-only", action="store_true", help="the view-mixture table alone")
-    ap.add_argument("--widen", type=float, default=None,
-                    help="the mixture table's covariance widening (default: the command line's, DEFAULT_WIDEN)")
+    ap.add_argument("--widen", type=float, default=DEFAULT_WIDEN,
+                    help=f"the mixture table's covariance widening (default {DEFAULT_WIDEN:g}, the command line's)")
     ap.add_argument("--threads", default="1,2",
                     help="threads the mixture table's labeller runs on (SequenceLabeller threads), comma-separated")
     args = ap.parse_args()
-    if args.widen is None:
-        from biomotion.label.defaults import DEFAULT_WIDEN
-
-        args.widen = DEFAULT_WIDEN
     threads = [int(v) for v in args.threads.split(",")]
     mixture_ms = [int(v) for v in args.mixture_ms.split(",")]
     if args.mixture_only:

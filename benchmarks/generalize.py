@@ -66,6 +66,8 @@ from pathlib import Path
 
 import numpy as np
 
+from biomotion.label.defaults import DEFAULT_WIDEN
+
 SWAP_AZIMUTHS = (0, 15, 165, 180)
 
 
@@ -327,9 +329,9 @@ def main():
     ap.add_argument("--temporal", default="online", choices=["off", "online", "offline"],
                     help="temporal labelling (default online, as `run`)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
-    ap.add_argument("--widen", type=float, default=None,
-                    help="labelling's covariance widening factor (default: run's, DEFAULT_WIDEN; 1: the fitted "
-                    "models)")
+    ap.add_argument("--widen", type=float, default=DEFAULT_WIDEN,
+                    help=f"labelling's covariance widening factor (default {DEFAULT_WIDEN:g}, run's; 1: the "
+                    "fitted models)")
     ap.add_argument("--no-extras", action="store_true", help="skip the same-person and scale sections")
     ap.add_argument("--extras-only", action="store_true", help="only the same-person and scale sections")
     ap.add_argument("--scale-walkers", default="1,2,3,4,5",
@@ -347,10 +349,6 @@ def main():
                     "the synthetic walkers); or one of the two alone. The camera-motion and scale sections "
                     "train on 'all' unless 'asf' is given")
     args = ap.parse_args()
-    if args.widen is None:
-        from biomotion.label.defaults import DEFAULT_WIDEN
-
-        args.widen = DEFAULT_WIDEN
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
         azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default")})

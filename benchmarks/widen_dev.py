@@ -41,15 +41,11 @@ def _init(train, factors, threshold):
 
 def _label(task):
     """Worker: train the held-out subject's model at one azimuth, label its clips at each factor."""
-    from biomotion.label import compile_model, fit_model
-    from biomotion.label.run import label_candidates, training_truths
+    from biomotion.label.run import label_candidates
     from biomotion.tracks import Candidates, Truth
 
     name, az, videos = task
-    graph, occlusion = G.loso_graph(az)
-    cm = compile_model(fit_model(training_truths(_STATE["train"][name], [az - 10, az, az + 10], px_per_m=200,
-                                                 dropout=0.02, occlusion_radius_m=occlusion), graph,
-                                 features="relative"))
+    cm = G.loso_model(_STATE["train"][name], az)
     rows = []
     for f in _STATE["factors"]:
         for key, (fr, tr) in videos.items():

@@ -23,7 +23,7 @@ Training data are 2-D tracks (`Truth`): truth CSVs, or 3-D motion projected at s
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -269,10 +269,9 @@ def widen_model(model: LabelModel, factor: float) -> LabelModel:
                              params=("widen",))
     if factor == 1:
         return model
-    tris = [TriangleModel(t.parts, t.mean, t.cov * float(factor), t.n_samples, t.presence, mass=t.mass,
-                          features=t.features) for t in model.triangles]
-    return LabelModel(model.graph, tris, var_floor=model.var_floor, presence_floor=model.presence_floor,
-                      mass=model.mass, provenance=dict(model.provenance), full_body=model.full_body)
+    # each triangle's missing-part volumes are recomputed from the widened covariance (__post_init__)
+    return replace(model, triangles=[replace(t, cov=t.cov * float(factor)) for t in model.triangles],
+                   provenance=dict(model.provenance))
 
 
 def model_to_dict(model: LabelModel) -> dict:

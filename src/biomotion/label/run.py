@@ -52,14 +52,12 @@ def widened_components(cms: list, view_azimuths: list, widen: float) -> list:
     view_azimuths : list of float or None
         Each component's azimuth, degrees.
     widen : float
-        Covariance factor, ≥ 1.
+        Covariance factor, ≥ 1 (`widen_model` refuses others).
     """
     from .dp import compile_model
     from .mixture import is_side_view
     from .model import widen_model
 
-    if not (np.isfinite(widen) and widen >= 1):
-        raise BiomotionError(f"widen must be a number >= 1, got {widen!r}", params=("widen",))
     if widen == 1:
         return list(cms)
     return [cm if az is not None and is_side_view(az) else compile_model(widen_model(cm.model, widen))
