@@ -14,11 +14,17 @@ itself scores a frame whose relaxed bound is already below the threshold by that
 upper bound of the score used here.) The default threshold and smoothing are set on other
 seeds (``--tune``: walk 201 and 202, happy walk 201), never on these.
 
+With ``--widen F`` (F > 1) every window is labelled by the fitted model too, and the decision is
+the labeller's with its second opinion (`SequenceLabeller` ``fitted_threshold``): a person when
+the widened decision at the threshold, or the fitted one at `DEFAULT_PERSON_THRESHOLD`, says
+so; on the side-view components, which are not widened, the fitted one alone. The table is then
+against the widened threshold.
+
 Prints the rates at the default threshold, a table against the threshold, the labelling rate and
 the slowest frame, and writes the two error rates against the threshold as a PNG.
 
 Usage: python benchmarks/person_present.py [--frames 60] [--png benchmarks/results/person_present.png] [--tune]
-                                          [--model M] [--widen F]
+                                          [--model M] [--widen F] [--save-scores PKL]
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from biomotion.camera import project_motion, subject_camera  # noqa: E402
 from biomotion.corrupt import corrupt  # noqa: E402
 from biomotion.label import compile_model  # noqa: E402
 from biomotion.label.default import default_model_path  # noqa: E402
-from biomotion.label.defaults import DEFAULT_WIDEN, person_threshold_for  # noqa: E402
+from biomotion.label.defaults import DEFAULT_PERSON_THRESHOLD, DEFAULT_WIDEN, person_threshold_for  # noqa: E402
 from biomotion.label.mixture import load_labeller  # noqa: E402
 from biomotion.label.run import (DEFAULT_PERSON_SMOOTH, SequenceLabeller,  # noqa: E402
                                  person_decisions)
@@ -57,6 +63,10 @@ def clutter_frames(truth, n_frames, rng, lo_n=16, hi_n=32):
     return out
 
 
+#: the fitted model's threshold for its second opinion on widened labelling (SequenceLabeller's "auto")
+second_threshold = DEFAULT_PERSON_THRESHOLD
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=60, help="frames per view and walker (and as many of clutter)")
@@ -66,14 +76,21 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="model or mixture JSON (default: the packaged model)")
     ap.add_argument("--widen", type=float, default=DEFAULT_WIDEN,
                     help=f"labelling's covariance widening factor (default {DEFAULT_WIDEN:g}, as the command line)")
+    ap.add_argument("--save-scores", default=None, metavar="PKL",
+                    help="also write every window's scores to this pickle: {'widened': {'person': [...], 'clutter': "
+                    "[...]}, 'fitted': the same with the fitted model's, widened only}")
     args = ap.parse_args()
     mix = load_labeller(args.model or default_model_path())
     cms = [compile_model(m) for m in mix.models]
     seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None, person_threshold=None,
                            widen=args.widen)
+    # widened, the labeller's decision is the widened one OR the fitted model's second opinion
+    # (SequenceLabeller ``fitted_threshold``), and the fitted one's alone on unwidened components
+    fitted = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None,
+                              person_threshold=None) if args.widen > 1 else None
     rng = np.random.default_rng(0)
-    scores = {"person": [], "clutter": []}
     windows = {"person": [], "clutter": []}
+    second = {"person": [], "clutter": []}  # per window: the fitted scores, or None (no second opinion)
     seconds, frames, slowest = 0.0, 0, 0.0
     walkers = (("walk", 201), ("walk", 202), ("happy-walk", 201)) if args.tune else (("walk", 41), ("happy-walk", 42))
     for style, seed in walkers:
@@ -89,27 +106,43 @@ def main() -> None:
                 win = seq.label_window(list(fr))
                 seconds += time.perf_counter() - t0
                 frames += len(fr)
-                scores[kind] += list(win.score)
                 windows[kind].append(np.asarray(win.score, float))
+                if fitted is not None:
+                    own = np.asarray(fitted.label_window(list(fr)).score, float)
+                    widened = seq.label_cms[win.component] is not seq.cms[win.component]
+                    second[kind].append(own if widened else None)
+                    if not widened:  # judged by the fitted model alone
+                        windows[kind][-1] = np.where(own >= second_threshold, np.inf, -np.inf)
     slowest = seq.stats.max_frame_seconds
-    person, clutter = np.array(scores["person"]), np.array(scores["clutter"])
+    if args.save_scores:
+        import pickle
+
+        with open(args.save_scores, "wb") as fh:
+            pickle.dump({"widened": windows, "fitted": second}, fh)
     th, half = person_threshold_for(args.widen), DEFAULT_PERSON_SMOOTH
 
-    def judged(kind, t):  # the labeller's decisions at threshold t, every frame of that kind
-        return np.concatenate([person_decisions(w, t, half) for w in windows[kind]])
+    def judged(kind, t, h=half):  # the labeller's decisions at threshold t, every frame of that kind
+        return np.concatenate([person_decisions(w, t, h) | (False if f is None else
+                                                             person_decisions(f, second_threshold, h))
+                               for w, f in zip(windows[kind], second[kind] or [None] * len(windows[kind]))])
 
-    print(f"{len(person)} frames with a person, {len(clutter)} without; default threshold {th:g} nats/part, "
-          f"median over {2 * half + 1} frames (each frame alone in brackets)")
-    print(f"  with a person judged 'person':  {100 * judged('person', th).mean():.2f}% ({100 * np.mean(person >= th):.2f}%)")
+    n_person, n_clutter = (sum(map(len, windows[kind])) for kind in ("person", "clutter"))
+    print(f"{n_person} frames with a person, {n_clutter} without; default threshold {th:g} nats/part, "
+          f"median over {2 * half + 1} frames (each frame alone in brackets)"
+          + (f"; widened {args.widen:g}: a person when the widened score passes the threshold or the fitted "
+             f"model's passes {second_threshold:g} (its second opinion; alone on unwidened side-view components)"
+             if fitted is not None else ""))
+    print(f"  with a person judged 'person':  {100 * judged('person', th).mean():.2f}% "
+          f"({100 * judged('person', th, 0).mean():.2f}%)")
     print(f"  without judged 'no person':     {100 * (~judged('clutter', th)).mean():.2f}% "
-          f"({100 * np.mean(clutter < th):.2f}%)")
+          f"({100 * (~judged('clutter', th, 0)).mean():.2f}%)")
     print(f"{'threshold':>10} {'miss (person->none)':>20} {'false alarm (none->person)':>27}   each frame alone: miss, false alarm")
     grid = np.round(np.arange(3.0, 8.01, 0.05 if args.tune else 0.1), 2)
     miss = [1 - judged("person", t).mean() for t in grid]
     fa = [judged("clutter", t).mean() for t in grid]
     for t, a, b in zip(grid, miss, fa):
-        print(f"{t:>10.2f} {100 * a:>19.2f}% {100 * b:>26.2f}%   {100 * np.mean(person < t):6.2f}% "
-              f"{100 * np.mean(clutter >= t):6.2f}%")
+        print(f"{t:>10.2f} {100 * a:>19.2f}% {100 * b:>26.2f}%   {100 * (1 - judged('person', t, 0).mean()):6.2f}% "
+              f"{100 * judged('clutter', t, 0).mean():6.2f}%")
     st = seq.stats
     print(f"labelling (no threshold, so every frame searched): {frames / seconds:.0f} frames/s, "
           f"{st.mean_candidates:.1f} candidates a frame, slowest frame {1000 * slowest:.1f} ms, "

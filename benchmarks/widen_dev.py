@@ -72,6 +72,8 @@ def main() -> int:
                     help="'auto' (the one for each factor), a number, or 'none': no decision, and the share of "
                     "these frames (each holds a person) that each threshold would judge empty is printed")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--save-rows", default=None, metavar="PKL",
+                    help="also write every clip's results (errors, and each window's scores) to this pickle")
     args = ap.parse_args()
     azimuths = [int(a) for a in args.azimuths.split(",")]
     factors = [float(f) for f in args.widen.split(",")]
@@ -104,6 +106,8 @@ def main() -> int:
     with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(train, factors, threshold)) as pool:
         for got in pool.imap_unordered(_label, tasks):
             rows += got
+    if args.save_rows:
+        Path(args.save_rows).write_bytes(pickle.dumps(rows))
     print(f"label error modulo left/right (false accepts / false rejects), mean over {len(tests)} subjects "
           f"and the two cameras; person threshold {args.person_threshold}")
     print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean (FA / FR) |")
@@ -124,6 +128,23 @@ def main() -> int:
             cells = [f"{t:.2f}: {1 - np.concatenate([person_decisions(w, t, DEFAULT_PERSON_SMOOTH) for w in wins]).mean():.2%}"
                      for t in np.arange(4.0, 6.51, 0.1)]
             print(f"  widen {f:g}: " + ", ".join(cells))
+        if 1.0 in factors:  # the labeller's decision with the fitted model's second opinion
+            from biomotion.label.defaults import DEFAULT_PERSON_THRESHOLD
+            from biomotion.label.mixture import is_side_view
+
+            fitted = {(r["subject"], r["azimuth"], r["camera"]): r["scores"] for r in rows if r["widen"] == 1.0}
+            for f in (f for f in factors if f > 1):
+                pairs = [(np.asarray(w), np.asarray(o), is_side_view(r["azimuth"])) for r in rows if r["widen"] == f
+                         for w, o in zip(r["scores"], fitted[r["subject"], r["azimuth"], r["camera"]])]
+
+                def empty(t):
+                    return 1 - np.concatenate([
+                        (False if side else person_decisions(w, t, DEFAULT_PERSON_SMOOTH))
+                        | person_decisions(o, DEFAULT_PERSON_THRESHOLD, DEFAULT_PERSON_SMOOTH)
+                        for w, o, side in pairs]).mean()
+
+                print(f"  widen {f:g} with the fitted model's second opinion at {DEFAULT_PERSON_THRESHOLD:g} (alone at "
+                      f"the side views): " + ", ".join(f"{t:.2f}: {empty(t):.2%}" for t in np.arange(4.0, 6.51, 0.1)))
     for f in factors:
         for a in azimuths:
             sel = [r for r in rows if r["widen"] == f and r["azimuth"] == a]

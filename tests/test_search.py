@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from biomotion.body import GRAPH_A, GRAPH_B
+from biomotion.body import GRAPH_A, GRAPH_B, PART_INDEX
 from biomotion.camera import OrthoCamera, project_motion
 from biomotion.corrupt import corrupt
 from biomotion.label import compile_model, fit_model, solve_frames
@@ -17,7 +17,7 @@ from biomotion.label.default import default_model_path
 from biomotion.label.kernels import batch_tables, dp_batch, dp_single, frame_tables, min_marginals
 from biomotion.label.mixture import load_labeller
 from biomotion.errors import BiomotionError
-from biomotion.label.defaults import WIDENED_PERSON_THRESHOLD
+from biomotion.label.defaults import DEFAULT_WIDEN, WIDENED_PERSON_THRESHOLD
 from biomotion.label.run import DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD, SequenceLabeller, person_decisions
 from biomotion.label.search import clutter_cost, none_cost
 from biomotion.motion import synthesize
@@ -338,6 +338,93 @@ def test_person_present_decision(default_components, walk_truth):
     assert off.label_window(clutter).person.all()
 
 
+def test_second_opinion_makes_a_person_of_what_either_model_judges_one(default_components):
+    """With widening, the frames the widened labelling judges empty are judged again by the
+    fitted model: each decision is the smoothed widened decision OR the smoothed fitted one (of
+    the exact scores of every frame), and every frame judged a person gets the widened labelling;
+    without the second opinion, the widened decision alone."""
+    from biomotion.label.run import widened_components
+
+    cms, azimuths = default_components
+    cm = cms[azimuths.index(60.0)]
+    wide = widened_components([cm], [60.0], 2.0)[0]
+    truth = project_motion(synthesize("happy-walk", seed=21, n_frames=60),
+                           OrthoCamera(azimuth=60, follow=True, px_per_m=200))
+    rng = np.random.default_rng(11)
+    cands, _, _ = corrupt(truth, spurious=8, drop=0.1, jitter=0.5, seed=2)
+    frames = list(cands.frames[:30]) + [_clutter(truth, t, int(rng.integers(16, 33)), rng) for t in range(30)] \
+        + list(cands.frames[30:60])
+    exact = {name: solve_frames(c, frames, allow_missing=True, max_nodes=100_000) for name, c in
+             (("wide", wide), ("fitted", cm))}
+    scores = {name: np.array([r.score for r in res]) for name, res in exact.items()}
+    high = 6.3  # above many of this happy walker's widened scores: the second opinion has work
+    by_wide = person_decisions(scores["wide"], high, DEFAULT_PERSON_SMOOTH)
+    by_fitted = person_decisions(scores["fitted"], DEFAULT_PERSON_THRESHOLD, DEFAULT_PERSON_SMOOTH)
+    only_fitted = by_fitted & ~by_wide
+    assert by_wide.sum() >= 10 and only_fitted.sum() >= 10 and (~by_wide & ~by_fitted).sum() >= 20
+    kw = dict(allow_missing=True, view_azimuths=[60.0], scale=None, time_budget=None, max_nodes=100_000,
+              body_check=False, widen=2.0, person_threshold=high)
+    seq = SequenceLabeller([cm], fitted_threshold=DEFAULT_PERSON_THRESHOLD, **kw)
+    win = seq.label_window(frames)
+    np.testing.assert_array_equal(win.person, by_wide | by_fitted)
+    assert seq.stats.second_opinion_frames == only_fitted.sum()
+    cols = [PART_INDEX[p] for p in cm.parts]
+    for t in np.flatnonzero(win.person):
+        assert list(win.candidate[t, cols]) == [exact["wide"][t].assignment[p] for p in cm.parts], t
+    assert (win.candidate[~win.person] == -1).all()
+    # a threshold given comes without the second opinion ("auto" brings it)
+    alone = SequenceLabeller([cm], **kw)
+    assert alone.fitted_threshold is None
+    np.testing.assert_array_equal(alone.label_window(frames).person, by_wide)
+    assert SequenceLabeller([cm], widen=2.0).fitted_threshold == DEFAULT_PERSON_THRESHOLD
+    assert SequenceLabeller([cm], widen=1.0).fitted_threshold is None
+    # a component that is not widened (a side view's) is judged by the fitted threshold alone
+    side = SequenceLabeller([cm], fitted_threshold=DEFAULT_PERSON_THRESHOLD,
+                            **{**kw, "view_azimuths": [180.0]}).label_window(frames)
+    np.testing.assert_array_equal(side.person, by_fitted)
+    assert SequenceLabeller([cm], fitted_threshold=DEFAULT_PERSON_THRESHOLD,
+                            **{**kw, "widen": 1.0}).label_window(frames).person.sum() == \
+        person_decisions(scores["fitted"], high, DEFAULT_PERSON_SMOOTH).sum()
+    with pytest.raises(BiomotionError, match="fitted_threshold"):
+        SequenceLabeller([cm], fitted_threshold="low")
+
+
+def test_seconds_already_spent_on_a_frame_come_off_its_search_budget(default_components, walk_truth):
+    """``spent``: a frame labelled before (a second opinion) has that much less of its time
+    budget; out of it, a search stops at once (inexact, far fewer DP runs), and the frame's
+    seconds count the earlier work."""
+    cms, azimuths = default_components
+    cm = cms[azimuths.index(60.0)]
+    cands, _, _ = corrupt(walk_truth, spurious=16, jitter=0.5, seed=2)
+    frames = list(cands.frames[:30])
+    fresh = solve_frames(cm, frames, allow_missing=True, time_budget=0.015)
+    late = solve_frames(cm, frames, allow_missing=True, time_budget=0.015, spent=[10.0] * len(frames))
+    assert min(r.seconds for r in late) >= 10.0
+    assert sum(r.nodes for r in late) < sum(r.nodes for r in fresh) / 2
+    assert sum(not r.exact for r in late) > sum(not r.exact for r in fresh)
+    assert all(len(set(c for c in r.assignment.values() if c >= 0)) == sum(c >= 0 for c in r.assignment.values())
+               for r in late)  # still distinct
+
+
+def test_second_opinion_reads_each_decision_over_the_frames_it_needs():
+    """The ranges the second opinion labels cover every flagged frame with the smoothing's
+    frames either side, so a decision read inside a range is the whole window's."""
+    from biomotion.label.run import _with_context
+
+    assert _with_context(np.array([1, 0, 0, 0, 0, 0, 0, 1], bool), 1) == [(0, 2), (6, 8)]
+    assert _with_context(np.array([0, 1, 0, 0, 1, 0], bool), 1) == [(0, 6)]
+    assert _with_context(np.zeros(5, bool), 2) == []
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, half = int(rng.integers(1, 40)), int(rng.integers(0, 4))
+        flags, scores = rng.random(n) < 0.3, rng.normal(0, 1, n)
+        whole = person_decisions(scores, 0.0, half)
+        for lo, hi in _with_context(flags, half):
+            inside = person_decisions(scores[lo:hi], 0.0, half)
+            np.testing.assert_array_equal(inside[flags[lo:hi]], whole[lo:hi][flags[lo:hi]])
+        assert sum(hi - lo for lo, hi in _with_context(flags, half)) <= n
+
+
 def test_search_stops_once_a_frame_is_proven_below_the_person_threshold(default_components, walk_truth):
     """With a person threshold the search starts from "no person" as a labelling that scores the
     threshold: a frame whose labellings all score below it ends as soon as its bounds prove it,
@@ -547,12 +634,17 @@ def test_run_and_batch_write_the_frame_record(tmp_path):
     assert len(rows) == 30 and all(r["person"] == "1" for r in rows)
     # the widening and the threshold it implies reach run.json; a factor below 1 is refused
     settings = json.loads((tmp_path / "b" / "w" / "run.json").read_text())["settings"]
-    assert settings["widen"] == 1.0 and settings["person_threshold"] is None
+    assert settings["widen"] == DEFAULT_WIDEN and settings["person_threshold"] is None
+    assert settings["fitted_threshold"] is None
     settings = json.loads((tmp_path / "r" / "run.json").read_text())["settings"]
-    assert settings["widen"] == 1.0 and settings["person_threshold"] == 100.0
-    code, _, err = run_cli("run", video, "--out", tmp_path / "r2", "--no-overlay", "--widen", "2")
-    assert code == 0, err
-    settings = json.loads((tmp_path / "r2" / "run.json").read_text())["settings"]
-    assert settings["widen"] == 2.0 and settings["person_threshold"] == WIDENED_PERSON_THRESHOLD
+    assert settings["widen"] == DEFAULT_WIDEN and settings["person_threshold"] == 100.0
+    assert settings["fitted_threshold"] is None  # a threshold given is the decision's alone
+    for f, threshold, second in (("2", WIDENED_PERSON_THRESHOLD, DEFAULT_PERSON_THRESHOLD),
+                                 ("1", DEFAULT_PERSON_THRESHOLD, None)):
+        code, _, err = run_cli("run", video, "--out", tmp_path / f"r{f}", "--no-overlay", "--widen", f)
+        assert code == 0, err
+        settings = json.loads((tmp_path / f"r{f}" / "run.json").read_text())["settings"]
+        assert settings["widen"] == float(f) and settings["person_threshold"] == threshold
+        assert settings["fitted_threshold"] == second
     code, _, err = run_cli("batch", video, "--out", tmp_path / "b2", "--no-overlay", "--widen", "0.9")
     assert code == 2 and "--widen" in err and "Traceback" not in err

@@ -23,15 +23,17 @@ DEFAULT_TIME_BUDGET = 0.015
 #: that rule is at its optimum from 4.5 to 4.85 with the view-normalised score (the
 #: presence-floor reference of `biomotion.label.search`), and the default is the middle.
 DEFAULT_PERSON_THRESHOLD = 4.7
-#: The same for labelling with the covariances doubled (``widen`` 2): widening
-#: raises every labelling's score, clutter's most (its parts lie far in the Gaussians' tails).
-#: On the synthetic tuning walkers alone (`benchmarks/person_present.py --tune --widen 2`) the
-#: rule is at its optimum from 5.05 to 6.05; but real people score lower than synthetic ones,
-#: and on the development clips of real people (`benchmarks/widen_dev.py --person-threshold
-#: none`: second clips of CMU 02, 03, 16, 131, 60, never the reported ones) 2.0% of the frames
-#: fall below 5.05 and 6.4% below 5.55 (3.3% below 4.7 unwidened). The rule with the misses read
-#: on those clips and the false alarms on the synthetic clutter is at its optimum at 5.05.
-WIDENED_PERSON_THRESHOLD = 5.05
+#: The same for labelling with the covariances doubled (``widen`` 2), for the widened score:
+#: widening raises every labelling's score, clutter's most (its parts lie far in the Gaussians'
+#: tails). With widening a frame is a person when the widened decision at this threshold or the
+#: fitted model's at `DEFAULT_PERSON_THRESHOLD` says so (`biomotion.label.run.SequenceLabeller`
+#: ``fitted_threshold``). Set as the lowest threshold at which that decision takes no more of
+#: the synthetic tuning clutter for a person than the fitted model alone (`benchmarks/
+#: person_present.py --tune --widen 2`: 0.09% from 5.35 up, 0.14% at 5.30). On the development
+#: clips of real people (`benchmarks/widen_dev.py --widen 1,2 --person-threshold none`: second
+#: clips of CMU 02, 03, 16, 131, 60, never the reported ones) it judges 1.6–1.8% of the frames
+#: empty, against 3.3% for the fitted model at 4.7 and 4.0–4.9% for the widened score alone.
+WIDENED_PERSON_THRESHOLD = 5.35
 #: Half-width (frames) of the running median of the person score that the decision reads: a
 #: person does not come and go from one frame to the next, one frame's score does. Chosen on
 #: the tuning walkers (`benchmarks/person_present.py --tune`): a median of 5 frames took the
@@ -46,13 +48,17 @@ DEFAULT_PERSON_SMOOTH = 2
 #: library's own default stays "off", the paper's per-frame labelling.
 DEFAULT_TEMPORAL_FILE = "offline"
 DEFAULT_TEMPORAL_STREAM = "online"
-#: Factor by which labelling widens the triangles' covariances (`biomotion.label.model.widen_model`)
-#: of every component but the side views' (within 15° of 0 or 180°); the view and scale are
-#: still chosen with the fitted ones. 1 (the fitted model) by default: widening by 2 labels new
-#: people better where a person is known to be in view, but it raises clutter's person scores
-#: too, and no threshold kept both the real people of the development clips and the clutter of
-#: `benchmarks/bench_label.py` on the right side (docs/MODEL.md, "Widening").
-DEFAULT_WIDEN = 1.0
+#: Factor by which the command line's labelling (``label``, ``run``, ``batch``) widens the
+#: triangles' covariances (`biomotion.label.model.widen_model`) of every component but the side
+#: views' (within 15° of 0 or 180°); the view and scale are still chosen with the fitted ones, and
+#: the person-present decision takes the fitted model's second opinion (`WIDENED_PERSON_THRESHOLD`).
+#: The library's `SequenceLabeller` keeps 1, the fitted model (the paper's). Chosen on tuning
+#: data (docs/MODEL.md, "Widening"): on the development clips of real people the error modulo
+#: left/right went from 12.77% to 11.69%; on the tuning seeds (`benchmarks/any_view.py --tune`)
+#: walk 61 2.34% → 2.38%, walk-turns 62 11.18% → 11.27%, dance 63 38.88% → 28.63%; the tuning
+#: clutter was judged empty as often (99.91%), and `benchmarks/bench_label.py`'s mixed video
+#: labelled at 900–902 frames/s against 848–1015 with 1 (one sitting).
+DEFAULT_WIDEN = 2.0
 
 
 def person_threshold_for(widen: float) -> float:

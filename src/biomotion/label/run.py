@@ -64,6 +64,20 @@ def widened_components(cms: list, view_azimuths: list, widen: float) -> list:
             for cm, az in zip(cms, view_azimuths)]
 
 
+def _with_context(flags: np.ndarray, half: int) -> list[tuple[int, int]]:
+    """The ranges [lo, hi) that cover each run of True in ``flags`` ((T,) bool) with ``half``
+    frames either side (clipped to the window; overlapping ranges merged): what a smoothed
+    decision (`person_decisions`) of those frames reads."""
+    ranges: list[list[int]] = []
+    for t in np.flatnonzero(flags):
+        lo, hi = max(0, int(t) - half), min(len(flags), int(t) + half + 1)
+        if ranges and lo <= ranges[-1][1]:
+            ranges[-1][1] = hi
+        else:
+            ranges.append([lo, hi])
+    return [(lo, hi) for lo, hi in ranges]
+
+
 @dataclass
 class LabelStats:
     """What a labelling run did (filled in window by window).
@@ -92,6 +106,8 @@ class LabelStats:
     blobs_to_nearer : int      blobs of two coinciding markers (ankle and toe base, left and right twins)
                                given to the part nearer the camera
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
+    second_opinion_frames : int  judged empty by the widened labelling but a person by the
+                               fitted model's second opinion (``fitted_threshold``)
     """
 
     frames: int = 0
@@ -111,6 +127,7 @@ class LabelStats:
     temporal_changed: int = 0
     legs_exchanged: int = 0
     blobs_to_nearer: int = 0
+    second_opinion_frames: int = 0
 
     @property
     def fps(self) -> float:
@@ -193,7 +210,8 @@ class SequenceLabeller:
         Person-present threshold (nats per part): frames below it are labelled all missing and
         marked ``person=False``; None judges every frame to hold a person; "auto" (the default)
         is the threshold tuned for ``widen`` (`biomotion.label.defaults.person_threshold_for`:
-        4.7 for the fitted model, 5.05 with the covariances doubled).
+        4.7 for the fitted model, 5.35 for the widened score with the covariances doubled, where
+        ``fitted_threshold`` gives a second opinion).
     person_smooth : int
         The decision compares with the threshold the median of the scores of the frames within
         this many frames of each (inside its window; `person_decisions`); 0: each frame's own.
@@ -217,6 +235,17 @@ class SequenceLabeller:
         (0 or 180°), whose labels it made worse; the view and scale are chosen with the fitted
         covariances, since widened ones draw the likelihood's scale towards a smaller person.
         1 (the default, the paper's model) labels with the fitted ones.
+    fitted_threshold : float, "auto" or None
+        With ``widen`` above 1 and a ``person_threshold``, the frames the widened labelling
+        judges empty get a second opinion: the fitted model's decision against this threshold
+        (with the same smoothing, read over the same frames), and those it judges a person are
+        labelled by the widened model like every other person: a frame is a person when either
+        model says so. A component left unwidened (a side view's) is judged against this
+        threshold alone. "auto" (the default) is the fitted model's own threshold,
+        `DEFAULT_PERSON_THRESHOLD`, with the "auto" ``person_threshold``, and none with a
+        ``person_threshold`` given (the decision is then that threshold's alone, on every
+        component); None: the widened decision alone. A frame's labellings (the
+        widened one, the second opinion, the widened one again) share its ``time_budget``.
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
@@ -224,7 +253,7 @@ class SequenceLabeller:
                  time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | str | None = "auto",
                  temporal: str = "off", temporal_settings: TemporalSettings | None = None,
                  person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True, threads: int = 1,
-                 widen: float = 1.0):
+                 widen: float = 1.0, fitted_threshold: float | str | None = "auto"):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -240,6 +269,15 @@ class SequenceLabeller:
                                  params=("time_budget",))
         if not (np.isfinite(widen) and widen >= 1):
             raise BiomotionError(f"widen must be a number >= 1, got {widen!r}", params=("widen",))
+        if isinstance(fitted_threshold, str):
+            if fitted_threshold != "auto":
+                raise BiomotionError(f"fitted_threshold must be a number, 'auto' or None, got {fitted_threshold!r}",
+                                     params=("fitted_threshold",))
+            # a person threshold given is the decision's alone; the tuned one comes with its second opinion
+            fitted_threshold = DEFAULT_PERSON_THRESHOLD if person_threshold == "auto" else None
+        if fitted_threshold is not None and not np.isfinite(fitted_threshold):
+            raise BiomotionError(f"fitted_threshold must be a finite number, got {fitted_threshold!r}",
+                                 params=("fitted_threshold",))
         if isinstance(person_threshold, str):
             if person_threshold != "auto":
                 raise BiomotionError(f"person_threshold must be a number, 'auto' or None, got {person_threshold!r}",
@@ -250,6 +288,10 @@ class SequenceLabeller:
                                  params=("person_threshold",))
         self.time_budget = None if time_budget is None else float(time_budget)
         self.person_threshold = None if person_threshold is None else float(person_threshold)
+        #: the fitted model's threshold for its second opinion (None: no second opinion, as always
+        #: without widening or without a person threshold)
+        self.fitted_threshold = None if fitted_threshold is None or widen == 1 or person_threshold is None \
+            else float(fitted_threshold)
         check_whole(person_smooth, "person_smooth", least=0, unit=" of frames")
         self.person_smooth = int(person_smooth)
         check_whole(threads, "threads", least=1)
@@ -306,11 +348,7 @@ class SequenceLabeller:
                              np.full(n, np.inf), np.ones(n, bool), self.view_azimuths[k], s, k)
         shown = frames if s == 1.0 else [f / s for f in frames]
         st = self.stats
-        for t, res in enumerate(solve_frames(self.label_cms[k], shown, allow_missing=self.allow_missing,
-                                             max_nodes=self.max_nodes, time_budget=self.time_budget,
-                                             person_threshold=self.person_threshold,
-                                             person_smooth=self.person_smooth if self._smoothed else 0,
-                                             threads=self.threads)):
+        for t, res in enumerate(self._solve(k, shown)):
             st.infeasible_frames += not res.feasible
             st.inexact_frames += not res.exact
             st.empty_frames += not res.person
@@ -333,6 +371,38 @@ class SequenceLabeller:
         st.seconds += time.perf_counter() - t0
         self._t0 += n
         return win
+
+    def _solve(self, k: int, shown: list) -> list:
+        """`solve_frames` of ``shown`` (candidates in the model's scale) by component ``k``'s
+        labelling model, with the second opinion of its fitted model (``fitted_threshold``) on
+        the frames the widened one judges empty; a component left unwidened is judged against
+        the fitted model's threshold alone (both opinions are then its own)."""
+        half = self.person_smooth if self._smoothed else 0
+        kw = dict(allow_missing=self.allow_missing, max_nodes=self.max_nodes, time_budget=self.time_budget,
+                  threads=self.threads)
+        if self._second_opinion and self.label_cms[k] is self.cms[k]:
+            return solve_frames(self.cms[k], shown, person_threshold=self.fitted_threshold, person_smooth=half, **kw)
+        results = solve_frames(self.label_cms[k], shown, person_threshold=self.person_threshold, person_smooth=half,
+                               **kw)
+        if not self._second_opinion:
+            return results
+        empty = np.array([r.feasible and not r.person for r in results], bool)
+        taken = []
+        for lo, hi in _with_context(empty, half):  # each frame's decision reads half frames either side
+            again = solve_frames(self.cms[k], shown[lo:hi], person_threshold=self.fitted_threshold,
+                                 person_smooth=half, spent=[r.seconds for r in results[lo:hi]], **kw)
+            for t, res in zip(range(lo, hi), again):  # one frame's work shares one time budget
+                results[t].nodes += res.nodes
+                results[t].seconds = res.seconds
+                if empty[t] and res.person:
+                    taken.append(t)
+        # a person by the fitted model's word: labelled by the widened one, as every other person
+        for t, res in zip(taken, solve_frames(self.label_cms[k], [shown[t] for t in taken], person_threshold=None,
+                                              spent=[results[t].seconds for t in taken], **kw)):
+            res.nodes += results[t].nodes
+            results[t] = res
+        self.stats.second_opinion_frames += len(taken)
+        return results
 
     def priors(self, candidate: np.ndarray, values: np.ndarray, frames: list, tracks: list, *, mode: str,
                component: int) -> list:
@@ -372,14 +442,24 @@ class SequenceLabeller:
         """Whether the person decision reads a running median (`person_decisions`)."""
         return self.person_threshold is not None and self.person_smooth > 0
 
+    @property
+    def _second_opinion(self) -> bool:
+        """Whether frames the widened labelling judges empty are judged again by the fitted model."""
+        return self.fitted_threshold is not None
+
+    @property
+    def _decisions_kept(self) -> bool:
+        """Whether labelling again with the temporal prior keeps every frame's person decision."""
+        return self._smoothed or self._second_opinion
+
     def apply_prior(self, win: LabelledWindow, frames: list, priors: list) -> None:
         """Label again, with ``priors`` (one per frame, `priors`), the frames of ``win`` whose
         labels do not already take the best of them; ``win`` is updated in place. With the
-        smoothed person decision (``person_smooth``), frames judged empty stay so, and the
-        others keep their person."""
+        smoothed person decision (``person_smooth``) or the fitted model's second opinion
+        (``fitted_threshold``), frames judged empty stay so, and the others keep their person."""
         parts = self.cms[win.component].parts
         redo = frames_to_resolve(win.candidate, priors, parts)
-        if self._smoothed:
+        if self._decisions_kept:
             redo = redo[win.person[redo]]
         if not len(redo):
             return
@@ -390,7 +470,7 @@ class SequenceLabeller:
         for t, pr, res in zip(redo, priors, solve_frames(self.label_cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
-                                                         person_threshold=None if self._smoothed else self.person_threshold,
+                                                         person_threshold=None if self._decisions_kept else self.person_threshold,
                                                          threads=self.threads)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
@@ -417,7 +497,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                      person_threshold: float | str | None = "auto", temporal: str = "off",
                      temporal_settings: TemporalSettings | None = None,
                      windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH,
-                     body_check: bool = True, threads: int = 1, widen: float = 1.0) -> tuple[Labels, LabelStats]:
+                     body_check: bool = True, threads: int = 1, widen: float = 1.0,
+                     fitted_threshold: float | str | None = "auto") -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -426,7 +507,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads, widen
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads, widen, fitted_threshold
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -457,7 +538,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                            view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
                            person_threshold=person_threshold, temporal="online" if temporal == "online" else "off",
                            temporal_settings=temporal_settings, person_smooth=person_smooth, body_check=body_check,
-                           threads=threads, widen=widen)
+                           threads=threads, widen=widen, fitted_threshold=fitted_threshold)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []

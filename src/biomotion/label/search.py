@@ -547,7 +547,7 @@ class _Deferred:
 def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False, max_nodes: int = 200,
                  time_budget: float | None = None, priors: list | None = None,
                  person_threshold: float | None = None, person_smooth: int = 0,
-                 threads: int = 1) -> list[FrameResult]:
+                 threads: int = 1, spent: list | None = None) -> list[FrameResult]:
     """Globally optimal labelling of each frame (every candidate used at most once).
 
     Parameters
@@ -581,6 +581,10 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         the frames are cut into up to 4 · threads runs of at least 8, taken by the threads as
         they come free; a frame waits (below) only on frames of its own run. The decisions and labels do
         not depend on it (with ``time_budget``, only as much as on the machine's load).
+    spent : list of float, optional
+        Seconds of each frame's ``time_budget`` already used by an earlier labelling of it (a
+        second opinion, `biomotion.label.run.SequenceLabeller`): its search gets what is left,
+        and its ``seconds`` include them.
 
     Returns
     -------
@@ -655,7 +659,7 @@ def solve_frames(cm: CompiledModel, frames: list, *, allow_missing: bool = False
         A frame waits only on frames of its own run, so runs on threads do not race."""
         waiting, kept = {}, 0
         for b in range(lo, hi):
-            start = time.perf_counter()
+            start = time.perf_counter() - (0.0 if spent is None else float(spent[b]))
             cands = np.asarray(frames[b], float).reshape(-1, 4)
             if not allow_missing and len(cands) < n_parts:
                 results[b] = FrameResult({p: -1 for p in cm.parts}, _INF, 0, True, False, -_INF, False)

@@ -125,7 +125,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
         threshold (nats per part, or "auto": the one tuned for ``widen``), as `SequenceLabeller`
         (None: no time limit, no decision)
     widen : the covariance widening factor of labelling, as `SequenceLabeller` (default
-        `DEFAULT_WIDEN`, 1: the fitted model)
+        `DEFAULT_WIDEN`, 2; 1: the fitted model)
     blob, track : `BlobParams`, `TrackParams` (None: defaults)
     overlay : write ``overlay.mp4``
     truth : a truth CSV to evaluate against; None looks beside the video, False never evaluates
@@ -260,7 +260,7 @@ def _run(video, out_dir, info, seq, blob, track, overlay, truth_path, model, mod
         "settings": {"model": "default" if not model else str(model_path), "model_file": str(model_path),
                      "allow_missing": seq.allow_missing, "scale": seq.scale, "max_nodes": seq.max_nodes,
                      "time_budget_s": seq.time_budget, "person_threshold": seq.person_threshold,
-                     "widen": seq.widen,
+                     "widen": seq.widen, "fitted_threshold": seq.fitted_threshold,
                      "chunk": chunk, "temporal": seq.temporal,
                      "overlay": bool(overlay), "blob": asdict(blob), "track": asdict(track)},
         "timings": {"seconds": t_pipeline, "fps": n / t_pipeline if t_pipeline > 0 else None,

@@ -39,7 +39,9 @@ def add_label_args(p, *, offline: bool = False) -> None:
                         "labelling explains the candidates than clutter alone) is below S is judged to hold "
                         f"no person and labelled all missing (default: the threshold tuned for --widen, "
                         f"{WIDENED_PERSON_THRESHOLD:g} at 2 and {DEFAULT_PERSON_THRESHOLD:g} at 1; between and "
-                        f"beyond, linear in log F)")
+                        f"beyond, linear in log F; with F > 1 it is the widened score's, and a frame below it "
+                        f"is still a person when the fitted model's score passes {DEFAULT_PERSON_THRESHOLD:g}, "
+                        f"the side views' one threshold; an S given is the one threshold of every frame)")
     g.add_argument("--always-person", action="store_true",
                    help="judge every frame to hold a person (the paper's setting): never label a frame all "
                         "missing for want of one")
@@ -48,8 +50,11 @@ def add_label_args(p, *, offline: bool = False) -> None:
                         "proportions or gait differ from the training people's is labelled rather than left "
                         "missing; not the side-view components (within 15 degrees of 0 or 180), and the view "
                         "and scale are chosen with the fitted ones. Clutter then scores higher too: the default "
-                        "--person-threshold follows F, and at 2 rejects less clutter and searches more "
-                        f"(docs/MODEL.md, \"Widening\"). Default {DEFAULT_WIDEN:g}: the fitted model")
+                        "--person-threshold follows F, and a frame the widened labelling judges empty is a "
+                        f"person when the fitted model's score passes {DEFAULT_PERSON_THRESHOLD:g} (its second "
+                        "opinion, unless --person-threshold is given); clutter-only frames cost about twice as "
+                        "much (docs/MODEL.md, \"Widening\"). "
+                        f"Default {DEFAULT_WIDEN:g}; 1 labels with the fitted model (the paper's)")
     if offline:
         temporal_help = (f"off: label each frame alone (the paper); online: label again with a prior from the "
                          f"labels earlier frames gave the same candidate tracks; offline: from all other frames "
