@@ -78,7 +78,8 @@ def main() -> None:
                     help=f"labelling's covariance widening factor (default {DEFAULT_WIDEN:g}, as the command line)")
     ap.add_argument("--save-scores", default=None, metavar="PKL",
                     help="also write every window's scores to this pickle: {'widened': {'person': [...], 'clutter': "
-                    "[...]}, 'fitted': the same with the fitted model's, widened only}")
+                    "[...]} (None for a window whose component is not widened), 'fitted': the same with the fitted "
+                    "model's (None without widening)}")
     args = ap.parse_args()
     mix = load_labeller(args.model or default_model_path())
     cms = [compile_model(m) for m in mix.models]
@@ -89,8 +90,10 @@ def main() -> None:
     fitted = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale=None,
                               person_threshold=None) if args.widen > 1 else None
     rng = np.random.default_rng(0)
+    # per window: the labelling model's scores (None where, widened, the component is not: the
+    # fitted model's decision alone), and the fitted model's (None without widening)
     windows = {"person": [], "clutter": []}
-    second = {"person": [], "clutter": []}  # per window: the fitted scores, or None (no second opinion)
+    second = {"person": [], "clutter": []}
     seconds, frames, slowest = 0.0, 0, 0.0
     walkers = (("walk", 201), ("walk", 202), ("happy-walk", 201)) if args.tune else (("walk", 41), ("happy-walk", 42))
     for style, seed in walkers:
@@ -106,13 +109,9 @@ def main() -> None:
                 win = seq.label_window(list(fr))
                 seconds += time.perf_counter() - t0
                 frames += len(fr)
-                windows[kind].append(np.asarray(win.score, float))
-                if fitted is not None:
-                    own = np.asarray(fitted.label_window(list(fr)).score, float)
-                    widened = seq.label_cms[win.component] is not seq.cms[win.component]
-                    second[kind].append(own if widened else None)
-                    if not widened:  # judged by the fitted model alone
-                        windows[kind][-1] = np.where(own >= second_threshold, np.inf, -np.inf)
+                widened = seq.label_cms[win.component] is not seq.cms[win.component]
+                windows[kind].append(np.asarray(win.score, float) if fitted is None or widened else None)
+                second[kind].append(None if fitted is None else np.asarray(fitted.label_window(list(fr)).score, float))
     slowest = seq.stats.max_frame_seconds
     if args.save_scores:
         import pickle
@@ -122,11 +121,11 @@ def main() -> None:
     th, half = person_threshold_for(args.widen), DEFAULT_PERSON_SMOOTH
 
     def judged(kind, t, h=half):  # the labeller's decisions at threshold t, every frame of that kind
-        return np.concatenate([person_decisions(w, t, h) | (False if f is None else
-                                                             person_decisions(f, second_threshold, h))
-                               for w, f in zip(windows[kind], second[kind] or [None] * len(windows[kind]))])
+        return np.concatenate([(False if w is None else person_decisions(w, t, h))
+                               | (False if f is None else person_decisions(f, second_threshold, h))
+                               for w, f in zip(windows[kind], second[kind])])
 
-    n_person, n_clutter = (sum(map(len, windows[kind])) for kind in ("person", "clutter"))
+    n_person, n_clutter = (len(judged(kind, 0.0)) for kind in ("person", "clutter"))
     print(f"{n_person} frames with a person, {n_clutter} without; default threshold {th:g} nats/part, "
           f"median over {2 * half + 1} frames (each frame alone in brackets)"
           + (f"; widened {args.widen:g}: a person when the widened score passes the threshold or the fitted "

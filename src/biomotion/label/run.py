@@ -64,6 +64,18 @@ def widened_components(cms: list, view_azimuths: list, widen: float) -> list:
             for cm, az in zip(cms, view_azimuths)]
 
 
+def _threshold(value, name: str, *, auto: float | None) -> float | None:
+    """A threshold option (nats per part) as a float or None: ``"auto"`` gives ``auto``; raises
+    `BiomotionError` (parameter ``name``) for another string or a number that is not finite."""
+    if isinstance(value, str):
+        if value != "auto":
+            raise BiomotionError(f"{name} must be a number, 'auto' or None, got {value!r}", params=(name,))
+        value = auto
+    if value is not None and not np.isfinite(value):
+        raise BiomotionError(f"{name} must be a finite number, got {value!r}", params=(name,))
+    return None if value is None else float(value)
+
+
 def _with_context(flags: np.ndarray, half: int) -> list[tuple[int, int]]:
     """The ranges [lo, hi) that cover each run of True in ``flags`` ((T,) bool) with ``half``
     frames either side (clipped to the window; overlapping ranges merged): what a smoothed
@@ -269,29 +281,15 @@ class SequenceLabeller:
                                  params=("time_budget",))
         if not (np.isfinite(widen) and widen >= 1):
             raise BiomotionError(f"widen must be a number >= 1, got {widen!r}", params=("widen",))
-        if isinstance(fitted_threshold, str):
-            if fitted_threshold != "auto":
-                raise BiomotionError(f"fitted_threshold must be a number, 'auto' or None, got {fitted_threshold!r}",
-                                     params=("fitted_threshold",))
-            # a person threshold given is the decision's alone; the tuned one comes with its second opinion
-            fitted_threshold = DEFAULT_PERSON_THRESHOLD if person_threshold == "auto" else None
-        if fitted_threshold is not None and not np.isfinite(fitted_threshold):
-            raise BiomotionError(f"fitted_threshold must be a finite number, got {fitted_threshold!r}",
-                                 params=("fitted_threshold",))
-        if isinstance(person_threshold, str):
-            if person_threshold != "auto":
-                raise BiomotionError(f"person_threshold must be a number, 'auto' or None, got {person_threshold!r}",
-                                     params=("person_threshold",))
-            person_threshold = person_threshold_for(widen)
-        if person_threshold is not None and not np.isfinite(person_threshold):
-            raise BiomotionError(f"person_threshold must be a finite number, got {person_threshold!r}",
-                                 params=("person_threshold",))
+        # a person threshold given is the decision's alone; the tuned one comes with its second opinion
+        fitted_threshold = _threshold(fitted_threshold, "fitted_threshold",
+                                      auto=DEFAULT_PERSON_THRESHOLD if person_threshold == "auto" else None)
+        person_threshold = _threshold(person_threshold, "person_threshold", auto=person_threshold_for(widen))
         self.time_budget = None if time_budget is None else float(time_budget)
-        self.person_threshold = None if person_threshold is None else float(person_threshold)
+        self.person_threshold = person_threshold
         #: the fitted model's threshold for its second opinion (None: no second opinion, as always
         #: without widening or without a person threshold)
-        self.fitted_threshold = None if fitted_threshold is None or widen == 1 or person_threshold is None \
-            else float(fitted_threshold)
+        self.fitted_threshold = None if widen == 1 or person_threshold is None else fitted_threshold
         check_whole(person_smooth, "person_smooth", least=0, unit=" of frames")
         self.person_smooth = int(person_smooth)
         check_whole(threads, "threads", least=1)
