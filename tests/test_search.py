@@ -406,6 +406,72 @@ def test_seconds_already_spent_on_a_frame_come_off_its_search_budget(default_com
                for r in late)  # still distinct
 
 
+def test_no_labelling_scores_higher_by_the_fitted_model_than_by_the_widened_one(default_components, monkeypatch):
+    """Widening Σ → f·Σ divides every labelling's Mahalanobis terms by f and adds the same
+    K·log f to every labelling's cost (the missing parts' volumes grow as the Gaussians'
+    normalisers do), C_none and C_clutter included, so cost_f(L) − cost_w(L) + K·log f ≥ 0 for
+    every labelling L and no frame scores higher by the fitted model. The second opinion uses
+    this to judge again only the frames whose widened scores could pass the fitted threshold:
+    the same decisions and labels as judging every frame the widened labelling judges empty."""
+    import biomotion.label.run as run
+    from biomotion.label.model import widen_model
+
+    cms, azimuths = default_components
+    cm = cms[azimuths.index(90.0)]
+    wide = compile_model(widen_model(cm.model, 2.0))
+    shift = clutter_cost(wide) - clutter_cost(cm)
+    assert shift > 0 and none_cost(wide) - none_cost(cm) == pytest.approx(shift, abs=1e-9)
+    rng = np.random.default_rng(5)
+    front = project_motion(synthesize("happy-walk", seed=21, n_frames=60),
+                           OrthoCamera(azimuth=90, follow=True, px_per_m=200))
+    cands, _, _ = corrupt(front, spurious=8, drop=0.1, jitter=0.5, seed=3)
+    # sparse clutter (8-12 points), most of whose relaxed widened scores already fall below 4.7,
+    # and dense clutter (16-32), whose do not
+    frames = list(cands.frames[:30]) + [_clutter(front, t, int(rng.integers(8, 13)), rng) for t in range(30)] \
+        + [_clutter(front, t, int(rng.integers(16, 33)), rng) for t in range(30)] + list(cands.frames[30:])
+    fitted = solve_frames(cm, frames, allow_missing=True, max_nodes=100_000)
+    widened = solve_frames(wide, frames, allow_missing=True, max_nodes=100_000)
+    assert all(r.exact for r in fitted + widened)
+    for f, w, cands_t in zip(fitted, widened, frames):
+        assert f.score <= w.score + 1e-12
+        n = len(cm.parts)
+        random = []
+        for _ in range(20):  # distinct candidates, some parts missing
+            lab = np.concatenate([rng.permutation(len(cands_t)), np.full(n, -1)])[:n]
+            rng.shuffle(lab)
+            random.append(np.where(rng.random(n) < 0.3, -1, lab))
+        labellings = np.array([[r.assignment[p] for p in cm.parts] for r in (f, w)] + random)
+        gap = assignment_costs(cm.model, cands_t, labellings) - assignment_costs(wide.model, cands_t, labellings)
+        assert (gap + shift >= -1e-9).all()  # 0 only for a labelling with no Mahalanobis term (all missing)
+        np.testing.assert_allclose(assignment_costs(cm.model, cands_t, labellings[:1]), f.cost, atol=1e-6)
+    # the second opinion, judging again only the frames it may judge a person, against judging
+    # every frame the widened labelling judges empty (no bound: infinite slack)
+    kw = dict(allow_missing=True, view_azimuths=[90.0], scale=None, time_budget=None, max_nodes=100_000,
+              body_check=False, widen=2.0, person_threshold=6.3, fitted_threshold=DEFAULT_PERSON_THRESHOLD)
+    judged = []
+    real = run.solve_frames
+
+    def counting(model, shown, **options):
+        if model is cm:
+            judged.append(len(shown))
+        return real(model, shown, **options)
+
+    monkeypatch.setattr(run, "solve_frames", counting)
+    wins = {}
+    for slack in (run._SCORE_SLACK, np.inf):
+        monkeypatch.setattr(run, "_SCORE_SLACK", slack)
+        judged.clear()
+        seq = SequenceLabeller([cm], **kw)
+        wins[slack] = (seq.label_window(frames), sum(judged), seq.stats.second_opinion_frames)
+    (bounded, n_bounded, so_bounded), (every, n_every, so_every) = wins.values()
+    np.testing.assert_array_equal(bounded.person, every.person)
+    np.testing.assert_array_equal(bounded.candidate, every.candidate)
+    assert so_bounded == so_every
+    # the second opinion had work (persons the high widened threshold rejects), and the bound
+    # spared it most of the sparse clutter (30 frames, less the smoothing's context)
+    assert so_every >= 20 and n_every - n_bounded >= 20
+
+
 def test_second_opinion_reads_each_decision_over_the_frames_it_needs():
     """The ranges the second opinion labels cover every flagged frame with the smoothing's
     frames either side, so a decision read inside a range is the whole window's."""

@@ -254,6 +254,12 @@ def widen_model(model: LabelModel, factor: float) -> LabelModel:
     seen near its mean costs the same against "missing" as before and one in the tails costs
     less. The means, presence priors and full-body Gaussian are unchanged.
 
+    Every labelling's cost changes by the same K·log f (K: half the coordinates the labelling
+    density spans, the same for every presence pattern) less (1 − 1/f) times its Mahalanobis
+    terms, so no labelling, and no frame, scores higher as a person under the fitted model
+    than under the widened one (`biomotion.label.run.SequenceLabeller` uses this to skip the
+    fitted model's second opinion where it cannot pass its threshold).
+
     Parameters
     ----------
     model : LabelModel

@@ -76,6 +76,12 @@ def _threshold(value, name: str, *, auto: float | None) -> float | None:
     return None if value is None else float(value)
 
 
+#: Nats per part added to the widened scores before they bound the fitted model's (rounding:
+#: the bound holds with a margin of (1 − 1/f)·(Mahalanobis terms)/N, which is 0 only for a
+#: labelling exactly at every triangle's mean)
+_SCORE_SLACK = 1e-9
+
+
 def _with_context(flags: np.ndarray, half: int) -> list[tuple[int, int]]:
     """The ranges [lo, hi) that cover each run of True in ``flags`` ((T,) bool) with ``half``
     frames either side (clipped to the window; overlapping ranges merged): what a smoothed
@@ -258,6 +264,9 @@ class SequenceLabeller:
         ``person_threshold`` given (the decision is then that threshold's alone, on every
         component); None: the widened decision alone. A frame's labellings (the
         widened one, the second opinion, the widened one again) share its ``time_budget``.
+        No frame scores higher under the fitted model than under the widened one
+        (`biomotion.label.model.widen_model`), so the fitted model judges again only the
+        frames whose widened scores, with the same smoothing, pass its threshold.
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
@@ -384,15 +393,21 @@ class SequenceLabeller:
                                **kw)
         if not self._second_opinion:
             return results
+        # No labelling scores higher by the fitted model than by the widened one (`widen_model`),
+        # and each frame's widened score bounds its own from above, so the widened scores, judged
+        # against the fitted threshold with the same smoothing, bound the second opinion: only the
+        # frames it may judge a person are judged again (on clutter, most are not).
+        upper = np.array([r.score for r in results], float) + _SCORE_SLACK
         empty = np.array([r.feasible and not r.person for r in results], bool)
+        doubtful = empty & person_decisions(upper, self.fitted_threshold, half)
         taken = []
-        for lo, hi in _with_context(empty, half):  # each frame's decision reads half frames either side
+        for lo, hi in _with_context(doubtful, half):  # each frame's decision reads half frames either side
             again = solve_frames(self.cms[k], shown[lo:hi], person_threshold=self.fitted_threshold,
                                  person_smooth=half, spent=[r.seconds for r in results[lo:hi]], **kw)
             for t, res in zip(range(lo, hi), again):  # one frame's work shares one time budget
                 results[t].nodes += res.nodes
                 results[t].seconds = res.seconds
-                if empty[t] and res.person:
+                if doubtful[t] and res.person:  # (the others' decisions here may read past lo, hi)
                     taken.append(t)
         # a person by the fitted model's word: labelled by the widened one, as every other person
         for t, res in zip(taken, solve_frames(self.label_cms[k], [shown[t] for t in taken], person_threshold=None,
