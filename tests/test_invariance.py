@@ -239,6 +239,36 @@ def test_scale_search_on_a_motion_the_model_explains_poorly():
         assert abs(np.log(s)) < 0.05, (seed, s)
 
 
+def test_a_person_never_seen_whole_still_gets_a_view_and_a_size():
+    """When no frame of a window has as many candidates as the model has parts (two markers of
+    every frame missing, no clutter), the view and scale are chosen from the frames with at
+    least half as many, scored with missing parts allowed, and the window is labelled from its
+    own side (before, the mixture's first component labelled it: the 0° side view for a walker
+    seen at 60°); without missing parts, and with too few candidates, there is no choice, and
+    a mixture that has never made one reports the view as unknown."""
+    from biomotion.label.run import SequenceLabeller
+    from biomotion.label.scale import choose_view_and_scale, sparse_least
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(m) for m in mix.models]
+    n_parts = len(cms[0].parts)
+    test = synthesize("walk", seed=5, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=60, px_per_m=250, follow=True)
+    cands, _, kept = corrupt(project_motion(test, cam), drop_per_frame=2, jitter=0.3, seed=1)
+    assert max(len(f) for f in cands.frames) < n_parts
+    assert choose_view_and_scale(cms, cands.frames) is None
+    k, s = choose_view_and_scale(cms, cands.frames, allow_missing=True)
+    assert mix.azimuths[k] in (60.0, 300.0)  # its own view or the mirror one (the same dots)
+    assert s == pytest.approx(1.25, rel=0.05)
+    labels, st = label_candidates(cms, cands, allow_missing=True, scale="auto", view_azimuths=mix.azimuths)
+    assert st.views == [mix.azimuths[k]]
+    assert evaluate_labels(labels, kept)["label_error_mod_swap"] < 0.05  # 22.6% by the 0° component
+    few = [f[:sparse_least(n_parts) - 1] for f in cands.frames]
+    assert choose_view_and_scale(cms, few, allow_missing=True) is None
+    seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale="auto")
+    assert seq.label_window(few).view is None and seq.stats.views == [None]
+
+
 def test_stage_dimensions_count_the_coordinates_each_stage_explains():
     """With relative features, k present parts that are joined explain 4(k − 1) image
     coordinates (their positions and velocities relative to one another): a stage adds its free

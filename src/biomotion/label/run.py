@@ -345,14 +345,18 @@ class SequenceLabeller:
         if frames and (self.scale == "auto" or len(self.cms) > 1):
             got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
                                         search=self.search,
-                                        previous=(self._k, self._s) if self._tracking else None)
+                                        previous=(self._k, self._s) if self._tracking else None,
+                                        allow_missing=self.allow_missing)
             if got is not None:  # else keep the previous window's view and scale
                 self._k, self._s = got
                 self._tracking = True
         k, s = self._k, self._s
         n = len(frames)
+        # a mixture whose view no window has shown yet (no frame with enough candidates) labels
+        # with its first component, and reports the view as unknown
+        view = self.view_azimuths[k] if self._tracking or len(self.cms) == 1 else None
         win = LabelledWindow(np.full((n, len(PARTS)), -1, dtype=int), np.full((n, len(PARTS), 4), np.nan),
-                             np.full(n, np.inf), np.ones(n, bool), self.view_azimuths[k], s, k)
+                             np.full(n, np.inf), np.ones(n, bool), view, s, k)
         shown = frames if s == 1.0 else [f / s for f in frames]
         st = self.stats
         for t, res in enumerate(self._solve(k, shown)):
@@ -371,7 +375,7 @@ class SequenceLabeller:
                                                       component=k))
         if n:
             st.scales.append(s)
-            st.views.append(self.view_azimuths[k])
+            st.views.append(view)
             st.components.append(k)
         st.frames += n
         st.candidates += int(sum(len(f) for f in frames))

@@ -54,6 +54,16 @@ grid scale and for every view component (12 × 22 × 12 runs at most per window)
 would take hours; such a frame is still labelled, with the view and scale of its window. A
 window with no usable frame keeps the previous window's view and scale.
 
+Sparse windows. A person partly hidden in every frame (a clean point-light display seen from
+the side, whose far hip and shoulder are behind the near ones, or a detector that merges two
+markers) can leave every frame of a window with fewer candidates than parts. When the labelling
+allows missing parts (``allow_missing``), such a window is judged from its frames with at least
+half as many candidates as parts (`sparse_least`), every choice and grid scored with missing
+parts allowed. Before, the window kept the previous window's view, or the first component when
+there was none: a walker seen at 60° with two markers of every frame missing (14 candidates for
+16 parts, no clutter) was labelled by the default model's 0° side view at 22.6% error modulo
+left/right, and is now labelled by its 60° component at 3.3% (`tests/test_invariance.py`).
+
 Tracking. A person's view and size change slowly from one window to the next, so once a window
 has been searched in full, the next one is searched near its answer: every component at the
 previous scale, then the fine grid round the previous scale for the
@@ -87,7 +97,7 @@ import numpy as np
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables
 
-__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale"]
+__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale", "sparse_least"]
 
 
 
@@ -153,8 +163,11 @@ def _totals(costs: np.ndarray, clip: float) -> np.ndarray:
     return np.nansum(np.where(np.isnan(excess), clip, excess), axis=1)
 
 
-def _sample(frames: list, n_parts: int, k: int, most: int) -> list:
-    usable = [i for i, f in enumerate(frames) if n_parts <= len(f) <= most]
+def _sample(frames: list, n_parts: int, k: int, most: int, *, least: int | None = None) -> list:
+    """Up to ``k`` evenly spaced frames with ``least`` (default ``n_parts``) to ``most``
+    candidates, as float arrays."""
+    least = n_parts if least is None else least
+    usable = [i for i, f in enumerate(frames) if least <= len(f) <= most]
     if not usable:
         return []
     pick = np.unique(np.linspace(0, len(usable) - 1, min(k, len(usable))).round().astype(int))
@@ -162,7 +175,7 @@ def _sample(frames: list, n_parts: int, k: int, most: int) -> list:
 
 
 def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
-            search: "ScaleSearch") -> tuple[float, bool]:
+            search: "ScaleSearch", *, sparse: bool = False) -> tuple[float, bool]:
     """The best scale within ``step`` (log units) of ``centre``, and whether it lies inside
     the fine grid (False: at its edge, so the best may lie beyond).
 
@@ -172,7 +185,7 @@ def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
     log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
     fine = np.exp(log_fine)
     got = _parabola(log_fine, _totals(_grid_costs(cm, sample, fine), search.clip))
-    if got[1]:
+    if got[1] or sparse:  # (frames with fewer candidates than parts have no all-present labelling)
         return got
     return _parabola(log_fine, _totals(_grid_costs(cm, sample, fine, allow_missing=False), search.clip))
 
@@ -232,7 +245,8 @@ def _best_component(cms: list, sample: list, scale: float, search: "ScaleSearch"
 
 def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None,
                           search: "ScaleSearch | None" = None,
-                          previous: tuple[int, float] | None = None) -> tuple[int, float] | None:
+                          previous: tuple[int, float] | None = None,
+                          allow_missing: bool = False) -> tuple[int, float] | None:
     """The component (view) and scale factor that best explain ``frames``.
 
     Parameters
@@ -246,14 +260,23 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     previous : (component index, scale), optional
         The previous window's answer: with it, the scale is searched near the previous one
         (tracking, see the module docstring) and in full only when it has moved too far.
+    allow_missing : bool
+        The labelling will allow missing parts: when no frame has as many candidates as parts,
+        the frames with at least half as many (`sparse_least`) are used instead, every choice
+        scored with missing parts allowed (a person partly hidden in every frame of the window
+        is still seen from some side and at some size).
 
     Returns
     -------
-    (component index, scale) or None when no frame has as many candidates as parts (and at
-    most ``search.max_candidates``).
+    (component index, scale) or None when no frame has as many candidates as parts (with
+    ``allow_missing``, half as many) and at most ``search.max_candidates``.
     """
     search = search or ScaleSearch()
-    sample = _sample(frames, len(cms[0].parts), search.sample, search.max_candidates)
+    n_parts = len(cms[0].parts)
+    sample = _sample(frames, n_parts, search.sample, search.max_candidates)
+    sparse = not sample and allow_missing
+    if sparse:
+        sample = _sample(frames, n_parts, search.sample, search.max_candidates, least=sparse_least(n_parts))
     if not sample:
         return None
     if scale is not None:
@@ -263,12 +286,19 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     if previous is not None and search.track:
         s0 = float(np.clip(previous[1], search.lo, search.hi))
         k = _best_component(cms, sample, s0, search)
-        s, inside = _refine(cms[k], sample, s0, step, search)
+        s, inside = _refine(cms[k], sample, s0, step, search, sparse=sparse)
         if inside:
             return k, s
-    best = _best_row(_component_costs(cms, grid, allow_missing=False), len(cms) * len(grid), sample, search)
+    best = _best_row(_component_costs(cms, grid, allow_missing=sparse), len(cms) * len(grid), sample, search)
     k, g = divmod(best, len(grid))
-    return k, _refine(cms[k], sample, float(grid[g]), step, search)[0]
+    return k, _refine(cms[k], sample, float(grid[g]), step, search, sparse=sparse)[0]
+
+
+def sparse_least(n_parts: int) -> int:
+    """The fewest candidates a frame needs to take part in the view and scale choice when no
+    frame of the window has as many as the model has parts (`choose_view_and_scale`
+    ``allow_missing``): half the parts, at least 3."""
+    return max(3, n_parts // 2)
 
 
 def estimate_scale(cm: CompiledModel, frames: list, *, search: ScaleSearch | None = None) -> float | None:
