@@ -226,6 +226,39 @@ def test_check_puts_exchanged_legs_back_and_leaves_right_ones(walkers_150):
     np.testing.assert_allclose(vals[:, 2:], np.concatenate([test.xy, test.v], -1)[:, 2:])
 
 
+def test_a_swap_must_gain_more_by_the_full_body_than_it_costs_the_triangles(walkers_150):
+    """With the triangles' cost of each swap given, a frame's legs are exchanged only where the
+    full-body log density gains more than that: the two experts' log likelihoods summed; the
+    callable is asked about the frames the full body would swap, with their swapped labels."""
+    train, test = walkers_150
+    body = fit_full_body(train, PARTS)
+    T = test.n_frames
+    perm = leg_swap(PARTS)
+    want = np.tile(np.arange(16), (T, 1))
+    vals0 = np.concatenate([test.xy, test.v], -1)
+    bad = np.arange(T) % 2 == 1
+    cand0, vals_bad = want.copy(), vals0.copy()
+    cand0[bad], vals_bad[bad] = want[bad][:, perm], vals0[bad][:, perm]
+    gain = body.log_densities(vals_bad[:, perm], np.ones((T, 16), bool)) - body.log_densities(vals_bad, np.ones((T, 16), bool))
+    asked = []
+
+    def increase(frames, swapped):
+        asked.append(frames.copy())
+        np.testing.assert_array_equal(swapped, want[frames])  # the labels put back
+        return np.where(frames % 4 == 1, gain[frames] + 1.0, gain[frames] - 1.0)  # frames 1, 5, 9, ...: too costly
+
+    cand, vals = cand0.copy(), vals_bad.copy()
+    changed = check_leg_swaps(body, cand, vals, triangle_cost_increase=increase)
+    np.testing.assert_array_equal(asked[0], np.flatnonzero(bad))
+    kept = bad & (np.arange(T) % 4 == 1)
+    assert changed == bad.sum() - kept.sum() > 0
+    np.testing.assert_array_equal(cand[~kept], want[~kept])
+    np.testing.assert_array_equal(cand[kept], cand0[kept])
+    # a cost increase of nothing is the full body's decision alone
+    cand, vals = cand0.copy(), vals_bad.copy()
+    assert check_leg_swaps(body, cand, vals, triangle_cost_increase=lambda f, s: np.zeros(len(f))) == bad.sum()
+
+
 def test_check_scales_values_like_the_dp(walkers_150):
     """Shown 2.5x larger, the frames are checked after dividing by the scale."""
     train, test = walkers_150

@@ -23,11 +23,26 @@ markers included: the geometry is what is learned), with its eigenvalues raised 
 knee, ankle and foot exchanged) are scored by the full-body density of the parts they label,
 marginalised over the missing ones (exact for a Gaussian): the values of the present parts S
 relative to the first of them, r, are y = M z with z the stored vector and M the differences
-s − r for s ∈ S \\ {r}, so y ~ N(M μ, M Σ Mᵀ). The labelling with the higher density is kept.
+s − r for s ∈ S \\ {r}, so y ~ N(M μ, M Σ Mᵀ). The swap is made when the full-body log density
+gains more than the swap costs the triangles (their cost of L' less that of L, by the fitted
+triangles of the component that labelled the frame: `SequenceLabeller` passes it as
+``triangle_cost_increase``): the two models' log likelihoods are summed, as two experts' are.
 The same candidates are used either way, so the clutter's share of the cost is unchanged, and
 the two labellings explain the same number of coordinates; nothing is tuned. It runs on each
 frame's own labelling, before the temporal labeller's votes (`biomotion.label.temporal`), so
 that the votes carry the corrected legs.
+
+Until 2026-12-24 the full-body density decided alone. For a person unlike the training data it
+can prefer the wrong legs where the triangles are sure of the right ones: at 30° on the
+leave-one-subject-out benchmark two subjects (CMU 01 and 17, found by looking at that
+benchmark's worst settings; their clips at 250 px/m, static camera, labelled by the one
+component trained on every other subject) had their legs exchanged in 16 and 34 of 60 frames,
+18.8% and 39.7% label error against 5.4% and 6.9% without the check; with the sum, 5.4% and
+18.5%. The sum was kept on the development and tuning data alone: on the development clips of
+`benchmarks/widen_dev.py` at 0, 30, 60, 90 and 150° it gave 10.47% modulo left/right against
+10.51% (11.43% without the check; 0° 23.5% → 24.1%, 60° 5.8% → 5.2%), and on the tuning seeds
+of `benchmarks/any_view.py --tune` walk 61 and walk-turns 62 were unchanged (2.38%, 11.27%)
+and dance 63 went from 28.52% to 26.07%.
 
 Measured on the development clips (from rendered pixels, 100 and 250 px/m, static camera,
 online temporal labeller, modulo left/right): 2.3% → 0.8% at 30°, 1.9% → 0.7% at 150°,
@@ -228,7 +243,7 @@ def leg_swap(parts: tuple[str, ...]) -> np.ndarray | None:
 
 
 def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.ndarray, *,
-                    scale: float = 1.0) -> int:
+                    scale: float = 1.0, triangle_cost_increase=None) -> int:
     """Exchange the legs of the frames whose leg swap the full-body density prefers (in place).
 
     Parameters
@@ -237,6 +252,12 @@ def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.nd
     candidate : ndarray (T, 16) int, candidate per part (−1 missing), over `biomotion.body.PARTS`
     values : ndarray (T, 16, 4), the chosen candidates' (x, y, vx, vy), image pixels
     scale : the frames' scale (values are divided by it, as the DP's candidates were)
+    triangle_cost_increase : callable, optional
+        ``f(frames, swapped)`` → (k,) nats: for the frames ``frames`` ((k,) indices) whose swap
+        the full-body density prefers, the triangles' cost of the swapped labelling ``swapped``
+        ((k, 16) candidates) less that of the frame's own. With it, a swap is made only where
+        the full-body log density gains more than that (both experts' log likelihoods summed:
+        module docstring, "The check"); without it, wherever the full-body density prefers it.
 
     Returns
     -------
@@ -254,7 +275,13 @@ def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.nd
         return 0
     x = np.nan_to_num(values[todo][:, cols]) / scale
     p = present[todo]
-    swap = todo[body.log_densities(x[:, perm], p[:, perm]) > body.log_densities(x, p)]
+    gain = body.log_densities(x[:, perm], p[:, perm]) - body.log_densities(x, p)
+    preferred = gain > 0
+    swap = todo[preferred]
+    if len(swap) and triangle_cost_increase is not None:
+        swapped = candidate[swap].copy()
+        swapped[:, cols] = candidate[swap][:, swapped_cols]
+        swap = swap[gain[preferred] > np.asarray(triangle_cost_increase(swap, swapped), float)]
     if len(swap):
         candidate[swap[:, None], cols] = candidate[swap][:, swapped_cols]
         values[swap[:, None], cols] = values[swap][:, swapped_cols]
