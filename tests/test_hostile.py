@@ -335,6 +335,23 @@ def _candidates_file(path, frames):
     path.write_text("\n".join(rows) + "\n")
 
 
+def test_frames_without_any_candidate_get_the_detectors_advice_not_allow_missing(work, tmp_path):
+    """A candidates file with no candidate at all (nothing was detected) says so, in one warning
+    that points at the detector's thresholds; --allow-missing, which cannot help, is advised
+    only where some frames had candidates but fewer than the parts."""
+    _candidates_file(tmp_path / "none.csv", [np.zeros((0, 4))] * 3)
+    code, _, err = run_cli("label", "--candidates", tmp_path / "none.csv", "--model", work / "model.json",
+                           "--out", tmp_path / "l.csv")
+    assert code == 0, err
+    _one_warning(err, "no candidates in any of the 3 frame(s)", "--k-sigma", "--min-contrast")
+    assert "--allow-missing" not in err
+    _candidates_file(tmp_path / "few.csv", [np.zeros((0, 4)), np.random.default_rng(0).uniform(0, 300, (3, 4))])
+    code, _, err = run_cli("label", "--candidates", tmp_path / "few.csv", "--model", work / "model.json",
+                           "--out", tmp_path / "l2.csv")
+    assert code == 0, err
+    _one_warning(err, "2 frame(s) had fewer candidates than", "--allow-missing")
+
+
 def test_a_frame_over_the_candidate_limit_is_not_searched(work, tmp_path, monkeypatch):
     rng = np.random.default_rng(0)
     frames = [rng.uniform(0, 300, (n, 4)) for n in (12, 40, 12)]

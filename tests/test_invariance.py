@@ -261,12 +261,12 @@ def test_a_person_never_seen_whole_still_gets_a_view_and_a_size():
     assert mix.azimuths[k] in (60.0, 300.0)  # its own view or the mirror one (the same dots)
     assert s == pytest.approx(1.25, rel=0.05)
     labels, st = label_candidates(cms, cands, allow_missing=True, scale="auto", view_azimuths=mix.azimuths)
-    assert st.views == [mix.azimuths[k]]
+    assert st.views == [mix.azimuths[k]] and st.chosen_windows == 1
     assert evaluate_labels(labels, kept)["label_error_mod_swap"] < 0.05  # 22.6% by the 0° component
     few = [f[:sparse_least(n_parts) - 1] for f in cands.frames]
     assert choose_view_and_scale(cms, few, allow_missing=True) is None
     seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale="auto")
-    assert seq.label_window(few).view is None and seq.stats.views == [None]
+    assert seq.label_window(few).view is None and seq.stats.views == [None] and seq.stats.chosen_windows == 0
 
 
 def test_stage_dimensions_count_the_coordinates_each_stage_explains():

@@ -126,6 +126,10 @@ class LabelStats:
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
     second_opinion_frames : int  judged empty by the widened labelling but a person by the
                                fitted model's second opinion (``fitted_threshold``)
+    chosen_windows : int       windows whose view and scale were chosen from their own frames
+                               (`choose_view_and_scale`); the others (no frame with enough
+                               candidates, or one component at a known scale) keep the previous
+                               window's
     """
 
     frames: int = 0
@@ -146,6 +150,7 @@ class LabelStats:
     legs_exchanged: int = 0
     blobs_to_nearer: int = 0
     second_opinion_frames: int = 0
+    chosen_windows: int = 0
 
     @property
     def fps(self) -> float:
@@ -350,6 +355,7 @@ class SequenceLabeller:
             if got is not None:  # else keep the previous window's view and scale
                 self._k, self._s = got
                 self._tracking = True
+                self.stats.chosen_windows += 1
         k, s = self._k, self._s
         n = len(frames)
         # a mixture whose view no window has shown yet (no frame with enough candidates) labels

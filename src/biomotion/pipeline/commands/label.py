@@ -105,7 +105,9 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str, threads: int =
     say(f"labelled {st.frames} frames ({st.mean_candidates:.1f} candidates per frame) in "
         f"{st.seconds:.2f} s ({st.fps:.0f} frames/s" + (f" on {threads} threads" if threads > 1 else "")
         + f") with {model_name}"
-        f"; scale x{st.scale_median:.3g} of the model's" + (" (estimated)" if scale == "auto" else "")
+        f"; scale x{st.scale_median:.3g} of the model's"
+        + ((" (estimated)" if st.chosen_windows else " (not estimated: no frame had enough candidates)")
+           if scale == "auto" else "")
         + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "")
         + f"; {st.empty_frames} frame(s) judged to hold no person"
         + (f"; legs exchanged by the full-body check in {st.legs_exchanged} frame(s)" if st.legs_exchanged else "")
@@ -117,7 +119,10 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str, threads: int =
 
 def warn_about(stats: dict, *, n_parts: int | None = None) -> None:
     """The warnings of a labelling run, from its `LabelStats` as a dict (``label`` and ``run``)."""
-    if stats["infeasible_frames"]:
+    if stats["frames"] and not stats["candidates"]:  # --allow-missing would not help
+        warn(f"no candidates in any of the {stats['frames']} frame(s): nothing was labelled (no bright markers "
+             "were detected; --k-sigma, --min-contrast and --min-area of detect and run set what counts as one)")
+    elif stats["infeasible_frames"]:
         parts = f"the {n_parts} parts" if n_parts else "the parts"
         warn(f"{stats['infeasible_frames']} frame(s) had fewer candidates than {parts} and were labelled all "
              "missing (use --allow-missing)")
