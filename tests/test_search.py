@@ -407,29 +407,29 @@ def test_seconds_already_spent_on_a_frame_come_off_its_search_budget(default_com
 
 
 def test_a_labellings_cost_is_the_brute_force_sum_of_its_stages(compiled):
-    """`labelling_cost` (the DP forced onto one labelling) equals the exhaustive reference's cost
-    of the same labelling, with and without missing parts; a candidate shared within a
+    """`labelling_costs` (the DP forced onto each labelling) equals the exhaustive reference's
+    cost of the same labellings, with and without missing parts; a candidate shared within a
     triangle, or a part missing without the missing state, is not allowed (inf)."""
-    from biomotion.label.search import labelling_cost
+    from biomotion.label.search import labelling_costs
 
     rng = np.random.default_rng(3)
     truth = project_motion(synthesize("walk", seed=5, n_frames=10), OrthoCamera(azimuth=60, follow=True, px_per_m=200))
     cands = corrupt(truth, spurious=4, jitter=0.5, seed=1)[0].frames
     n = len(compiled.parts)
     for f in cands[:5]:
-        labellings = [rng.permutation(len(f))[:n] for _ in range(3)]
-        with_missing = [np.where(rng.random(n) < 0.3, -1, lab) for lab in labellings]
+        labellings = np.array([rng.permutation(len(f))[:n] for _ in range(3)])
+        with_missing = np.where(rng.random(labellings.shape) < 0.3, -1, labellings)
         for labs, am in ((labellings, False), (with_missing, True)):
-            want = assignment_costs(compiled.model, f, np.array(labs))
-            got = [labelling_cost(compiled, f, lab, allow_missing=am) for lab in labs]
-            np.testing.assert_allclose(got, want, atol=1e-6)
-        assert labelling_cost(compiled, f, with_missing[0], allow_missing=False) == np.inf or (with_missing[0] >= 0).all()
+            np.testing.assert_allclose(labelling_costs(compiled, f, labs, allow_missing=am),
+                                       assignment_costs(compiled.model, f, labs), atol=1e-6)
+        np.testing.assert_array_equal(labelling_costs(compiled, f, with_missing, allow_missing=False) == np.inf,
+                                      (with_missing < 0).any(1))
     tri = compiled.model.triangles[0].parts
     shared = np.arange(n)
     shared[list(compiled.parts).index(tri[1])] = shared[list(compiled.parts).index(tri[0])]
-    assert labelling_cost(compiled, cands[0], shared) == np.inf
+    assert labelling_costs(compiled, cands[0], shared[None])[0] == np.inf
     with pytest.raises(BiomotionError):
-        labelling_cost(compiled, cands[0], np.arange(n - 1))
+        labelling_costs(compiled, cands[0], np.arange(n - 1)[None])
 
 
 def test_no_labelling_scores_higher_by_the_fitted_model_than_by_the_widened_one(default_components, monkeypatch):

@@ -26,7 +26,7 @@ from ..limits import limit
 from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, DEFAULT_PERSON_THRESHOLD,
                        DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET, person_threshold_for)
 from .dp import CompiledModel, solve_frames
-from .search import check_whole, labelling_cost, person_decisions
+from .search import check_whole, labelling_costs, person_decisions
 from .fullbody import check_leg_swaps, give_merged_blobs_to_nearer
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
@@ -431,15 +431,15 @@ class SequenceLabeller:
         return results
 
     def _cost_increase(self, k: int, shown: list, original: np.ndarray, swapped: np.ndarray) -> np.ndarray:
-        """The fitted triangles' cost (component ``k``, `labelling_cost`) of each ``swapped``
+        """The fitted triangles' cost (component ``k``, `labelling_costs`) of each ``swapped``
         labelling ((n, 16) candidates) less that of its ``original``, on frames ``shown`` (in the
         model's scale): what a leg swap must gain by the full-body density (`check_leg_swaps`;
         the fitted triangles, as the full-body Gaussian is the fitted model's)."""
         cm = self.cms[k]
         cols = [PART_INDEX[p] for p in cm.parts]
-        return np.array([labelling_cost(cm, f, b[cols], allow_missing=self.allow_missing)
-                         - labelling_cost(cm, f, a[cols], allow_missing=self.allow_missing)
-                         for f, a, b in zip(shown, original, swapped)])
+        costs = [labelling_costs(cm, f, np.stack([a[cols], b[cols]]), allow_missing=self.allow_missing)
+                 for f, a, b in zip(shown, original, swapped)]
+        return np.array([c[1] - c[0] for c in costs])
 
     def priors(self, candidate: np.ndarray, values: np.ndarray, frames: list, tracks: list, *, mode: str,
                component: int) -> list:

@@ -65,7 +65,7 @@ from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables, min_marginals
 
 __all__ = ["FrameResult", "solve_frame", "solve_frames", "person_decisions", "check_whole", "dp_frame", "none_cost", "clutter_cost", "nobody",
-           "labelling_cost"]
+           "labelling_costs"]
 
 _INF = np.inf
 
@@ -203,32 +203,35 @@ def dp_frame(cm: CompiledModel, cands: np.ndarray, *, allow_missing: bool = Fals
     return res
 
 
-def labelling_cost(cm: CompiledModel, cands: np.ndarray, labels: np.ndarray, *, allow_missing: bool = True) -> float:
-    """The cost (nats) of one labelling of a frame by ``cm``: the DP with every part forced onto
-    its state (so the same sum of stage costs the DP minimises).
+def labelling_costs(cm: CompiledModel, cands: np.ndarray, labels: np.ndarray, *, allow_missing: bool = True) -> np.ndarray:
+    """The cost (nats) of each of some labellings of one frame by ``cm``: the DP with every part
+    forced onto its state (so the same sum of stage costs the DP minimises), on one set of the
+    frame's tables.
 
     Parameters
     ----------
     cm : CompiledModel
     cands : ndarray (m, 4), the frame's candidates in the model's scale
-    labels : ndarray (n_parts,) int, each of ``cm.parts``' candidate (−1: missing)
+    labels : ndarray (k, n_parts) int, each labelling's candidate for each of ``cm.parts`` (−1: missing)
     allow_missing : bool
         Score with the missing state's stack (presence priors included); without it no part may
         be −1.
 
     Returns
     -------
-    float, inf when the labelling is not allowed (a part missing without ``allow_missing``, or
-    one candidate given to two parts of a triangle).
+    ndarray (k,), inf for a labelling that is not allowed (a part missing without
+    ``allow_missing``, or one candidate given to two parts of a triangle).
     """
     frame = _Frame(cm, np.asarray(cands, float).reshape(-1, 4), allow_missing, None)
     labels = np.asarray(labels, int)
-    if labels.shape != (len(cm.parts),) or (labels >= frame.m).any():
-        raise BiomotionError(f"a labelling of {len(cm.parts)} parts over {frame.m} candidates was expected")
-    if not allow_missing and (labels < 0).any():
-        return _INF
-    res = frame.solve(None, {p: (int(c) if c >= 0 else frame.m) for p, c in zip(cm.parts, labels)})
-    return _INF if res is None else res.cost
+    if labels.ndim != 2 or labels.shape[1] != len(cm.parts) or (labels >= frame.m).any():
+        raise BiomotionError(f"labellings of {len(cm.parts)} parts over {frame.m} candidates were expected")
+    out = np.full(len(labels), _INF)
+    for i, lab in enumerate(labels):
+        if allow_missing or (lab >= 0).all():
+            res = frame.solve(None, {p: (int(c) if c >= 0 else frame.m) for p, c in zip(cm.parts, lab)})
+            out[i] = _INF if res is None else res.cost
+    return out
 
 
 def _conflict(assign: dict) -> tuple[list[str], int] | None:
