@@ -32,16 +32,15 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   component, one sitting, 2026-12-18, min of 25 runs): tables 0.17 → 0.075 ms, the DP 0.52 →
   0.37 ms, `min_marginals` 1.33 → 0.95 ms, the same numbers bit for bit; the batched numpy
   path takes 3.7 ms a frame. The stage's minimum over the free part is then taken for four
-  states of the edge's second part at once (`_min_plus_row`: each row entry read once for four
-  independent minima): the DP 0.62 → 0.52 ms on the same kind of frame (a slower sitting,
-  medians of 12 alternating rounds, 2026-12-18), the same numbers bit for bit.
+  states of the edge's second part at once (each row entry read once for four independent
+  minima): the DP 0.62 → 0.52 ms on the same kind of frame (a slower sitting, medians of 12
+  alternating rounds, 2026-12-18), the same numbers bit for bit.
   The forward pass no longer records which presence pattern gave each minimum (an int64 per
   stage and state pair, written in the innermost loop, which kept that loop from
   vectorising): the edge states (b, c) fix the edge parts' presence, so only the free part's
   is open, and the backtracking computes both numbers again for the one (b, c) of each stage
-  it visits (`_pattern_value`: the same sums in the same order, ties to the pattern the forward
-  pass met first). `_min_plus_row` is inlined into the forward pass (numba calls between
-  compiled functions are not free). Where a part's states are every real one in order, the
+  it visits (the same sums in the same order, ties to the pattern the forward pass met
+  first). Where a part's states are every real one in order, the
   inner loops index by the loop counter itself (numba cannot know that a state read from a
   list is ≥ 0, so it adds Python's wraparound of negative indices to every access, and that
   kept the loops scalar). Message slots are stored on their first write instead of zeroed and
@@ -56,6 +55,25 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   ran the scalar loops over its list: running such a part over all its states took that DP
   run from 239 to 185 µs at m = 32 and from 972 to 757 µs at m = 64 (the same sitting), with
   the same numbers.
+  The forward pass and the backtracking call no compiled function that takes an array and
+  take no array views inside their stage and pattern loops (2026-12-24): numba counts the
+  references of every array passed to a function or viewed, each a call into its runtime, and
+  at about 250 of them per stage and pattern those calls cost as much as a small pattern's
+  work (a DP run at m = 1 took 45 µs, 2.6 µs of it outside the pattern loop). So the free
+  part's terms and the stage's minima are written out in `_forward`, each part's states for
+  both presences are read from one table (`_state_table`), both orientations of the message
+  slots are one array, the loops that build the free part's terms are unswitched on which
+  terms a pattern has, and a free part with one state (missing) takes its single sum without
+  a minimum. The tables' unary terms and the pair tables' row products run along the
+  candidates (before, each candidate's 4 × 4 product was a chain of dependent adds). One
+  sitting, old and new alternating, min of 7 × 200 runs on one frame as above (`frame_tables`
+  with its Python wrapper): with the missing state at m = 16 / 32 / 64 the DP 87 / 197 / 784 →
+  45 / 142 / 694 µs and the tables 43 / 85 / 203 → 38 / 70 / 154 µs, without it the DP
+  33 / 93 / 521 → 21 / 83 / 536 µs; `min_marginals` at m = 32 784 → 692 µs. The same tables,
+  costs, states and min-marginals bit for bit on 2,400 frames (m from 1 to 48, the eight
+  components, with and without the missing state, random added costs, forbidden and forced
+  states) and on 600 DP runs recorded from the labeller (`benchmarks/bench_label.py`'s mixed
+  video: 212 → 162 µs a run on average).
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
@@ -318,49 +336,53 @@ def dp_batch(stack: _Stack, batch: _Batch, pen: dict, *, allow_missing: bool) ->
 def _tables(c, qu, gu, qp, free_last):  # pragma: no cover - compiled
     """Unary (n_u, m) and pair (n_p, m, m) tables of one frame's centred candidates (m, 4); a
     pair table marked in ``free_last`` (a stage's (free, ·) pair, `KernelLayout.free_last`) is
-    stored transposed, p[r, b, a] for the free part's candidate a, so that `_free_terms` reads
-    it along a. Each entry is the same sum of the same products either way."""
+    stored transposed, p[r, b, a] for the free part's candidate a, so that the DP reads it along
+    a. Each entry is the same sum of the same products either way, and each sum runs in the
+    same order whichever loop runs innermost: the loops run along the candidates (``ct``, the
+    coordinates as rows), so the candidates' sums proceed side by side."""
     m = c.shape[0]
     n_u, n_p = gu.shape[1], qp.shape[1] // 4
-    u = np.empty((n_u, m))
-    for r in range(n_u):
-        for a in range(m):
-            v = 0.0
-            for x in range(4):
-                w = 0.0
-                for y in range(4):
-                    w += qu[x, 4 * r + y] * c[a, y]
-                v += c[a, x] * (0.5 * w + gu[x, r])
-            u[r, a] = v
-    p = np.empty((n_p, m, m))
-    cq = np.empty((4, m))  # cq[y, a] = (c_a^T Q_r)_y
     ct = np.empty((4, m))  # the candidates' coordinates as rows: the inner loops run contiguously
     for x in range(4):
         for b in range(m):
             ct[x, b] = c[b, x]
-    c0, c1, c2, c3 = ct[0], ct[1], ct[2], ct[3]
-    for r in range(n_p):
+    u = np.empty((n_u, m))
+    w = np.empty(m)
+    for r in range(n_u):  # u[r, a] = sum_x c_ax (0.5 sum_y Q_xy c_ay + g_x), each sum in that order
         for a in range(m):
+            u[r, a] = 0.0
+        for x in range(4):
+            for a in range(m):
+                w[a] = 0.0
             for y in range(4):
-                w = 0.0
-                for x in range(4):
-                    w += c[a, x] * qp[x, 4 * r + y]
-                cq[y, a] = w
+                q = qu[x, 4 * r + y]
+                for a in range(m):
+                    w[a] += q * ct[y, a]
+            g = gu[x, r]
+            for a in range(m):
+                u[r, a] += ct[x, a] * (0.5 * w[a] + g)
+    p = np.empty((n_p, m, m))
+    cq = np.empty((4, m))  # cq[y, a] = (c_a^T Q_r)_y
+    for r in range(n_p):
+        for y in range(4):
+            for a in range(m):
+                cq[y, a] = 0.0
+            for x in range(4):
+                q = qp[x, 4 * r + y]
+                for a in range(m):
+                    cq[y, a] += ct[x, a] * q
         if free_last[r]:  # p[r, b, a] = (c_a^T Q_r) c_b
-            q0, q1, q2, q3 = cq[0], cq[1], cq[2], cq[3]
             for b in range(m):
                 d0, d1, d2, d3 = c[b, 0], c[b, 1], c[b, 2], c[b, 3]
-                pb = p[r, b]
                 for a in range(m):
-                    pb[a] = q0[a] * d0 + q1[a] * d1 + q2[a] * d2 + q3[a] * d3
-                pb[b] = np.inf
+                    p[r, b, a] = cq[0, a] * d0 + cq[1, a] * d1 + cq[2, a] * d2 + cq[3, a] * d3
+                p[r, b, b] = np.inf
         else:  # p[r, a, b] = (c_a^T Q_r) c_b
             for a in range(m):
                 q0, q1, q2, q3 = cq[0, a], cq[1, a], cq[2, a], cq[3, a]
-                pa = p[r, a]
                 for b in range(m):
-                    pa[b] = q0 * c0[b] + q1 * c1[b] + q2 * c2[b] + q3 * c3[b]
-                pa[a] = np.inf
+                    p[r, a, b] = q0 * ct[0, b] + q1 * ct[1, b] + q2 * ct[2, b] + q3 * ct[3, b]
+                p[r, a, a] = np.inf
     return u, p
 
 
@@ -455,139 +477,130 @@ def _stage_ranges(g, m, k):  # pragma: no cover - compiled
     return ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi
 
 
-@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"}, inline="always")
-def _min_plus_row(row, b, col, clist, nc, na, acc):  # pragma: no cover - compiled
-    """acc[z] = min_n row[b, n] + col[clist[z], n] for z < nc (one row of a min-plus product).
-
-    Four of col's rows at a time: each row[b, n] read serves four independent minima, each
-    vectorised along n (`_fmin`); the minimum is the same whichever order it is taken in, so
-    every acc[z] is the number the one-row loop gives."""
-    z = 0
-    while z + 4 <= nc:
-        c0, c1, c2, c3 = clist[z], clist[z + 1], clist[z + 2], clist[z + 3]
-        l0 = np.inf
-        l1 = np.inf
-        l2 = np.inf
-        l3 = np.inf
-        for n in range(na):
-            r = row[b, n]
-            l0 = _fmin(r + col[c0, n], l0)
-            l1 = _fmin(r + col[c1, n], l1)
-            l2 = _fmin(r + col[c2, n], l2)
-            l3 = _fmin(r + col[c3, n], l3)
-        acc[z] = l0
-        acc[z + 1] = l1
-        acc[z + 2] = l2
-        acc[z + 3] = l3
-        z += 4
-    while z < nc:
-        cz = clist[z]
-        lo = np.inf
-        for n in range(na):
-            lo = _fmin(row[b, n] + col[cz, n], lo)
-        acc[z] = lo
-        z += 1
-
-
-@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
-def _pattern_value(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, const, edge, flip, real, n_real,
-                   miss_ok, mlist, m, k, one_b, one_c, own):  # pragma: no cover - compiled
-    """A non-final stage s in presence pattern g at the edge states (b, c): the number the forward
-    pass compared for it (the least over the free part's states of its terms, plus the (b, c)
-    terms, summed in the same order, so the same bits) and the free part's state that gives it
-    (the first of the least); (+inf, −1) where the pattern does not apply."""
-    cst = const[s, g]
-    if not np.isfinite(cst):
-        return np.inf, -1
-    if not _stage_ranges(g, m, k)[0]:
-        return np.inf, -1
-    alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
-    if na == 0:
-        return np.inf, -1
-    u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
-    t = cst
-    if u1 >= 0:
-        t += u[u1, b]
-    if not t < np.inf:
-        return np.inf, -1
-    if u2 >= 0:
-        t += u[u2, c]
-    if p12 >= 0:
-        t += p[p12, b, c]
-    lo, la = _free_argmin(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, edge, flip, alist, na, one_b,
-                          one_c, own)
-    return lo + t, la
-
-
-@njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
-def _free_argmin(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, edge, flip, alist, na, one_b, one_c,
-                 own):  # pragma: no cover - compiled
-    """Stage s, pattern g, at the edge states (b, c): the least of the free part's terms over its
-    states ``alist[:na]`` (the sums the forward pass took its minimum over, `_free_terms`) and
-    the first state that gives it (−1 when none is finite)."""
-    one_b[0], one_c[0] = b, c
-    _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, one_b, 1, one_c, 1, own)
-    lo = np.inf
-    la = -1
-    for n in range(na):
-        v = row[b, n] + col[c, n]
-        if v < lo:
-            lo = v
-            la = alist[n]
-    return lo, la
+@njit(cache=True, nogil=True)
+def _state_table(real, n_real, miss_ok, m):  # pragma: no cover - compiled
+    """`_allowed_states` as one table: lists[q, 1, :cnts[q, 1]] the real states part q may take,
+    lists[q, 0, 0] = m ("missing", allowed when cnts[q, 0] is 1)."""
+    n_parts = real.shape[0]
+    lists = np.empty((n_parts, 2, max(m, 1)), dtype=np.int64)
+    cnts = np.zeros((n_parts, 2), dtype=np.int64)
+    for q in range(n_parts):
+        for x in range(n_real[q]):
+            lists[q, 1, x] = real[q, x]
+        cnts[q, 1] = n_real[q]
+        lists[q, 0, 0] = m
+        cnts[q, 0] = 1 if miss_ok[q] else 0
+    return lists, cnts
 
 
 # fastmath: no NaNs (the tables are finite; +inf, which forbids, is kept) and no signed zeros;
 # the inner min over the free part is `_fmin`, which vectorises; no reassociation, so every sum
 # is the same as without it and the argmin recomputed in the backtracking finds the same candidate
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
-def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
+def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, lists, cnts,
              news, row, col):  # pragma: no cover - compiled
     """The DP's forward pass: for each stage and presence pattern, row[b, a] holds the free
-    part's own terms and those it shares with a, col[c, a] those it shares with b; the stage's
+    part's own terms and those it shares with b, col[c, a] those it shares with c; the stage's
     message is min_a row + col plus the (b, c) terms, and it is added to the
     stage's output slot (and kept in news[s] when ``news`` has a row per stage; with one row it
     is a scratch); the final stage's minimum is returned as (cost, pattern, b, c), with the
-    message slots. Each part runs over the states its penalty allows only (``real``, ``n_real``,
-    ``miss_ok``, `_allowed_states`). Which pattern gave each minimum is not kept: the (b, c)
+    message slots (``msgs[0]``, and its transpose ``msgs[1]``). Each part runs over the states its
+    penalty allows only (``lists``, ``cnts``: `_state_table`). Which pattern gave each minimum is not kept: the (b, c)
     states fix the edge parts' presence, so only the free part's is open, and the backtracking
-    computes both numbers again for the one (b, c) it needs (`_pattern_value`)."""
+    computes both numbers again for the one (b, c) it needs (`_single`).
+
+    The stage and pattern loops call no compiled function that takes an array, and take no
+    array views: numba counts references to an array passed to a function or viewed, with a
+    call into its runtime each time, and those calls (about 250 per stage and pattern) cost as
+    much as the work of a small pattern. So the free part's terms (as `_free_terms` builds them
+    for `_min_marginals`) and the stage's minima are written out here, the states of each part and presence are read from one table,
+    and both orientations of the message slots live in one array (``msgs[0]`` is ``msg``,
+    ``msgs[1]`` its transpose ``msgt``). The sums are the same, in the same order."""
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]
-    msg = np.empty((n_slots, k, k))   # each slot is written before any stage reads it
-    msgt = np.empty((n_slots, k, k))  # each slot transposed (`_free_terms` reads the free part last)
+    n_parts = pen.shape[0]
+    msgs = np.empty((2, n_slots, k, k))  # [0]: msg, [1]: msgt; each slot is written before any stage reads it
     written = np.zeros(n_slots, dtype=np.bool_)
-    own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
-    acc = np.empty(k)  # `_min_plus_row`'s output
+    own0 = np.empty(k)  # the free part's own terms
+    acc = np.empty(k)
     best_cost = np.inf
     bg, bb, bc = -1, -1, -1
-    mlist = np.full(1, m, dtype=np.int64)
     for s in range(n_st):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
         final = s == n_st - 1
-        e2 = edge[s, 2]
+        e0, e1, e2 = edge[s, 0], edge[s, 1], edge[s, 2]
+        o0 = 0 if flip[s, 0] else 1  # the orientation whose slot holds the free part last
+        o1 = 0 if flip[s, 1] else 1
         out_slot = -1 if final else e2
-        new = news[s if len(news) > 1 else 0]
+        new = news[s if news.shape[0] > 1 else 0]
         new[:, :] = np.inf
         for g in range(8):
             cst = const[s, g]
             if not np.isfinite(cst):
                 continue
-            ok, a_lo, a_hi, b_lo, b_hi, c_lo, c_hi = _stage_ranges(g, m, k)
-            if not ok:
+            if not _stage_ranges(g, m, k)[0]:
                 continue
-            alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
-            blist, nb = _states_of(j, (g >> 1) & 1 == 1, real, n_real, miss_ok, mlist)
-            clist, nc = _states_of(kk, g & 1 == 1, real, n_real, miss_ok, mlist)
+            ia, ib, ic = 1 if g >= 4 else 0, (g >> 1) & 1, g & 1
+            na, nb, nc = cnts[i, ia], cnts[j, ib], cnts[kk, ic]
             if na == 0 or nb == 0 or nc == 0:
                 continue
-            u1, u2, p12 = ucol[s, g, 1], ucol[s, g, 2], pcol[s, g, 2]
-            _free_terms(row, col, u, p, pen, msg, msgt, s, g, i, ucol, pcol, edge, flip, alist, na, blist, nb, clist, nc,
-                        own)
-            dense_c = clist[0] == 0 and clist[nc - 1] == nc - 1
+            u0, u1, u2 = ucol[s, g, 0], ucol[s, g, 1], ucol[s, g, 2]
+            p01, p02, p12 = pcol[s, g, 0], pcol[s, g, 1], pcol[s, g, 2]
+            dense_a = ia == 1 and na == m  # every real state in order: a = n
+            for n in range(na):
+                a = lists[i, ia, n] & _NONNEG
+                v = pen[i, a]
+                if u0 >= 0:
+                    v += u[u0, a]
+                own0[n] = v
+            # row[b, n]: the free part's own terms + p[p01, b, a] + the (free, b) slot; col[c, n]: 0 + p[p02, c, a]
+            # + the (free, c) slot (each loop along n contiguous where a = n)
+            hp, he, r, q = p01 >= 0, e0 >= 0, max(p01, 0), max(e0, 0)
             for y in range(nb):
-                b = blist[y]
+                b = lists[j, ib, y] & _NONNEG
+                if dense_a and hp and he:
+                    for n in range(m):
+                        row[b, n] = own0[n] + p[r, b, n] + msgs[o0, q, b, n]
+                elif dense_a and hp:
+                    for n in range(m):
+                        row[b, n] = own0[n] + p[r, b, n]
+                elif dense_a and he:
+                    for n in range(m):
+                        row[b, n] = own0[n] + msgs[o0, q, b, n]
+                else:
+                    for n in range(na):
+                        a = lists[i, ia, n] & _NONNEG
+                        v = own0[n]
+                        if hp:
+                            v += p[r, b, a]
+                        if he:
+                            v += msgs[o0, q, b, a]
+                        row[b, n] = v
+            hp, he, r, q = p02 >= 0, e1 >= 0, max(p02, 0), max(e1, 0)
+            for y in range(nc):
+                b = lists[kk, ic, y] & _NONNEG
+                if dense_a and hp and he:
+                    for n in range(m):
+                        col[b, n] = 0.0 + p[r, b, n] + msgs[o1, q, b, n]
+                elif dense_a and hp:
+                    for n in range(m):
+                        col[b, n] = 0.0 + p[r, b, n]
+                elif dense_a and he:
+                    for n in range(m):
+                        col[b, n] = 0.0 + msgs[o1, q, b, n]
+                else:
+                    for n in range(na):
+                        a = lists[i, ia, n] & _NONNEG
+                        v = 0.0
+                        if hp:
+                            v += p[r, b, a]
+                        if he:
+                            v += msgs[o1, q, b, a]
+                        col[b, n] = v
+            dense_c = ic == 1 and nc == m
+            for y in range(nb):
+                b = lists[j, ib, y] & _NONNEG
                 ub = cst
                 if u1 >= 0:
                     ub += u[u1, b]
@@ -595,14 +608,49 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                     ub += pen[j, b]
                 if not ub < np.inf:
                     continue
-                _min_plus_row(row, b, col, clist, nc, na, acc)
-                if not final:  # new[b, c] = min(new[b, c], acc + t): t summed as `_pattern_value` sums it
-                    if dense_c and u2 >= 0 and p12 >= 0:  # every real state in order: c = z, and the loop
-                        for z in range(nc):               # vectorises (z from range is known >= 0, so
-                            new[b, z] = _fmin(acc[z] + ((ub + u[u2, z]) + p[p12, b, z]), new[b, z])  # no wraparound)
+                # acc[z] = min_n row[b, n] + col[c_z, n]: four c at a time, each row[b, n] read
+                # once for four independent minima, each vectorised along n (`_fmin`); with
+                # one free state the sum itself (min(x, inf) = x)
+                if na == 1:
+                    r0 = row[b, 0]
+                    for z in range(nc):
+                        acc[z] = r0 + col[lists[kk, ic, z] & _NONNEG, 0]
+                else:
+                    z = 0
+                    while z + 4 <= nc:
+                        c0 = lists[kk, ic, z] & _NONNEG
+                        c1 = lists[kk, ic, z + 1] & _NONNEG
+                        c2 = lists[kk, ic, z + 2] & _NONNEG
+                        c3 = lists[kk, ic, z + 3] & _NONNEG
+                        l0 = np.inf
+                        l1 = np.inf
+                        l2 = np.inf
+                        l3 = np.inf
+                        for n in range(na):
+                            rv = row[b, n]
+                            l0 = _fmin(rv + col[c0, n], l0)
+                            l1 = _fmin(rv + col[c1, n], l1)
+                            l2 = _fmin(rv + col[c2, n], l2)
+                            l3 = _fmin(rv + col[c3, n], l3)
+                        acc[z] = l0
+                        acc[z + 1] = l1
+                        acc[z + 2] = l2
+                        acc[z + 3] = l3
+                        z += 4
+                    while z < nc:
+                        cz = lists[kk, ic, z] & _NONNEG
+                        lo = np.inf
+                        for n in range(na):
+                            lo = _fmin(row[b, n] + col[cz, n], lo)
+                        acc[z] = lo
+                        z += 1
+                if not final:  # new[b, c] = min(new[b, c], acc + t): t summed as the backtracking sums it
+                    if dense_c and u2 >= 0 and p12 >= 0:  # c = z, and the loop vectorises
+                        for z in range(nc):
+                            new[b, z] = _fmin(acc[z] + ((ub + u[u2, z]) + p[p12, b, z]), new[b, z])
                     else:
                         for z in range(nc):
-                            c = clist[z] & _NONNEG
+                            c = lists[kk, ic, z] & _NONNEG
                             t = ub
                             if u2 >= 0:
                                 t += u[u2, c]
@@ -611,7 +659,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                             new[b, c] = _fmin(acc[z] + t, new[b, c])
                     continue
                 for z in range(nc):
-                    c = clist[z]
+                    c = lists[kk, ic, z] & _NONNEG
                     t = ub
                     if u2 >= 0:
                         t += u[u2, c]
@@ -619,7 +667,7 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
                         t += p[p12, b, c]
                     t += pen[kk, c]
                     if e2 >= 0:
-                        t += msg[e2, c, b] if flip[s, 2] else msg[e2, b, c]
+                        t += msgs[0, e2, c, b] if flip[s, 2] else msgs[0, e2, b, c]
                     lo = acc[z] + t  # +inf when either is: never below a finite minimum
                     if lo < best_cost:
                         best_cost = lo
@@ -627,24 +675,24 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
         if out_slot >= 0:
             first = not written[out_slot]  # a slot's first message is stored, later ones added
             written[out_slot] = True
-            if flip[s, 2]:
-                for b in range(k):
-                    for c in range(k):
-                        msg[out_slot, c, b] = new[b, c] if first else msg[out_slot, c, b] + new[b, c]
-                        msgt[out_slot, b, c] = new[b, c] if first else msgt[out_slot, b, c] + new[b, c]
-            else:
-                for b in range(k):
-                    for c in range(k):
-                        msg[out_slot, b, c] = new[b, c] if first else msg[out_slot, b, c] + new[b, c]
-                        msgt[out_slot, c, b] = new[b, c] if first else msgt[out_slot, c, b] + new[b, c]
-    return msg, msgt, best_cost, bg, bb, bc
+            x0, x1 = (0, 1) if flip[s, 2] else (1, 0)  # x0 holds (c, b), x1 (b, c)
+            for b in range(k):
+                for c in range(k):
+                    v = new[b, c]
+                    msgs[x0, out_slot, c, b] = v if first else msgs[x0, out_slot, c, b] + v
+                    msgs[x1, out_slot, b, c] = v if first else msgs[x1, out_slot, b, c] + v
+    return msgs, best_cost, bg, bb, bc
 
 
 @njit(cache=True, nogil=True, fastmath={"nnan", "nsz"})
 def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing):  # pragma: no cover - compiled
     """The DP on one frame: the forward pass (`_forward`), then the backtracking, which
     recomputes the free part's argmin for the one (b, c) it needs (a message slot a stage reads
-    is never written after it, so it still holds what the stage saw).
+    is never written after it, so it still holds what the stage saw): at each stage the free
+    part's terms summed as the forward pass sums them (its own, then those shared with b, then
+    with c) for both its presences, the lesser kept (the missing one on a tie, which the
+    forward pass met first), the first state of the least on a tie. Written out, as the forward
+    pass is, without calls that take arrays.
 
     Each part runs over the states its penalty allows only (+inf forbids): a forced part has
     one, and a part the search has pruned a few. Skipping an edge part's forbidden states in a
@@ -657,31 +705,69 @@ def _single(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing): 
     row = np.empty((k, k))
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
-    msg, msgt, best_cost, bg, bb, bc = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing,
-                                          real, n_real, miss_ok, news, row, col)
+    lists, cnts = _state_table(real, n_real, miss_ok, m)
+    msgs, best_cost, bg, bb, bc = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing,
+                                           lists, cnts, news, row, col)
     state = np.full(pen.shape[0], -1, dtype=np.int64)
     if bg < 0:
         return np.inf, state
-    mlist = np.full(1, m, dtype=np.int64)
-    own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
-    one_b = np.empty(1, dtype=np.int64)
-    one_c = np.empty(1, dtype=np.int64)
     for s in range(n_st - 1, -1, -1):
         i, j, kk = parts[s, 0], parts[s, 1], parts[s, 2]
-        if s < n_st - 1:  # the pattern is the free part's presence that gives the lesser number, the
-            b, c = state[j], state[kk]  # one that is missing on a tie (the forward pass met it first)
-            g = (2 if b < m else 0) + (1 if c < m else 0)
-            v0, a0 = _pattern_value(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, const, edge, flip,
-                                    real, n_real, miss_ok, mlist, m, k, one_b, one_c, own)
-            v1, a1 = _pattern_value(row, col, u, p, pen, msg, msgt, s, g + 4, i, b, c, ucol, pcol, const, edge, flip,
-                                    real, n_real, miss_ok, mlist, m, k, one_b, one_c, own)
-            state[i] = a1 if v1 < v0 else a0
-            continue
-        g, b, c = bg, bb, bc
-        state[j], state[kk] = b, c
-        alist, na = _states_of(i, g >= 4, real, n_real, miss_ok, mlist)
-        state[i] = _free_argmin(row, col, u, p, pen, msg, msgt, s, g, i, b, c, ucol, pcol, edge, flip, alist, na, one_b,
-                                one_c, own)[1]
+        final = s == n_st - 1
+        if final:
+            g0, b, c = bg, bb, bc
+            state[j], state[kk] = b, c
+        else:
+            b, c = state[j], state[kk]
+            g0 = (2 if b < m else 0) + (1 if c < m else 0)
+        o0 = 0 if flip[s, 0] else 1
+        o1 = 0 if flip[s, 1] else 1
+        e0, e1 = edge[s, 0], edge[s, 1]
+        best_v, best_a = np.inf, -1
+        for h in range(1 if final else 2):  # the free part missing (h = 0), then present
+            g = g0 if final else g0 + 4 * h
+            cst = const[s, g]
+            if not np.isfinite(cst) or not _stage_ranges(g, m, k)[0]:
+                continue
+            ia = 1 if g >= 4 else 0
+            na = cnts[i, ia]
+            if na == 0:
+                continue
+            u0, u1, u2 = ucol[s, g, 0], ucol[s, g, 1], ucol[s, g, 2]
+            p01, p02, p12 = pcol[s, g, 0], pcol[s, g, 1], pcol[s, g, 2]
+            t = cst
+            if not final:  # the (b, c) terms, as the forward pass adds them to the minimum
+                if u1 >= 0:
+                    t += u[u1, b]
+                if not t < np.inf:
+                    continue
+                if u2 >= 0:
+                    t += u[u2, c]
+                if p12 >= 0:
+                    t += p[p12, b, c]
+            lo, la = np.inf, -1
+            for n in range(na):
+                a = lists[i, ia, n] & _NONNEG
+                rv = pen[i, a]
+                if u0 >= 0:
+                    rv += u[u0, a]
+                if p01 >= 0:
+                    rv += p[p01, b, a]
+                if e0 >= 0:
+                    rv += msgs[o0, e0, b, a]
+                cv = 0.0
+                if p02 >= 0:
+                    cv += p[p02, c, a]
+                if e1 >= 0:
+                    cv += msgs[o1, e1, c, a]
+                v = rv + cv
+                if v < lo:
+                    lo, la = v, a
+            if final:
+                best_a = la
+            elif lo + t < best_v:
+                best_v, best_a = lo + t, la
+        state[i] = best_a
     return best_cost, state
 
 
@@ -704,8 +790,9 @@ def _min_marginals(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, mis
     col = np.empty((k, k))
     real, n_real, miss_ok = _allowed_states(pen, m, missing)
     mlist = np.full(1, m, dtype=np.int64)
-    msg, msgt = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, real, n_real, miss_ok,
-                         news, row, col)[:2]
+    lists, cnts = _state_table(real, n_real, miss_ok, m)
+    msgs = _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, lists, cnts, news, row, col)[0]
+    msg, msgt = msgs[0], msgs[1]
     own = np.zeros((2, k))  # `_free_terms`' scratch (the second row stays 0)
     out = np.full((n_parts, k), np.inf)
     em = np.full((n_slots, k, k), np.inf)   # least total cost of each state of each message slot's edge
