@@ -152,13 +152,21 @@ def test_frame_tables_hold_the_free_parts_pairs_transposed(compiled, walk_truth,
     assert not lay.free_last[lay.pcol[:, :, 2][lay.pcol[:, :, 2] >= 0]].any()
     f = walk_truth.features()[7]
     cands = np.concatenate([f[~np.isnan(f[:, 0])], _clutter(walk_truth, 7, 6, np.random.default_rng(1))])
+    given = cands.copy()
     u, p = frame_tables(stack, cands)
-    ref = batch_tables(stack, [cands]).p[0]
+    assert np.array_equal(cands, given)  # the positions are centred on a copy
+    batch = batch_tables(stack, [cands])
+    ref = batch.p[0]
     off = ~np.eye(len(cands), dtype=bool)
     for r in range(len(p)):
         want = ref[r].T if lay.free_last[r] else ref[r]
         assert np.allclose(p[r][off], want[off], rtol=1e-12, atol=1e-9)
         assert np.isinf(np.diag(p[r])).all()
+    assert np.allclose(u, batch.u[0], rtol=1e-12, atol=1e-9)
+    # centred: the same tables wherever the frame lies in the image
+    moved = cands + np.array([317.25, -141.5, 0.0, 0.0])
+    u2, p2 = frame_tables(stack, moved)
+    assert np.allclose(u2, u, rtol=1e-9, atol=1e-6) and np.allclose(p2[:, off], p[:, off], rtol=1e-9, atol=1e-6)
 
 
 def test_none_cost_is_the_all_missing_labelling(compiled, walk_truth):

@@ -62,18 +62,19 @@ so the optimum is a lower bound on the best distinct labelling (`biomotion.label
   work (a DP run at m = 1 took 45 µs, 2.6 µs of it outside the pattern loop). So the free
   part's terms and the stage's minima are written out in `_forward`, each part's states for
   both presences are read from one table (`_state_table`), both orientations of the message
-  slots are one array, the loops that build the free part's terms are unswitched on which
-  terms a pattern has, and a free part with one state (missing) takes its single sum without
-  a minimum. The tables' unary terms and the pair tables' row products run along the
-  candidates (before, each candidate's 4 × 4 product was a chain of dependent adds). One
-  sitting, old and new alternating, min of 7 × 200 runs on one frame as above (`frame_tables`
-  with its Python wrapper): with the missing state at m = 16 / 32 / 64 the DP 87 / 197 / 784 →
-  45 / 142 / 694 µs and the tables 43 / 85 / 203 → 38 / 70 / 154 µs, without it the DP
-  33 / 93 / 521 → 21 / 83 / 536 µs; `min_marginals` at m = 32 784 → 692 µs. The same tables,
-  costs, states and min-marginals bit for bit on 2,400 frames (m from 1 to 48, the eight
-  components, with and without the missing state, random added costs, forbidden and forced
-  states) and on 600 DP runs recorded from the labeller (`benchmarks/bench_label.py`'s mixed
-  video: 212 → 162 µs a run on average).
+  slots are one array, each slot is stored only in the orientation the stage that reads it
+  reads, the loops that build the free part's terms are unswitched on which terms a pattern
+  has, and a free part with one state (missing) takes its single sum without a minimum. The
+  tables' unary terms and the pair tables' row products run along the candidates (before, each
+  candidate's 4 × 4 product was a chain of dependent adds), and the positions are centred in
+  compiled code. One sitting, old and new alternating, min of 7 × 200 runs on one frame as
+  above (`frame_tables` with its Python wrapper): with the missing state at m = 16 / 32 / 64 the
+  DP 85 / 188 / 767 → 43 / 132 / 647 µs and the tables 41 / 84 / 197 → 26 / 56 / 141 µs,
+  without it the DP 33 / 93 / 507 → 20 / 74 / 465 µs; `min_marginals` at m = 32 713 → 669 µs.
+  The same tables, costs, states and min-marginals bit for bit on 2,400 frames (m from 1 to
+  48, the eight components, with and without the missing state, random added costs,
+  forbidden and forced states) and on 600 DP runs recorded from the labeller
+  (`benchmarks/bench_label.py`'s mixed video: 213 → 163 µs a run on average).
 * `min_marginals`: for every part and state the least relaxed cost of a labelling giving the
   part that state (a forward pass that keeps each stage's message, then a backward pass that
   gives each stage the cost of the rest of the graph: the least total cost of each state of
@@ -333,14 +334,26 @@ def dp_batch(stack: _Stack, batch: _Batch, pen: dict, *, allow_missing: bool) ->
 
 
 @njit(cache=True, nogil=True)
-def _tables(c, qu, gu, qp, free_last):  # pragma: no cover - compiled
+def _tables(cands, qu, gu, qp, free_last):  # pragma: no cover - compiled
     """Unary (n_u, m) and pair (n_p, m, m) tables of one frame's centred candidates (m, 4); a
     pair table marked in ``free_last`` (a stage's (free, ·) pair, `KernelLayout.free_last`) is
     stored transposed, p[r, b, a] for the free part's candidate a, so that the DP reads it along
     a. Each entry is the same sum of the same products either way, and each sum runs in the
     same order whichever loop runs innermost: the loops run along the candidates (``ct``, the
-    coordinates as rows), so the candidates' sums proceed side by side."""
-    m = c.shape[0]
+    coordinates as rows), so the candidates' sums proceed side by side.
+
+    ``cands`` (m, 4) is not changed: its positions are centred on a copy, by their mean as
+    numpy's ``np.add.reduce(c[:, :2], axis=0) / m`` takes it (the rows summed in order)."""
+    m = cands.shape[0]
+    c = cands.copy()
+    if m:
+        for x in range(2):
+            t = c[0, x]
+            for a in range(1, m):
+                t += c[a, x]
+            t /= m
+            for a in range(m):
+                c[a, x] -= t
     n_u, n_p = gu.shape[1], qp.shape[1] // 4
     ct = np.empty((4, m))  # the candidates' coordinates as rows: the inner loops run contiguously
     for x in range(4):
@@ -520,8 +533,15 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
     k = m + 1 if missing else m
     n_st = parts.shape[0]
     n_parts = pen.shape[0]
-    msgs = np.empty((2, n_slots, k, k))  # [0]: msg, [1]: msgt; each slot is written before any stage reads it
+    msgs = np.empty((2, n_slots, k, k))  # [0]: msg, [1]: msgt; each slot is written before the stage that reads it
     written = np.zeros(n_slots, dtype=np.bool_)
+    need = np.zeros(n_slots, dtype=np.int64)  # bit o: a stage reads the slot in orientation o (msgs[o])
+    for s in range(n_st):
+        for pos in range(2):
+            if edge[s, pos] >= 0:
+                need[edge[s, pos]] |= 1 if flip[s, pos] else 2
+    if edge[n_st - 1, 2] >= 0:  # the final stage reads its (b, c) slot from msgs[0]
+        need[edge[n_st - 1, 2]] |= 1
     own0 = np.empty(k)  # the free part's own terms
     acc = np.empty(k)
     best_cost = np.inf
@@ -675,12 +695,17 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
         if out_slot >= 0:
             first = not written[out_slot]  # a slot's first message is stored, later ones added
             written[out_slot] = True
-            x0, x1 = (0, 1) if flip[s, 2] else (1, 0)  # x0 holds (c, b), x1 (b, c)
-            for b in range(k):
-                for c in range(k):
-                    v = new[b, c]
-                    msgs[x0, out_slot, c, b] = v if first else msgs[x0, out_slot, c, b] + v
-                    msgs[x1, out_slot, b, c] = v if first else msgs[x1, out_slot, b, c] + v
+            x0, x1 = (0, 1) if flip[s, 2] else (1, 0)  # x0 holds (c, b), x1 (b, c): each stored where read
+            if need[out_slot] & (1 << x1):
+                for b in range(k):
+                    for c in range(k):
+                        v = new[b, c]
+                        msgs[x1, out_slot, b, c] = v if first else msgs[x1, out_slot, b, c] + v
+            if need[out_slot] & (1 << x0):
+                for b in range(k):
+                    for c in range(k):
+                        v = new[b, c]
+                        msgs[x0, out_slot, c, b] = v if first else msgs[x0, out_slot, c, b] + v
     return msgs, best_cost, bg, bb, bc
 
 
@@ -951,7 +976,5 @@ def frame_tables(stack: _Stack, cands: np.ndarray) -> tuple[np.ndarray, np.ndarr
     `batch_tables` for one frame: positions centred, +inf on the pair diagonals), for
     `dp_single` and `min_marginals`: the pair tables of the (free, ·) pairs of the stages are
     stored transposed (`_tables`), so they are not `batch_tables`' pair tables."""
-    c = np.array(cands, dtype=np.float64).reshape(-1, 4)  # a copy, centred in place
-    if len(c):  # the mean as numpy's mean takes it (np.add.reduce, then / m), without its overhead
-        c[:, :2] -= np.add.reduce(c[:, :2], axis=0) / len(c)
+    c = np.ascontiguousarray(cands, dtype=np.float64).reshape(-1, 4)  # centred by `_tables`, on a copy
     return _tables(c, stack.qu, stack.gu, stack.qp, stack.layout.free_last)
