@@ -59,6 +59,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from ..errors import BiomotionError
 from .compiled import CompiledModel
@@ -277,6 +278,37 @@ def _assignment_repair(frame: "_Frame", res: FrameResult, nodes: int) -> FrameRe
     return FrameResult(assign, cost, nodes + 1, False, True)
 
 
+@njit(cache=True, nogil=True)
+def _subgradient(states, lam):  # pragma: no cover - compiled
+    """The numbers a subgradient step of `_lagrangian_search` needs, in one compiled pass (a
+    dozen small numpy calls before): for a relaxed optimum's states (n_parts,) (−1 missing)
+    under multipliers ``lam`` (m,), the uses n_c of each candidate, the subgradient g
+    ((m,): n_c − 1 where λ_c > 0 or n_c > 1, else 0), Σ λ_c, Σ λ_c n_c, |g|², the number of
+    shared candidates (n_c > 1) and whether any λ_c > 0. The sums run over the candidates in
+    order (numpy's ``sum`` and ``@`` took them in another, so a bound may differ in its last
+    bits). On the 894 searches of `benchmarks/bench_label.py`'s person windows (m = 32, K = 8,
+    ``--widen 2``; 2026-12-24, the least of five runs of each search, summed) the searches took
+    1.289 s instead of 1.445 s, in 9,595 DP runs instead of 9,597; on those and the 94 searches
+    of its clutter windows the same labellings, their costs within 1.2e-13 nats."""
+    m = lam.shape[0]
+    n = np.zeros(m)
+    for x in states:
+        if x >= 0:
+            n[x] += 1.0
+    g = np.zeros(m)
+    lam_sum, lam_n, gg, n_shared, on_any = 0.0, 0.0, 0.0, 0, False
+    for c in range(m):
+        lam_sum += lam[c]
+        lam_n += lam[c] * n[c]
+        shared, on = n[c] > 1.0, lam[c] > 0.0
+        n_shared += shared
+        on_any = on_any or on
+        if shared or on:
+            g[c] = n[c] - 1.0
+            gg += g[c] * g[c]
+    return g, lam_sum, lam_n, gg, n_shared, on_any
+
+
 #: Subgradient steps per node at most (DP runs), the first step's fraction of Polyak's step, and
 #: how many steps without a better bound end a node's steps (each halves the step).
 _LAG_STEPS, _LAG_THETA, _LAG_STALL = 8, 1.0, 3
@@ -340,10 +372,6 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
     nodes = 1
     tol = 1e-9
 
-    def counts(res):  # res from `_Frame.solve`, which holds the states
-        x = res.states
-        return np.bincount(x[x >= 0], minlength=m)
-
     def spent() -> bool:
         return nodes >= max_nodes or (bool(time_budget) and time.perf_counter() >= start + time_budget)
 
@@ -385,27 +413,25 @@ def _lagrangian_search(frame: _Frame, root: FrameResult, *, max_nodes: int, time
                 nodes += 1
                 if res is None:
                     return _INF, lam, None, True
-            n = counts(res)
-            shared, on = n > 1, lam > 0
-            d = res.cost - float(lam.sum())
+            g, lam_sum, lam_n, gg, n_shared, on_any = _subgradient(res.states, lam)
+            d = res.cost - lam_sum
             if d > lo + 1e-12:
                 lo, keep, stall = d, (lam, res), 0  # lam is never changed in place
             else:
                 stall += 1
                 theta *= 0.5
-            g = np.where(on | shared, n - 1.0, 0.0)
-            if not shared.any():
-                own = res.cost - float(lam @ n)
+            if not n_shared:
+                own = res.cost - lam_n
                 offer(res.assignment, own)
-                if not g.any():  # complementary slackness: optimal in this node
+                if not gg > 0:  # complementary slackness: optimal in this node
                     return own, lam, res, True
-            if step_no == 0 and not on.any() and int(shared.sum()) < _LAG_MIN_SHARED:
+            if step_no == 0 and not on_any and n_shared < _LAG_MIN_SHARED:
                 break  # few shared candidates: branching resolves them
             if done(lo) or stall >= _LAG_STALL or step_no == _LAG_STEPS:
                 break
             if not best.assignment and not repaired:  # Polyak's step needs a target: the repaired optimum
                 offer_repair(res)
-            step = theta * (best.cost - d) / float(g @ g)
+            step = theta * (best.cost - d) / gg
             lam = np.maximum(0.0, lam + step * g)
             res = None
         if keep is None:
@@ -500,13 +526,14 @@ _KERNELS_LOADED = False
 def _load_kernels(cm: CompiledModel) -> None:
     """Load the search's compiled kernels once per process (from numba's cache: milliseconds),
     before any frame's clock starts, so that the first frame searched is not charged for it:
-    the min-marginals and the tables (the DP itself is loaded by `none_cost`). Without the
-    tables' kernel the first frame of a fresh process took 11.9 ms instead of 3.2 ms (a walker
+    the min-marginals, the tables and `_subgradient` (the DP itself is loaded by `none_cost`).
+    Without the tables' kernel the first frame of a fresh process took 11.9 ms instead of 3.2 ms (a walker
     at 0°, m = 32, one component)."""
     global _KERNELS_LOADED
     if not _KERNELS_LOADED:
         min_marginals(*_empty_frame(cm), allow_missing=True)
         frame_tables(cm.stacks[True], np.zeros((1, 4)))
+        _subgradient(np.zeros(1, dtype=np.int64), np.zeros(1))
         _KERNELS_LOADED = True
 
 
