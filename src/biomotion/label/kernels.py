@@ -517,18 +517,18 @@ def _forward(u, p, pen, parts, ucol, pcol, const, edge, flip, n_slots, missing, 
     message is min_a row + col plus the (b, c) terms, and it is added to the
     stage's output slot (and kept in news[s] when ``news`` has a row per stage; with one row it
     is a scratch); the final stage's minimum is returned as (cost, pattern, b, c), with the
-    message slots (``msgs[0]``, and its transpose ``msgs[1]``). Each part runs over the states its
-    penalty allows only (``lists``, ``cnts``: `_state_table`). Which pattern gave each minimum is not kept: the (b, c)
-    states fix the edge parts' presence, so only the free part's is open, and the backtracking
-    computes both numbers again for the one (b, c) it needs (`_single`).
+    message slots (``msgs[0]``, and its transpose ``msgs[1]``; each slot is stored only in the
+    orientation its reader reads). Each part runs over the states its penalty allows only
+    (``lists``, ``cnts``: `_state_table`). Which pattern gave each minimum is not kept: the
+    (b, c) states fix the edge parts' presence, so only the free part's is open, and the
+    backtracking computes both numbers again for the one (b, c) it needs (`_single`).
 
     The stage and pattern loops call no compiled function that takes an array, and take no
     array views: numba counts references to an array passed to a function or viewed, with a
     call into its runtime each time, and those calls (about 250 per stage and pattern) cost as
     much as the work of a small pattern. So the free part's terms (as `_free_terms` builds them
-    for `_min_marginals`) and the stage's minima are written out here, the states of each part and presence are read from one table,
-    and both orientations of the message slots live in one array (``msgs[0]`` is ``msg``,
-    ``msgs[1]`` its transpose ``msgt``). The sums are the same, in the same order."""
+    for `_min_marginals`) and the stage's minima are written out here, and the states of each
+    part and presence are read from one table. The sums are the same, in the same order."""
     m = u.shape[1]
     k = m + 1 if missing else m
     n_st = parts.shape[0]

@@ -527,8 +527,8 @@ def _load_kernels(cm: CompiledModel) -> None:
     """Load the search's compiled kernels once per process (from numba's cache: milliseconds),
     before any frame's clock starts, so that the first frame searched is not charged for it:
     the min-marginals, the tables and `_subgradient` (the DP itself is loaded by `none_cost`).
-    Without the tables' kernel the first frame of a fresh process took 11.9 ms instead of 3.2 ms (a walker
-    at 0°, m = 32, one component)."""
+    Without the tables' kernel the first frame of a fresh process took 11.9 ms instead of
+    3.2 ms (a walker at 0°, m = 32, one component)."""
     global _KERNELS_LOADED
     if not _KERNELS_LOADED:
         min_marginals(*_empty_frame(cm), allow_missing=True)
