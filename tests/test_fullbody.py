@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from biomotion.body import GRAPH_A, PART_INDEX, PARTS
+from biomotion.body import GRAPH_A, GRAPH_C, PART_INDEX, PARTS
 from biomotion.camera import subject_camera, project_motion
 from biomotion.corrupt import corrupt
 from biomotion.errors import BiomotionError
 from biomotion.label import compile_model, fit_model, load_model, save_model
-from biomotion.label.fullbody import (FullBodyGaussian, check_leg_swaps, fit_full_body,
-                                      give_merged_blobs_to_nearer, leg_swap, nearer_pairs)
+from biomotion.label.fullbody import (HIP_PAIRS, SWAP_CHECKS, SWAP_PLAUSIBILITY, FullBodyGaussian, check_pair_swaps, fit_full_body,
+                                      give_merged_blobs_to_nearer, nearer_pairs, pair_swap)
 from biomotion.label.run import label_candidates, training_truths
 from biomotion.motion import synthesize
 from biomotion.pipeline.evaluate import evaluate_labels
@@ -194,11 +194,116 @@ def test_labeller_gives_coinciding_blobs_to_the_nearer_part_when_it_knows_the_vi
 
 
 def test_leg_swap_exchanges_knee_ankle_and_foot():
-    perm = leg_swap(PARTS)
+    perm = pair_swap(PARTS)
     moved = {PARTS[i]: PARTS[j] for i, j in enumerate(perm) if i != j}
     assert moved == {"left_knee": "right_knee", "right_knee": "left_knee", "left_ankle": "right_ankle",
                      "right_ankle": "left_ankle", "left_foot": "right_foot", "right_foot": "left_foot"}
-    assert leg_swap(tuple(p for p in PARTS if p != "left_foot")) is None
+    assert pair_swap(tuple(p for p in PARTS if p != "left_foot")) is None
+
+
+def test_hip_swap_exchanges_the_hips_alone_and_is_checked_after_the_legs():
+    perm = pair_swap(PARTS, HIP_PAIRS)
+    assert {PARTS[i]: PARTS[j] for i, j in enumerate(perm) if i != j} == {"left_hip": "right_hip",
+                                                                          "right_hip": "left_hip"}
+    assert [name for name, *_ in SWAP_CHECKS] == ["legs", "hips"]
+
+
+@pytest.fixture(scope="module")
+def walkers_side():
+    """A side-view component's training walkers (170–190°) and a new walker at 165° and 180°."""
+    train, at_180 = _walkers(180, 79)
+    m = synthesize("walk", seed=79, n_frames=120)
+    cam, _ = subject_camera(m, azimuth=165, px_per_m=200, follow=True)
+    return train, {165: project_motion(m, cam), 180: at_180}
+
+
+def test_hip_check_puts_exchanged_hips_back_beside_a_side_view(walkers_side):
+    """Trained at 170–190°, where the hips' order across the image changes sign with the view,
+    the full-body Gaussian still knows it from the rest of the body: a new walker seen at 165°
+    (the hips 7–11 px apart) with its hips exchanged in every other frame gets them all back,
+    and the right frames are left alone. (At 180° itself the order is the pelvis's turn, and
+    the full-body density alone is not sure of it: on this walker it put back 49 of 60 and
+    exchanged 10 right frames; in the labeller a swap must also beat the triangles' cost.)"""
+    train, tests = walkers_side
+    test = tests[165]
+    body = fit_full_body(train, PARTS)
+    T = test.n_frames
+    perm = pair_swap(PARTS, HIP_PAIRS)
+    right = np.concatenate([test.xy, test.v], -1)
+    bad = np.arange(T) % 2 == 1
+    cand = np.tile(np.arange(16), (T, 1))
+    vals = right.copy()
+    cand[bad], vals[bad] = cand[bad][:, perm], vals[bad][:, perm]
+    changed = check_pair_swaps(body, cand, vals, pairs=HIP_PAIRS)
+    restored = (cand == np.arange(16)).all(1)
+    assert changed == restored[bad].sum() == bad.sum()
+    assert restored[~bad].all()                                    # the right frames left alone
+    np.testing.assert_allclose(vals[restored], right[restored])
+    # nothing more to do: the legs are right, and the hips it kept are preferred as they are
+    assert check_pair_swaps(body, cand, vals) == 0
+    assert check_pair_swaps(body, cand, vals, pairs=HIP_PAIRS) == 0
+
+
+def test_squared_distances_of_drawn_bodies_follow_chi_square():
+    """`FullBodyGaussian.scores`: for bodies drawn from the Gaussian, d² has the mean k of a
+    χ²_k (k the coordinates scored, fewer with a part missing) and the log density is the
+    normaliser less d²/2."""
+    rng = np.random.default_rng(5)
+    body = _random_body(rng, n=5)
+    z = rng.multivariate_normal(body.mean, body.cov, size=4000)
+    values = np.concatenate([np.zeros((len(z), 1, 4)), z.reshape(len(z), 4, 4)], 1)
+    for present in (np.ones(5, bool), np.array([True, True, False, True, True])):
+        logp, d2, dims = body.scores(values, np.tile(present, (len(z), 1)))
+        k = 4 * (present.sum() - 1)
+        assert (dims == k).all()
+        assert abs(d2.mean() / k - 1) < 0.05
+        assert stats.kstest(d2, stats.chi2(k).cdf).pvalue > 1e-3
+        np.testing.assert_allclose(logp, body._marginal(present)[2] - d2 / 2)
+
+
+def test_hip_check_keeps_the_labels_of_a_body_it_cannot_have_drawn(walkers_side):
+    """With ``plausibility``, the hips of a frame are judged only where the better of its
+    labelling and the swap lies within the χ² quantile: the same exchanged hips with the arms
+    thrown 60 px from where a walker holds them are left as they are; without it, the full-body
+    density's preference between two implausible bodies is followed."""
+    train, tests = walkers_side
+    test = tests[165]
+    body = fit_full_body(train, PARTS)
+    T = test.n_frames
+    perm = pair_swap(PARTS, HIP_PAIRS)
+
+    def exchanged():
+        vals = np.concatenate([test.xy, test.v], -1)
+        vals[:, [PART_INDEX[p] for p in ("left_elbow", "left_wrist", "right_elbow", "right_wrist")], 1] -= 60.0
+        return np.tile(np.arange(16), (T, 1))[:, perm], vals[:, perm]
+
+    cand, vals = exchanged()
+    assert check_pair_swaps(body, cand, vals, pairs=HIP_PAIRS, plausibility=SWAP_PLAUSIBILITY) == 0
+    np.testing.assert_array_equal(cand, np.tile(np.arange(16), (T, 1))[:, perm])
+    cand, vals = exchanged()
+    assert check_pair_swaps(body, cand, vals, pairs=HIP_PAIRS) > 0
+    # a walker's own body lies within it: the gate changes nothing there
+    cand = np.tile(np.arange(16), (T, 1))[:, perm]
+    vals = np.concatenate([test.xy, test.v], -1)[:, perm]
+    assert check_pair_swaps(body, cand, vals, pairs=HIP_PAIRS, plausibility=SWAP_PLAUSIBILITY) == T
+
+
+def test_labeller_puts_the_hips_in_order_beside_a_side_view(walkers_side):
+    """Through `label_candidates`: a side-view component (graph (c), trained at 170–190°) labels a
+    new walker seen at 165° with 4 spurious points a frame; the DP gives the hips, 7–11 px
+    apart, in the wrong order in some frames, the hip check puts them back (counted in the
+    stats), and the error modulo left/right drops; without the full-body check, nothing is
+    exchanged."""
+    train, tests = walkers_side
+    cm = compile_model(fit_model(train, GRAPH_C, features="relative"))
+    cands, _, kept = corrupt(tests[165], spurious=4, seed=3)
+    got = {}
+    for check in (True, False):
+        lab, st = label_candidates(cm, cands, allow_missing=True, person_threshold=None, time_budget=None,
+                                   body_check=check, view_azimuths=[180.0])
+        got[check] = (evaluate_labels(lab, kept)["label_error_mod_swap"], st.hips_exchanged)
+    assert got[True][1] > 0 and got[False][1] == 0
+    assert got[True][0] < got[False][0]
 
 
 @pytest.fixture(scope="module")
@@ -213,12 +318,12 @@ def test_check_puts_exchanged_legs_back_and_leaves_right_ones(walkers_150):
     T = test.n_frames
     cand = np.tile(np.arange(16), (T, 1))
     vals = np.concatenate([test.xy, test.v], -1).copy()
-    perm = leg_swap(PARTS)
+    perm = pair_swap(PARTS)
     bad = np.arange(T) % 2 == 1                    # every other frame: the legs exchanged
     cand[bad] = cand[bad][:, perm]
     vals[bad] = vals[bad][:, perm]
     cand[5, PART_INDEX["head"]] = -1               # a frame with a part missing still works
-    changed = check_leg_swaps(body, cand, vals)
+    changed = check_pair_swaps(body, cand, vals)
     assert changed == bad.sum()
     want = np.tile(np.arange(16), (T, 1))
     want[5, PART_INDEX["head"]] = -1
@@ -233,7 +338,7 @@ def test_a_swap_must_gain_more_by_the_full_body_than_it_costs_the_triangles(walk
     train, test = walkers_150
     body = fit_full_body(train, PARTS)
     T = test.n_frames
-    perm = leg_swap(PARTS)
+    perm = pair_swap(PARTS)
     want = np.tile(np.arange(16), (T, 1))
     vals0 = np.concatenate([test.xy, test.v], -1)
     bad = np.arange(T) % 2 == 1
@@ -248,7 +353,7 @@ def test_a_swap_must_gain_more_by_the_full_body_than_it_costs_the_triangles(walk
         return np.where(frames % 4 == 1, gain[frames] + 1.0, gain[frames] - 1.0)  # frames 1, 5, 9, ...: too costly
 
     cand, vals = cand0.copy(), vals_bad.copy()
-    changed = check_leg_swaps(body, cand, vals, triangle_cost_increase=increase)
+    changed = check_pair_swaps(body, cand, vals, triangle_cost_increase=increase)
     np.testing.assert_array_equal(asked[0], np.flatnonzero(bad))
     kept = bad & (np.arange(T) % 4 == 1)
     assert changed == bad.sum() - kept.sum() > 0
@@ -256,17 +361,17 @@ def test_a_swap_must_gain_more_by_the_full_body_than_it_costs_the_triangles(walk
     np.testing.assert_array_equal(cand[kept], cand0[kept])
     # a cost increase of nothing is the full body's decision alone
     cand, vals = cand0.copy(), vals_bad.copy()
-    assert check_leg_swaps(body, cand, vals, triangle_cost_increase=lambda f, s: np.zeros(len(f))) == bad.sum()
+    assert check_pair_swaps(body, cand, vals, triangle_cost_increase=lambda f, s: np.zeros(len(f))) == bad.sum()
 
 
 def test_check_scales_values_like_the_dp(walkers_150):
     """Shown 2.5x larger, the frames are checked after dividing by the scale."""
     train, test = walkers_150
     body = fit_full_body(train, PARTS)
-    perm = leg_swap(PARTS)
+    perm = pair_swap(PARTS)
     cand = np.tile(np.arange(16), (test.n_frames, 1))[:, perm]
     vals = (np.concatenate([test.xy, test.v], -1) * 2.5)[:, perm]
-    assert check_leg_swaps(body, cand, vals, scale=2.5) == test.n_frames
+    assert check_pair_swaps(body, cand, vals, scale=2.5) == test.n_frames
 
 
 def test_model_keeps_its_full_body_and_old_files_label_without_it(tmp_path, walkers_150):

@@ -1,4 +1,4 @@
-"""Which leg is which: a full-body Gaussian checks each frame's labelling against its leg swap.
+"""Which leg (and hip) is which: a full-body Gaussian checks each frame's labelling against its swaps.
 
 The triangulated graph scores a labelling as a product of triangle densities, so it sees the
 legs only through the triangles that hold them: the knees' and ankles' positions and velocities
@@ -47,6 +47,29 @@ and dance 63 went from 28.52% to 26.07%.
 Measured on the development clips (from rendered pixels, 100 and 250 px/m, static camera,
 online temporal labeller, modulo left/right): 2.3% → 0.8% at 30°, 1.9% → 0.7% at 150°,
 25% → 21% at 180°, and no change at 0°, 90° and 120° (docs/GENERALISATION.md).
+
+**The hips** (2026-12-24, later). After the legs, the same check is made of the hips alone
+(`SWAP_CHECKS`): the two hips' candidates exchanged, the rest kept. A side-view component is
+trained at its view ± 10°, and there the hips' order across the image changes sign with the
+view, so its triangles hardly tell which hip is which; the rest of the body does (the
+shoulders' order, the legs), through the full-body Gaussian's correlations. Seen 15° from a
+side view (walker 41 of `benchmarks/any_view.py` at 165°, labelled by the 180° component;
+found there), the hips 7–11 px apart, the DP gave them in the wrong order in 54% of the
+frames, and the check takes its label error from 7.31% to 0.56%. The shoulders alone were
+tried too and did nothing more (tuning walker 61 and walk-turns 62: the same or up to
+0.4 points worse).
+
+The hip check asks one thing more: that the better of the two labellings be a body the
+full-body Gaussian could have drawn, its squared Mahalanobis distance d² (over the k
+coordinates it scores) within the χ²_k quantile of `SWAP_PLAUSIBILITY` (0.999). Beyond it
+neither labelling looks like the bodies the model was fit on (a dance labelled by walkers'
+components: d²/k of 3–26 against 0.2–0.6 for an unseen walker), and the density's preference
+between two implausible bodies says nothing; the labels are kept. On the tuning dance of
+`benchmarks/any_view.py --tune` (seed 63) at 0° the ungated hip check had cost 4 points; gated,
+53.6% against 52.8% without any hip check. The leg check is not gated: gated the same way, it
+cost the development clips of real people 0.3 points (`benchmarks/widen_dev.py` at 0, 30, 150,
+180°: 15.94% → 16.27%; 0° 23.7% → 24.8%), whose bodies often lie beyond the quantile while
+their legs' swap is right.
 """
 
 from __future__ import annotations
@@ -54,19 +77,28 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import special
 from scipy.linalg import solve_triangular
 
 from ..body import LEFT_RIGHT_PAIRS, PART_INDEX
 from ..errors import BiomotionError
 from .gaussian import floor_covariance
 
-__all__ = ["FULL_BODY_VAR_FLOOR", "LEG_PAIRS", "FORE_AFT_PAIRS", "FullBodyGaussian",
-           "fit_full_body", "leg_swap", "check_leg_swaps", "nearer_pairs", "give_merged_blobs_to_nearer"]
+__all__ = ["FULL_BODY_VAR_FLOOR", "LEG_PAIRS", "HIP_PAIRS", "SWAP_PLAUSIBILITY", "SWAP_CHECKS", "FORE_AFT_PAIRS",
+           "FullBodyGaussian", "fit_full_body", "pair_swap", "check_pair_swaps", "nearer_pairs",
+           "give_merged_blobs_to_nearer"]
 
 #: Eigenvalue floor of the full-body covariance, px² and (px/frame)² (σ 1 px).
 FULL_BODY_VAR_FLOOR = 1.0
 #: The left/right pairs a leg swap exchanges.
 LEG_PAIRS = (("left_knee", "right_knee"), ("left_ankle", "right_ankle"), ("left_foot", "right_foot"))
+#: The pair a hip swap exchanges.
+HIP_PAIRS = (("left_hip", "right_hip"),)
+#: Probability of the χ² region within which the better of a labelling and its swap must lie for
+#: the hip check to judge them (module docstring, "The hips").
+SWAP_PLAUSIBILITY = 0.999
+#: The swaps checked, in order, each on the labels the one before left: (name, pairs, plausibility).
+SWAP_CHECKS = (("legs", LEG_PAIRS, None), ("hips", HIP_PAIRS, SWAP_PLAUSIBILITY))
 
 #: Pairs (aft, fore) of parts that one behind the other along the subject's facing can project onto
 #: one spot: the toe base is ahead of the ankle (`give_merged_blobs_to_nearer`).
@@ -146,7 +178,13 @@ class FullBodyGaussian:
     def log_densities(self, values: np.ndarray, present: np.ndarray) -> np.ndarray:
         """`log_density` of many frames at once: ``values`` (T, n, 4), ``present`` (T, n) bool -> (T,).
         Frames are grouped by presence pattern, so each pattern's factor is applied as one product."""
-        out = np.zeros(len(values))
+        return self.scores(values, present)[0]
+
+    def scores(self, values: np.ndarray, present: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Log densities (T,), squared Mahalanobis distances d² (T,) and the number of coordinates
+        scored k (T,) of many frames (``values`` (T, n, 4), ``present`` (T, n) bool); 0, 0, 0 for
+        a frame with fewer than two parts present. For values drawn from the Gaussian, d² ~ χ²_k."""
+        logp, d2, dims = np.zeros(len(values)), np.zeros(len(values)), np.zeros(len(values), int)
         present = np.asarray(present, bool)
         patterns, which = np.unique(present, axis=0, return_inverse=True)
         for k, pat in enumerate(patterns):
@@ -157,8 +195,10 @@ class FullBodyGaussian:
             mu, inv, const = self._marginal(pat)
             y = (values[rows][:, idx[1:]] - values[rows][:, idx[:1]]).reshape(len(rows), -1)
             w = (y - mu) @ inv.T
-            out[rows] = const - 0.5 * np.einsum("ij,ij->i", w, w)
-        return out
+            d2[rows] = np.einsum("ij,ij->i", w, w)
+            logp[rows] = const - 0.5 * d2[rows]
+            dims[rows] = len(mu)
+        return logp, d2, dims
 
     def conditional_position(self, values: np.ndarray, present: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
         """The Gaussian conditional of part ``target``'s (x, y) given the present parts' values.
@@ -231,26 +271,36 @@ def fit_full_body(truths: list, parts: tuple[str, ...], *,
     return FullBodyGaussian(tuple(parts), z.mean(0), cov, len(z))
 
 
-def leg_swap(parts: tuple[str, ...]) -> np.ndarray | None:
-    """The permutation (n,) of ``parts`` that exchanges the legs, or None if they are not all there."""
+def pair_swap(parts: tuple[str, ...], pairs=LEG_PAIRS) -> np.ndarray | None:
+    """The permutation (n,) of ``parts`` that exchanges each (left, right) pair of ``pairs`` (the
+    legs by default), or None if they are not all there."""
     perm = np.arange(len(parts))
     pos = {p: i for i, p in enumerate(parts)}
-    for a, b in LEG_PAIRS:
+    for a, b in pairs:
         if a not in pos or b not in pos:
             return None
         perm[pos[a]], perm[pos[b]] = pos[b], pos[a]
     return perm
 
 
-def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.ndarray, *,
-                    scale: float = 1.0, triangle_cost_increase=None) -> int:
-    """Exchange the legs of the frames whose leg swap the full-body density prefers (in place).
+def _chi2_quantile(mass: float, dims: np.ndarray) -> np.ndarray:
+    """The χ²_k quantile of ``mass`` for each k of ``dims`` (2 · P⁻¹(k/2, mass), P the regularised
+    lower incomplete gamma function, as ``scipy.stats.chi2.ppf`` computes it)."""
+    return 2.0 * special.gammaincinv(np.asarray(dims, float) / 2, mass)
+
+
+def check_pair_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.ndarray, *,
+                     pairs=LEG_PAIRS, scale: float = 1.0, triangle_cost_increase=None,
+                     plausibility: float | None = None) -> int:
+    """Exchange the ``pairs`` (the legs by default) of the frames whose swap the full-body density
+    prefers (in place).
 
     Parameters
     ----------
     body : FullBodyGaussian of the model that labelled the frames
     candidate : ndarray (T, 16) int, candidate per part (−1 missing), over `biomotion.body.PARTS`
     values : ndarray (T, 16, 4), the chosen candidates' (x, y, vx, vy), image pixels
+    pairs : (left, right) part names exchanged together (`LEG_PAIRS`, `HIP_PAIRS`)
     scale : the frames' scale (values are divided by it, as the DP's candidates were)
     triangle_cost_increase : callable, optional
         ``f(frames, swapped)`` → (k,) nats: for the frames ``frames`` ((k,) indices) whose swap
@@ -258,25 +308,33 @@ def check_leg_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.nd
         ((k, 16) candidates) less that of the frame's own. With it, a swap is made only where
         the full-body log density gains more than that (both experts' log likelihoods summed:
         module docstring, "The check"); without it, wherever the full-body density prefers it.
+    plausibility : float in (0, 1), optional
+        With it, a frame is judged only where the better of its labelling and the swap has a
+        squared Mahalanobis distance within the χ²_k quantile of this probability (module
+        docstring, "The hips"); the others are left as they are.
 
     Returns
     -------
     int, the number of frames changed.
     """
-    perm = leg_swap(body.parts)
+    perm = pair_swap(body.parts, pairs)
     if perm is None:
         return 0
     cols = np.array([PART_INDEX[p] for p in body.parts])
     swapped_cols = cols[perm]
-    legs = perm != np.arange(len(perm))
+    moved = perm != np.arange(len(perm))
     present = candidate[:, cols] >= 0                                   # (T, n)
-    todo = np.flatnonzero((present.sum(1) >= 2) & present[:, legs].any(1))  # else nothing to exchange
+    todo = np.flatnonzero((present.sum(1) >= 2) & present[:, moved].any(1))  # else nothing to exchange
     if not len(todo):
         return 0
     x = np.nan_to_num(values[todo][:, cols]) / scale
     p = present[todo]
-    gain = body.log_densities(x[:, perm], p[:, perm]) - body.log_densities(x, p)
+    own, d2_own, dims = body.scores(x, p)
+    other, d2_other, _ = body.scores(x[:, perm], p[:, perm])   # as many parts present: the same k
+    gain = other - own
     preferred = gain > 0
+    if plausibility is not None:
+        preferred &= np.minimum(d2_own, d2_other) <= _chi2_quantile(plausibility, dims)
     swap = todo[preferred]
     if len(swap) and triangle_cost_increase is not None:
         swapped = candidate[swap].copy()

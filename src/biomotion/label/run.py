@@ -27,7 +27,7 @@ from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, 
                        DEFAULT_TEMPORAL_FILE, DEFAULT_TEMPORAL_STREAM, DEFAULT_TIME_BUDGET, person_threshold_for)
 from .dp import CompiledModel, solve_frames
 from .search import check_whole, labelling_costs, person_decisions
-from .fullbody import check_leg_swaps, give_merged_blobs_to_nearer
+from .fullbody import SWAP_CHECKS, check_pair_swaps, give_merged_blobs_to_nearer
 from .scale import ScaleSearch, choose_view_and_scale
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
@@ -121,6 +121,7 @@ class LabelStats:
     temporal_changed : int     frames whose labels the track prior changed
     legs_exchanged : int       frames whose legs the full-body check exchanged
                                (`biomotion.label.fullbody`)
+    hips_exchanged : int       frames whose hips it exchanged (after the legs)
     blobs_to_nearer : int      blobs of two coinciding markers (ankle and toe base, left and right twins)
                                given to the part nearer the camera
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
@@ -148,6 +149,7 @@ class LabelStats:
     temporal_resolved: int = 0
     temporal_changed: int = 0
     legs_exchanged: int = 0
+    hips_exchanged: int = 0
     blobs_to_nearer: int = 0
     second_opinion_frames: int = 0
     chosen_windows: int = 0
@@ -374,10 +376,12 @@ class SequenceLabeller:
             self._store(win, t, res, frames[t])
         body = self.cms[k].model.full_body
         if self.body_check and body is not None and n:
-            st.legs_exchanged += check_leg_swaps(
-                body, win.candidate, win.values, scale=s,
-                triangle_cost_increase=lambda ts, swapped: self._cost_increase(k, [shown[t] for t in ts],
-                                                                                win.candidate[ts], swapped))
+            for what, pairs, plausibility in SWAP_CHECKS:  # the legs, then the hips of the labels that leaves
+                changed = check_pair_swaps(
+                    body, win.candidate, win.values, pairs=pairs, scale=s, plausibility=plausibility,
+                    triangle_cost_increase=lambda ts, swapped: self._cost_increase(k, [shown[t] for t in ts],
+                                                                                    win.candidate[ts], swapped))
+                setattr(st, f"{what}_exchanged", getattr(st, f"{what}_exchanged") + changed)
         self._merged_to_nearer(win)
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
@@ -433,7 +437,7 @@ class SequenceLabeller:
     def _cost_increase(self, k: int, shown: list, original: np.ndarray, swapped: np.ndarray) -> np.ndarray:
         """The fitted triangles' cost (component ``k``, `labelling_costs`) of each ``swapped``
         labelling ((n, 16) candidates) less that of its ``original``, on frames ``shown`` (in the
-        model's scale): what a leg swap must gain by the full-body density (`check_leg_swaps`;
+        model's scale): what a leg or hip swap must gain by the full-body density (`check_pair_swaps`;
         the fitted triangles, as the full-body Gaussian is the fitted model's)."""
         cm = self.cms[k]
         cols = [PART_INDEX[p] for p in cm.parts]

@@ -111,6 +111,7 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str, threads: int =
         + (f"; views used: {', '.join(f'{v:g}' for v in views)} deg" if views else "")
         + f"; {st.empty_frames} frame(s) judged to hold no person"
         + (f"; legs exchanged by the full-body check in {st.legs_exchanged} frame(s)" if st.legs_exchanged else "")
+        + (f"; hips exchanged by it in {st.hips_exchanged} frame(s)" if st.hips_exchanged else "")
         + (f"; {st.blobs_to_nearer} blob(s) of two coinciding markers given to the one nearer the camera" if st.blobs_to_nearer else "")
         + (f"; temporal {st.temporal}: {st.temporal_resolved} frames labelled again, {st.temporal_changed} changed"
            if st.temporal != "off" else "") + f" -> {out}")
