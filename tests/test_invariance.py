@@ -269,6 +269,108 @@ def test_a_person_never_seen_whole_still_gets_a_view_and_a_size():
     assert seq.label_window(few).view is None and seq.stats.views == [None] and seq.stats.chosen_windows == 0
 
 
+def _two_views(first: float, second: float, *, frames: int = 120):
+    """Candidates of a synthetic walker seen from ``first`` for ``frames`` frames, then from
+    ``second`` for as many (6 spurious points a frame)."""
+    from biomotion.tracks import Candidates
+
+    test = synthesize("walk", seed=5, n_frames=frames)
+    out = []
+    for az in (first, second):
+        cam, _ = subject_camera(test, azimuth=az, px_per_m=200, follow=True)
+        out += corrupt(project_motion(test, cam), spurious=6, jitter=0.3, seed=int(az))[0].frames
+    return Candidates(out)
+
+
+def test_mirror_views_pair_each_azimuth_with_its_mirror():
+    """`mirror_views`: a at 360° − a (30° with 330°, 90° with 270°, several components at one
+    azimuth all alike); the side views 0° and 180° are their own mirror and a component of
+    unknown azimuth has none."""
+    from biomotion.label.scale import mirror_views
+
+    got = mirror_views([0.0, 30.0, 90.0, 180.0, 270.0, 330.0, 330.0, None, -30.0])
+    assert got == [set(), {5, 6, 8}, {4}, set(), {2}, {1}, {1}, set(), {1}]  # -30° is 330°
+
+
+def test_a_window_keeps_its_view_against_the_mirror_view_unless_that_is_clearly_better():
+    """`ScaleSearch.switch_margin`: with the previous window's component and the mirror views
+    given, the view changes to a mirror view of it only where that explains the sampled frames
+    better by more than the margin (nats per sampled frame). Two copies of one component,
+    called each other's mirror, explain every window equally: the search picks the first, but
+    keeps the second when the previous window had it; with a margin of 0 (as before), or when
+    they are not each other's mirror, it picks the first. A mirror view that is far better (a
+    120° component labelling a walker seen from 30°) is taken, unless the margin is too large
+    for it."""
+    from biomotion.label.scale import ScaleSearch, choose_view_and_scale
+
+    mix = load_labeller(default_model_path())
+    at30 = compile_model(mix.models[mix.azimuths.index(30.0)])
+    at120 = compile_model(mix.models[mix.azimuths.index(120.0)])
+    frames = _two_views(30, 30, frames=60).frames
+    pair, apart = [{1}, {0}], [set(), set()]
+    k, s = choose_view_and_scale([at30, at30], frames)
+    assert k == 0 and s == pytest.approx(1.0, rel=0.05)
+    assert choose_view_and_scale([at30, at30], frames, previous=(1, s), mirrors=pair)[0] == 1
+    assert choose_view_and_scale([at30, at30], frames, previous=(1, s), mirrors=pair, scale=1.0)[0] == 1
+    assert choose_view_and_scale([at30, at30], frames, previous=(1, s), mirrors=pair,
+                                 search=ScaleSearch(switch_margin=0))[0] == 0
+    assert choose_view_and_scale([at30, at30], frames, previous=(1, s), mirrors=apart)[0] == 0
+    assert choose_view_and_scale([at30, at30], frames, previous=(1, s))[0] == 0
+    assert choose_view_and_scale([at30, at120], frames, previous=(1, s), mirrors=pair)[0] == 0
+    assert choose_view_and_scale([at30, at120], frames, previous=(1, s), mirrors=pair,
+                                 search=ScaleSearch(switch_margin=1e9))[0] == 1
+    with pytest.raises(ValueError, match="switch_margin"):
+        ScaleSearch(switch_margin=-1)
+
+
+def test_the_labeller_keeps_a_view_against_its_mirror_and_changes_it_for_another():
+    """Through `label_candidates`: a walker seen from 30° for one window and from 120° for the
+    next, labelled by a 30° and a 120° component, changes view with the default margin. Called
+    each other's mirror views (azimuths 30° and 330°), the two keep the first window's view
+    when the margin is too large for any change, and change it with a margin of 0; called 30°
+    and 120°, they change it whatever the margin (only a mirror view is held back)."""
+    from biomotion.label.scale import ScaleSearch
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(mix.models[mix.azimuths.index(a)]) for a in (30.0, 120.0)]
+    cands = _two_views(30, 120)
+
+    def views(azimuths, margin):
+        _, st = label_candidates(cms, cands, allow_missing=True, scale="auto", view_azimuths=azimuths, chunk=120,
+                                 search=ScaleSearch(switch_margin=margin), time_budget=None)
+        return st.views
+
+    assert views([30.0, 120.0], 1.0) == [30.0, 120.0]
+    assert views([30.0, 330.0], 1e9) == [30.0, 30.0]
+    assert views([30.0, 330.0], 0.0) == [30.0, 330.0]
+    assert views([30.0, 120.0], 1e9) == [30.0, 120.0]
+
+
+def test_a_view_is_kept_only_after_a_window_that_held_a_person():
+    """The view kept against its mirror is a person's: after a window of clutter alone (judged
+    to hold no person), the next window's view is chosen afresh. A walker seen from 30°, then
+    clutter, then the walker seen from 120°, labelled by a 30° and a 120° component called each
+    other's mirror views (30° and 330°) with a margin too large for any change: the third window
+    still gets the 120° component, where keeping the view through the clutter would have held
+    it at 30°."""
+    from biomotion.label.scale import ScaleSearch
+    from biomotion.tracks import Candidates
+    from test_search import _clutter
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(mix.models[mix.azimuths.index(a)]) for a in (30.0, 120.0)]
+    person = _two_views(30, 120).frames
+    test = synthesize("walk", seed=5, n_frames=120)
+    cam, _ = subject_camera(test, azimuth=30, px_per_m=200, follow=True)
+    truth, rng = project_motion(test, cam), np.random.default_rng(3)
+    clutter = [_clutter(truth, t, 24, rng) for t in range(120)]
+    _, st = label_candidates(cms, Candidates(person[:120] + clutter + person[120:]), allow_missing=True,
+                             scale="auto", view_azimuths=[30.0, 330.0], chunk=120,
+                             search=ScaleSearch(switch_margin=1e9), time_budget=None)
+    assert st.empty_frames >= 60  # the clutter window held no person
+    assert st.views[0] == 30.0 and st.views[2] == 330.0
+
+
 def test_stage_dimensions_count_the_coordinates_each_stage_explains():
     """With relative features, k present parts that are joined explain 4(k − 1) image
     coordinates (their positions and velocities relative to one another): a stage adds its free

@@ -28,7 +28,7 @@ from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, 
 from .dp import CompiledModel, solve_frames
 from .search import check_whole, labelling_costs, person_decisions
 from .fullbody import SWAP_CHECKS, check_pair_swaps, give_merged_blobs_to_nearer
-from .scale import ScaleSearch, choose_view_and_scale
+from .scale import ScaleSearch, choose_view_and_scale, mirror_views
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        priors_from_shares, track_shares)
 
@@ -332,6 +332,8 @@ class SequenceLabeller:
         self._k = 0
         self._s = 1.0 if scale in (None, "auto") else float(scale)
         self._tracking = False  # (_k, _s) come from a search: the next window's search starts there
+        self._mirrors = mirror_views(self.view_azimuths)  # a person's view is kept against its mirror's
+        self._person_seen = False  # the last window held a person (`_held_person`)
 
     def label_window(self, frames: list, tracks: list | None = None) -> LabelledWindow:
         """Label consecutive frames (a list of (m_t, 4) candidate arrays) sharing one view and scale.
@@ -353,6 +355,7 @@ class SequenceLabeller:
             got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
                                         search=self.search,
                                         previous=(self._k, self._s) if self._tracking else None,
+                                        mirrors=self._mirrors if self._person_seen else None,
                                         allow_missing=self.allow_missing)
             if got is not None:  # else keep the previous window's view and scale
                 self._k, self._s = got
@@ -390,11 +393,22 @@ class SequenceLabeller:
             st.scales.append(s)
             st.views.append(view)
             st.components.append(k)
+            self._person_seen = self._held_person(win)
         st.frames += n
         st.candidates += int(sum(len(f) for f in frames))
         st.seconds += time.perf_counter() - t0
         self._t0 += n
         return win
+
+    def _held_person(self, win: LabelledWindow) -> bool:
+        """Whether at least half of a window's frames hold a person, whose view the next window
+        then keeps against its mirror view (`choose_view_and_scale` ``mirrors``): by the window's
+        decisions, or, labelled without a threshold (every frame a person), by its median score
+        against the default threshold for this widening."""
+        if self.person_threshold is not None:
+            return bool(win.person.mean() >= 0.5)
+        score = win.score[np.isfinite(win.score)]
+        return bool(len(score)) and bool(np.median(score) >= person_threshold_for(self.widen))
 
     def _solve(self, k: int, shown: list) -> list:
         """`solve_frames` of ``shown`` (candidates in the model's scale) by component ``k``'s

@@ -86,6 +86,27 @@ so did screening on 3 frames, but on the person-present benchmark's tuning walke
 (`benchmarks/person_present.py --tune`) 3 frames changed the per-frame decisions and 4 did not.
 With the defaults (K = 12, C = 13, S = 12, F = 9) a full search runs K·C·4 + 4·8 + F·S = 764 DP
 runs instead of K·C·S + F·S = 1,980, a tracked one K·4 + 4·8 + F·S = 188 instead of 252.
+
+Keeping the view. An orthographic view from azimuth a shows exactly the dots of the mirrored
+body seen from 360° − a (docs/GENERALISATION.md, "Mirror views"), so a mixture's a and 360° − a
+components explain a window almost equally well, and which one wins is down to noise: on a
+960-frame straight walk (tuning walker 61, the default model, from pixels) the choice flipped
+between 30° and 330°, or between 90° and 270°, from one 240-frame window to the next, and every
+flip exchanged all the person's left and right labels in the middle of the video. So once a
+window has shown a person from some view, the next window does not change to the mirror view
+of it (`mirror_views`; the labeller passes them only after a window that held a person,
+`SequenceLabeller`) unless that explains its sampled frames better by more than
+``ScaleSearch.switch_margin`` nats per sampled frame (1 by default; 0 changes to it whenever it
+is better, as before). Any other change of view is made as before. (Tried first: keeping the
+previous view against every other component too, after every window. A clutter window then
+kept the last person's view, which happened to score it higher: on the person-present
+benchmark, `benchmarks/person_present.py --widen 2`, whose windows alternate a person and
+clutter, clutter was judged empty in 99.31% of frames instead of 100.00%. Against the mirror
+view only, but after every window, it was 99.93%, and `bench_label.py`'s clutter video 99.6%
+instead of 99.8%; with both limits, 100.00% and 99.8%.) On the tuning
+videos (walker 61, walk-turns 62, dance 63, 60-frame windows) a mirror view explained a window
+better than the previous view by 0.01–0.41 nats per sampled frame; real changes of view (a
+turning walker, a dancer) differed by 2.6–16.8.
 """
 
 from __future__ import annotations
@@ -97,7 +118,7 @@ import numpy as np
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables
 
-__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale", "sparse_least"]
+__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale", "sparse_least", "mirror_views"]
 
 
 
@@ -109,7 +130,9 @@ class ScaleSearch:
     (``track``, module docstring) or always in full. ``screen`` and ``keep``: the choices among
     components and coarse scales are first ranked on ``screen`` of the sampled frames, and the
     ``keep`` best are scored on all of them (module docstring, "Screening"); ``screen = 0``
-    scores every choice on every sampled frame."""
+    scores every choice on every sampled frame. ``switch_margin``: nats per sampled frame by
+    which the mirror view of the previous window's component must explain a window better before
+    the view changes to it (module docstring, "Keeping the view")."""
 
     lo: float = 0.25
     hi: float = 4.0
@@ -121,6 +144,7 @@ class ScaleSearch:
     track: bool = True
     screen: int = 4
     keep: int = 4
+    switch_margin: float = 1.0
 
     def __post_init__(self) -> None:
         if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
@@ -129,6 +153,8 @@ class ScaleSearch:
             raise ValueError("scale search needs coarse >= 2, fine >= 1, sample >= 1")
         if self.screen < 0 or self.keep < 1:
             raise ValueError("scale search needs screen >= 0 and keep >= 1")
+        if not (np.isfinite(self.switch_margin) and self.switch_margin >= 0):
+            raise ValueError(f"scale search needs switch_margin >= 0, got {self.switch_margin}")
 
 
 def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False,
@@ -243,10 +269,46 @@ def _best_component(cms: list, sample: list, scale: float, search: "ScaleSearch"
     return _best_row(_component_costs(cms, np.array([scale]), allow_missing=True), len(cms), sample, search)
 
 
+def mirror_views(azimuths: list) -> list[set[int]]:
+    """For each component of a mixture, the other components whose azimuth is its mirror view's.
+
+    Parameters
+    ----------
+    azimuths : list of float or None, each component's subject-relative azimuth, degrees
+
+    Returns
+    -------
+    list of sets of int: entry k holds every component j whose azimuth is 360° − a_k (modulo
+    360°, within 10⁻⁶°) but not a_k itself, whose dots are the same as k's (module docstring,
+    "Keeping the view"); empty for a component of unknown azimuth and for the pure side views
+    (0° and 180° are their own mirror), while 90° and 270° are each other's.
+    """
+    def same(a: float, b: float) -> bool:
+        d = (a - b) % 360.0
+        return min(d, 360.0 - d) < 1e-6
+
+    return [{j for j, b in enumerate(azimuths) if a is not None and b is not None
+             and same(b, 360.0 - a) and not same(b, a)} for a in azimuths]
+
+
+def _kept_view(cms: list, sample: list, k: int, scale: float, previous: tuple[int, float] | None,
+               search: "ScaleSearch", mirrors: list | None) -> int:
+    """``k``, or the previous window's component when ``k`` is one of its mirror views and
+    explains ``sample`` at ``scale`` by no more than ``search.switch_margin`` nats per frame
+    better (module docstring, "Keeping the view")."""
+    if mirrors is None or previous is None or search.switch_margin <= 0 \
+            or not 0 <= previous[0] < len(cms) or k not in mirrors[previous[0]]:
+        return k
+    costs = _component_costs(cms, np.array([scale]), allow_missing=True)([int(previous[0]), k], sample)
+    before, best = _totals(costs, search.clip)
+    return int(previous[0]) if before - best <= search.switch_margin * len(sample) else k
+
+
 def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None,
                           search: "ScaleSearch | None" = None,
                           previous: tuple[int, float] | None = None,
-                          allow_missing: bool = False) -> tuple[int, float] | None:
+                          allow_missing: bool = False,
+                          mirrors: list | None = None) -> tuple[int, float] | None:
     """The component (view) and scale factor that best explain ``frames``.
 
     Parameters
@@ -260,6 +322,11 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     previous : (component index, scale), optional
         The previous window's answer: with it, the scale is searched near the previous one
         (tracking, see the module docstring) and in full only when it has moved too far.
+    mirrors : list of sets of int, optional
+        For each component, the components of its mirror view (azimuth 360° − a, the same
+        dots: `mirror_views`). With them and ``previous``, the previous component is kept when
+        the best is one of its mirror views and explains the window by no more than
+        ``search.switch_margin`` nats per sampled frame better ("Keeping the view").
     allow_missing : bool
         The labelling will allow missing parts: when no frame has as many candidates as parts,
         the frames with at least half as many (`sparse_least`) are used instead, every choice
@@ -280,17 +347,19 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     if not sample:
         return None
     if scale is not None:
-        return _best_component(cms, sample, scale, search), float(scale)
+        k = _best_component(cms, sample, scale, search)
+        return _kept_view(cms, sample, k, scale, previous, search, mirrors), float(scale)
     grid = np.geomspace(search.lo, search.hi, search.coarse)
     step = float(np.log(grid[1] / grid[0]))
     if previous is not None and search.track:
         s0 = float(np.clip(previous[1], search.lo, search.hi))
-        k = _best_component(cms, sample, s0, search)
+        k = _kept_view(cms, sample, _best_component(cms, sample, s0, search), s0, previous, search, mirrors)
         s, inside = _refine(cms[k], sample, s0, step, search, sparse=sparse)
         if inside:
             return k, s
     best = _best_row(_component_costs(cms, grid, allow_missing=sparse), len(cms) * len(grid), sample, search)
     k, g = divmod(best, len(grid))
+    k = _kept_view(cms, sample, k, float(grid[g]), previous, search, mirrors)
     return k, _refine(cms[k], sample, float(grid[g]), step, search, sparse=sparse)[0]
 
 
