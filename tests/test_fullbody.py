@@ -11,7 +11,7 @@ from biomotion.camera import subject_camera, project_motion
 from biomotion.corrupt import corrupt
 from biomotion.errors import BiomotionError
 from biomotion.label import compile_model, fit_model, load_model, save_model
-from biomotion.label.fullbody import (HIP_PAIRS, SWAP_CHECKS, SWAP_PLAUSIBILITY, FullBodyGaussian, check_pair_swaps, fit_full_body,
+from biomotion.label.fullbody import (HIP_PAIRS, LEG_PAIRS, SWAP_CHECKS, SWAP_PLAUSIBILITY, FullBodyGaussian, check_pair_swaps, fit_full_body,
                                       give_merged_blobs_to_nearer, nearer_pairs, pair_swap)
 from biomotion.label.run import label_candidates, training_truths
 from biomotion.motion import synthesize
@@ -399,3 +399,76 @@ def test_model_keeps_its_full_body_and_old_files_label_without_it(tmp_path, walk
     (tmp_path / "bad.json").write_text(json.dumps(doc))
     with pytest.raises(BiomotionError, match="bad.json: full-body Gaussian: bad shapes"):
         load_model(tmp_path / "bad.json")
+
+
+def test_prior_costs_sum_each_labelling_s_choices():
+    """`prior_costs`: the prior's cost of a labelling is the sum over its parts of the chosen
+    option's cost, the last entry for a part labelled missing; a frame without a prior adds 0."""
+    from biomotion.label.temporal import PartCosts, prior_costs, priors_from_shares
+
+    shares = np.zeros((3, len(PARTS) + 1))
+    shares[0, PART_INDEX["head"]], shares[1, PART_INDEX["neck"]], shares[2, PART_INDEX["head"]] = 1.0, 0.5, 0.25
+    prior = priors_from_shares(shares, ("head", "neck"), 2.0)          # -2 * share per candidate, 0 missing
+    assert isinstance(prior, PartCosts)
+    labels = np.full((3, 16), -1)
+    labels[0, PART_INDEX["head"]], labels[0, PART_INDEX["neck"]] = 0, 1   # -2 - 1
+    labels[1, PART_INDEX["head"]] = 2                                     # -0.5, the neck missing: 0
+    labels[2, PART_INDEX["left_knee"]] = 0                                # not in the prior: 0
+    np.testing.assert_allclose(prior_costs(prior, labels), [-3.0, -0.5, 0.0])
+    np.testing.assert_allclose(prior_costs(dict(prior), labels), [-3.0, -0.5, 0.0])  # a plain dict alike
+    np.testing.assert_allclose(prior_costs(None, labels), 0.0)
+
+
+def test_frames_labelled_again_with_the_temporal_prior_are_checked_again(walkers_150):
+    """`SequenceLabeller.apply_prior` labels frames again under a prior and then runs the
+    full-body checks on them once more, a swap now paying its cost under the prior too: after
+    it, no frame labelled again has a leg swap that the full body prefers by more than the
+    swap costs the triangles and the prior together. Here the prior pushes every frame's legs
+    towards the exchanged labelling; the DP, labelling again, exchanges some, and the check
+    puts back those where the full body outweighs the prior (before, the check ran only
+    before the prior, and the exchanged legs stayed). With a prior far stronger than any
+    full-body gain, every frame keeps the legs the prior gave (a check blind to the prior's
+    cost would put them all back)."""
+    from biomotion.label.run import SequenceLabeller
+    from biomotion.label.temporal import PartCosts, prior_costs
+
+    train, test = walkers_150
+    cm = compile_model(fit_model(train, GRAPH_A, features="relative"))
+    frames = corrupt(test, spurious=0, seed=1)[0].frames
+    seq = SequenceLabeller(cm, allow_missing=True, person_threshold=None, time_budget=None)
+    win = seq.label_window(frames)
+    perm = pair_swap(PARTS)
+    legs = [PART_INDEX[p] for pair in LEG_PAIRS for p in pair]
+    priors = []
+    for t, f in enumerate(frames):
+        table = np.zeros((len(legs), len(f) + 1))
+        for row, part in enumerate(legs):
+            other = win.candidate[t, perm[part]]                      # the other leg's candidate
+            if other >= 0:
+                table[row, other] = -4.0
+        pr = PartCosts((PARTS[p], table[i]) for i, p in enumerate(legs))
+        pr.table, pr.cols = table, np.array(legs)
+        priors.append(pr)
+    before = seq.stats.legs_exchanged
+    seq.apply_prior(win, frames, priors)
+    assert seq.stats.temporal_resolved > 0 and seq.stats.legs_exchanged > before
+    redone = np.arange(len(frames))
+    body = cm.model.full_body
+    cand, vals = win.candidate.copy(), win.values.copy()
+
+    def increase(ts, swapped):
+        tri = seq._cost_increase(0, [frames[t] for t in ts], cand[ts], swapped)
+        return tri + np.array([np.diff(prior_costs(priors[t], np.stack([cand[t], s])))[0] for t, s in zip(ts, swapped)])
+
+    assert check_pair_swaps(body, cand[redone], vals[redone], triangle_cost_increase=increase) == 0
+    # a prior far stronger than any full-body gain: every frame keeps the exchanged legs it gave
+    seq = SequenceLabeller(cm, allow_missing=True, person_threshold=None, time_budget=None)
+    win = seq.label_window(frames)
+    for pr in priors:
+        pr.table *= 100.0
+        for i, p in enumerate(legs):
+            pr[PARTS[p]] = pr.table[i]
+    first = win.candidate.copy()
+    seq.apply_prior(win, frames, priors)
+    assert seq.stats.legs_exchanged == 0
+    np.testing.assert_array_equal(win.candidate[:, legs], first[:, perm[legs]])   # the prior's choice, everywhere

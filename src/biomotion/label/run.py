@@ -3,10 +3,11 @@
 `SequenceLabeller` is the streaming form: it takes frames a window at a time (``chunk``
 frames, 240 by default), picks the view component and scale that explain each window best
 (`biomotion.label.scale.choose_view_and_scale`; in full for the first window, then near the
-previous window's answer), solves every frame exactly
+previous window's answer, a person's view kept against its mirror view), solves every frame exactly
 (`biomotion.label.dp.solve_frames`), judges which frames hold a person from the running median
-of their person scores (`person_decisions`), checks each frame's legs with the model's full-body
-Gaussian (`biomotion.label.fullbody`) and keeps running `LabelStats`. `label_candidates` is the
+of their person scores (`person_decisions`), checks each frame's legs and hips with the model's full-body
+Gaussian (`biomotion.label.fullbody`; again, with the temporal prior's cost, on the frames the
+prior labelled otherwise) and keeps running `LabelStats`. `label_candidates` is the
 one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
 come out of detection, so memory stays bounded by one window.
 """
@@ -30,7 +31,7 @@ from .search import check_whole, labelling_costs, person_decisions
 from .fullbody import SWAP_CHECKS, check_pair_swaps, give_merged_blobs_to_nearer
 from .scale import ScaleSearch, choose_view_and_scale, mirror_views
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
-                       priors_from_shares, track_shares)
+                       prior_costs, priors_from_shares, track_shares)
 
 __all__ = ["DEFAULT_CHUNK", "DEFAULT_MAX_NODES", "DEFAULT_TIME_BUDGET", "DEFAULT_PERSON_THRESHOLD", "DEFAULT_PERSON_SMOOTH",
            "person_decisions",
@@ -120,7 +121,8 @@ class LabelStats:
     temporal_resolved : int    frames labelled again with the track prior
     temporal_changed : int     frames whose labels the track prior changed
     legs_exchanged : int       frames whose legs the full-body check exchanged
-                               (`biomotion.label.fullbody`)
+                               (`biomotion.label.fullbody`; a frame the temporal prior labels
+                               otherwise is checked again, and counted again)
     hips_exchanged : int       frames whose hips it exchanged (after the legs)
     blobs_to_nearer : int      blobs of two coinciding markers (ankle and toe base, left and right twins)
                                given to the part nearer the camera
@@ -377,14 +379,7 @@ class SequenceLabeller:
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             st.dp_runs += res.nodes
             self._store(win, t, res, frames[t])
-        body = self.cms[k].model.full_body
-        if self.body_check and body is not None and n:
-            for what, pairs, plausibility in SWAP_CHECKS:  # the legs, then the hips of the labels that leaves
-                changed = check_pair_swaps(
-                    body, win.candidate, win.values, pairs=pairs, scale=s, plausibility=plausibility,
-                    triangle_cost_increase=lambda ts, swapped: self._cost_increase(k, [shown[t] for t in ts],
-                                                                                    win.candidate[ts], swapped))
-                setattr(st, f"{what}_exchanged", getattr(st, f"{what}_exchanged") + changed)
+        self._check_swaps(win, np.arange(n), shown)
         self._merged_to_nearer(win)
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
@@ -447,6 +442,32 @@ class SequenceLabeller:
             results[t] = res
         self.stats.second_opinion_frames += len(taken)
         return results
+
+    def _check_swaps(self, win: LabelledWindow, frames: np.ndarray, shown: list, priors: list | None = None) -> None:
+        """The full-body swap checks (`SWAP_CHECKS`: the legs, then the hips of the labels that
+        leaves) of the window's ``frames`` (indices), in place; ``shown`` holds those frames'
+        candidates in the model's scale, one per index. With ``priors`` (one per index too: the
+        temporal prior those frames were labelled again with, `apply_prior`), a swap must also
+        pay what it costs under the prior, as those labels minimise the triangles' cost and the
+        prior's together."""
+        k, s = win.component, win.scale
+        body = self.cms[k].model.full_body
+        if not (self.body_check and body is not None and len(frames)):
+            return
+        cand, vals = win.candidate[frames], win.values[frames]
+
+        def cost_increase(ts, swapped):
+            inc = self._cost_increase(k, [shown[t] for t in ts], cand[ts], swapped)
+            if priors is not None:
+                inc = inc + np.array([np.diff(prior_costs(priors[t], np.stack([cand[t], new])))[0]
+                                      for t, new in zip(ts, swapped)])
+            return inc
+
+        for what, pairs, plausibility in SWAP_CHECKS:
+            changed = check_pair_swaps(body, cand, vals, pairs=pairs, scale=s, plausibility=plausibility,
+                                       triangle_cost_increase=cost_increase)
+            setattr(self.stats, f"{what}_exchanged", getattr(self.stats, f"{what}_exchanged") + changed)
+        win.candidate[frames], win.values[frames] = cand, vals
 
     def _cost_increase(self, k: int, shown: list, original: np.ndarray, swapped: np.ndarray) -> np.ndarray:
         """The fitted triangles' cost (component ``k``, `labelling_costs`) of each ``swapped``
@@ -532,9 +553,13 @@ class SequenceLabeller:
             st.empty_frames += int(not res.person) - int(not win.person[t])
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             self._store(win, t, res, frames[t], pr)
+        # the frames whose labels the prior changed are the DP's again: checked again, with the
+        # prior in the objective (the others keep the labels the check already judged)
+        moved = np.flatnonzero((win.candidate[redo] != before).any(1))
+        self._check_swaps(win, redo[moved], [shown[i] for i in moved], [priors[i] for i in moved])
         st.temporal_resolved += len(redo)
-        st.temporal_changed += int((win.candidate[redo] != before).any(1).sum())
-        self._merged_to_nearer(win)  # the frames labelled again are the DP's again
+        st.temporal_changed += len(moved)
+        self._merged_to_nearer(win)
 
     def _merged_to_nearer(self, win: LabelledWindow) -> None:
         """Give each blob of two coinciding markers in ``win`` to the part nearer the camera, by the

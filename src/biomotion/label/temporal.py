@@ -51,7 +51,7 @@ from ..body import PART_INDEX, PARTS
 from ..errors import BiomotionError
 
 __all__ = ["TEMPORAL_MODES", "TemporalSettings", "TrackVotes", "PartCosts", "track_shares", "priors_from_shares",
-           "motion_priors", "frames_to_resolve"]
+           "motion_priors", "frames_to_resolve", "prior_costs"]
 
 TEMPORAL_MODES = ("off", "online", "offline")
 _N = len(PARTS) + 1  # 16 parts and "clutter"
@@ -289,6 +289,31 @@ def combine_priors(*priors: list) -> list:
                 acc[p] = v if p not in acc else acc[p] + v
         out.append(acc or None)
     return out
+
+
+def prior_costs(prior: dict | None, labels: np.ndarray) -> np.ndarray:
+    """What one frame's prior adds to the cost of each of some labellings of it.
+
+    Parameters
+    ----------
+    prior : dict part -> (m + 1,) costs (nats; the last for "missing"), or None (no prior)
+    labels : ndarray (k, 16) int, candidate per part over `biomotion.body.PARTS` (−1 missing)
+
+    Returns
+    -------
+    ndarray (k,), nats: the sum over the prior's parts of the cost of each labelling's choice.
+    """
+    labels = np.atleast_2d(np.asarray(labels, int))
+    if not prior:
+        return np.zeros(len(labels))
+    if isinstance(prior, PartCosts):
+        costs, cols = prior.table, prior.cols
+    else:
+        names = list(prior)
+        costs, cols = np.stack([prior[p] for p in names]), _part_cols(names)
+    chosen = labels[:, cols]                                          # (k, n)
+    idx = np.where(chosen >= 0, chosen, costs.shape[1] - 1)
+    return costs[np.arange(costs.shape[0])[None, :], idx].sum(1)
 
 
 def frames_to_resolve(labels: np.ndarray, priors: list, parts) -> np.ndarray:
