@@ -103,8 +103,8 @@ kept the last person's view, which happened to score it higher: on the person-pr
 benchmark, `benchmarks/person_present.py --widen 2`, whose windows alternate a person and
 clutter, clutter was judged empty in 99.31% of frames instead of 100.00%. Against the mirror
 view only, but after every window, it was 99.93%, and `bench_label.py`'s clutter video 99.6%
-instead of 99.8%; with both limits, 100.00% and 99.8%.) On the tuning
-videos (walker 61, walk-turns 62, dance 63, 60-frame windows) a mirror view explained a window
+instead of 99.8%; with both limits, 100.00% and 99.8%.) On the tuning videos (walker 61,
+walk-turns 62, dance 63, in windows of 60 and of 240 frames) a mirror view explained a window
 better than the previous view by 0.01–0.41 nats per sampled frame; real changes of view (a
 turning walker, a dancer) differed by 2.6–16.8.
 """
