@@ -291,6 +291,20 @@ def combine_priors(*priors: list) -> list:
     return out
 
 
+def _taken(prior: dict, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A frame's prior as one array and the option each labelling takes of it: ``costs``
+    (n, m + 1), one row per part of the prior (the last column for "missing"), and ``taken``
+    (k, n), each of the (k, 16) ``labels``' cost per part."""
+    if isinstance(prior, PartCosts):
+        costs, cols = prior.table, prior.cols
+    else:
+        names = list(prior)
+        costs, cols = np.stack([prior[p] for p in names]), _part_cols(names)
+    chosen = labels[:, cols]                                          # (k, n)
+    idx = np.where(chosen >= 0, chosen, costs.shape[1] - 1)
+    return costs, costs[np.arange(costs.shape[0])[None, :], idx]
+
+
 def prior_costs(prior: dict | None, labels: np.ndarray) -> np.ndarray:
     """What one frame's prior adds to the cost of each of some labellings of it.
 
@@ -306,14 +320,7 @@ def prior_costs(prior: dict | None, labels: np.ndarray) -> np.ndarray:
     labels = np.atleast_2d(np.asarray(labels, int))
     if not prior:
         return np.zeros(len(labels))
-    if isinstance(prior, PartCosts):
-        costs, cols = prior.table, prior.cols
-    else:
-        names = list(prior)
-        costs, cols = np.stack([prior[p] for p in names]), _part_cols(names)
-    chosen = labels[:, cols]                                          # (k, n)
-    idx = np.where(chosen >= 0, chosen, costs.shape[1] - 1)
-    return costs[np.arange(costs.shape[0])[None, :], idx].sum(1)
+    return _taken(prior, labels)[1].sum(1)
 
 
 def frames_to_resolve(labels: np.ndarray, priors: list, parts) -> np.ndarray:
@@ -323,13 +330,7 @@ def frames_to_resolve(labels: np.ndarray, priors: list, parts) -> np.ndarray:
     for t, pr in enumerate(priors):
         if not pr:
             continue
-        if isinstance(pr, PartCosts):
-            costs, chosen = pr.table, labels[t, pr.cols]
-        else:
-            names = list(pr)
-            costs = np.stack([pr[p] for p in names])              # (k, m + 1), the last: missing
-            chosen = labels[t, _part_cols(names)]
-        taken = costs[np.arange(len(costs)), np.where(chosen >= 0, chosen, costs.shape[1] - 1)]
-        if (taken > costs.min(1) + 1e-12).any():
+        costs, taken = _taken(pr, labels[t:t + 1])
+        if (taken[0] > costs.min(1) + 1e-12).any():
             out.append(t)
     return np.array(out, dtype=int)
