@@ -24,7 +24,10 @@ azimuth A (noise 10, texture, 10 distractors) and detected from the pixels, with
 default model (which has seen the CMU subjects, not the Bandai actor nor the synthetic one).
 
 Labelling is as `biomotion run` does it: the online temporal labeller (``--temporal``), the
-default search budget (200 DP runs and 15 ms a frame). The held-out subjects are shared out
+default search budget (200 DP runs and 15 ms a frame). The time budget makes the side views'
+errors depend on the machine's load by about half a point from one sitting to the next; to
+compare two versions of the code, run both with ``--time-budget none`` (the search bounded by
+DP runs alone, so the same code gives the same labels). The held-out subjects are shared out
 over ``--workers`` processes, as the rendering is.
 
 Error reported per setting: strict label error from 30° to 150°, modulo a left/right swap at 0,
@@ -66,7 +69,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biomotion.label.defaults import DEFAULT_WIDEN
+from biomotion.label.defaults import DEFAULT_TIME_BUDGET, DEFAULT_WIDEN
 
 SWAP_AZIMUTHS = (0, 15, 165, 180)
 
@@ -225,10 +228,24 @@ def held_out_training(group: dict, synth: list, name: str) -> list:
     return [m for other, ms in group.items() if other != name for m in ms] + synth
 
 
-def _loso_init(groups, azimuths, max_nodes, temporal, widen):
+def _time_budget(text: str) -> float | None:
+    """``--time-budget``: milliseconds (> 0) as seconds, or None for "none"."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        ms = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds or 'none', got {text!r}") from None
+    if not (ms > 0 and np.isfinite(ms)):
+        raise argparse.ArgumentTypeError(f"the time budget must be a positive number of milliseconds, got {text!r}")
+    return ms / 1000.0
+
+
+def _loso_init(groups, azimuths, max_nodes, temporal, widen, time_budget):
     """Worker set-up: the training motions (per model component, a name -> motions dict and the
     synthetic training walkers it adds) and settings, sent once per process."""
-    _LOSO.update(groups=groups, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal, widen=widen)
+    _LOSO.update(groups=groups, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal, widen=widen,
+                 time_budget=time_budget)
 
 
 _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "label_error_mirror",
@@ -247,7 +264,7 @@ def _loso_subject(task):
     name, videos = task
     groups, azimuths = _LOSO["groups"], _LOSO["azimuths"]
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"],
-              widen=_LOSO["widen"])
+              widen=_LOSO["widen"], time_budget=_LOSO["time_budget"])
     default = load_labeller(default_model_path()) if default_model_path().exists() else None
     default_cms = [compile_model(m) for m in default.models] if default else None
     trains = [held_out_training(group, synth, name) for group, synth in groups]
@@ -325,7 +342,12 @@ def main():
     ap.add_argument("--subjects", default=None, help="comma-separated subset of subject names")
     ap.add_argument("--out", default="benchmarks/results", help="folder for generalize.json")
     ap.add_argument("--max-nodes", type=int, default=200, help="branch-and-bound budget per frame, DP runs "
-                    "(default 200, as `run`; the 15 ms time budget applies too)")
+                    "(default 200, as `run`; the time budget applies too)")
+    ap.add_argument("--time-budget", type=_time_budget, default=DEFAULT_TIME_BUDGET, metavar="MS|none",
+                    help="search budget per frame in milliseconds of the leave-one-out labelling (default "
+                         f"{1000 * DEFAULT_TIME_BUDGET:g}, as `run`); none bounds it by --max-nodes alone, so "
+                         "that two runs of the same code give the same labels whatever the machine's load "
+                         "(for comparing two versions)")
     ap.add_argument("--temporal", default="online", choices=["off", "online", "offline"],
                     help="temporal labelling (default online, as `run`)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
@@ -458,7 +480,7 @@ def main():
         # ---- leave one subject out: one held-out subject per task, in worker processes
         t0 = time.perf_counter()
         tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-        init = (groups, azimuths, args.max_nodes, args.temporal, args.widen)
+        init = (groups, azimuths, args.max_nodes, args.temporal, args.widen, args.time_budget)
         with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
             for name, rows in pool.imap_unordered(_loso_subject, tasks):
                 results += rows
