@@ -26,7 +26,7 @@ default model (which has seen the CMU subjects, not the Bandai actor nor the syn
 Labelling is as `biomotion run` does it: the online temporal labeller (``--temporal``), the
 default search budget (200 DP runs and 15 ms a frame). The time budget makes the side views'
 errors depend on the machine's load by about half a point from one sitting to the next; to
-compare two versions of the code, run both with ``--time-budget none`` (the search bounded by
+compare two versions of the code, run both with ``--time-budget 0`` (the search bounded by
 DP runs alone, so the same code gives the same labels). The held-out subjects are shared out
 over ``--workers`` processes, as the rendering is.
 
@@ -229,16 +229,15 @@ def held_out_training(group: dict, synth: list, name: str) -> list:
 
 
 def _time_budget(text: str) -> float | None:
-    """``--time-budget``: milliseconds (> 0) as seconds, or None for "none"."""
-    if text.strip().lower() == "none":
-        return None
+    """``--time-budget``: milliseconds as seconds, as `biomotion label` reads it (0: no time
+    limit, None)."""
     try:
         ms = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected milliseconds or 'none', got {text!r}") from None
-    if not (ms > 0 and np.isfinite(ms)):
-        raise argparse.ArgumentTypeError(f"the time budget must be a positive number of milliseconds, got {text!r}")
-    return ms / 1000.0
+        raise argparse.ArgumentTypeError(f"expected a number of milliseconds, got {text!r}") from None
+    if not (ms >= 0 and np.isfinite(ms)):
+        raise argparse.ArgumentTypeError(f"the time budget must be a number of milliseconds >= 0, got {text!r}")
+    return ms / 1000.0 if ms > 0 else None
 
 
 def _loso_init(groups, azimuths, max_nodes, temporal, widen, time_budget):
@@ -343,11 +342,11 @@ def main():
     ap.add_argument("--out", default="benchmarks/results", help="folder for generalize.json")
     ap.add_argument("--max-nodes", type=int, default=200, help="branch-and-bound budget per frame, DP runs "
                     "(default 200, as `run`; the time budget applies too)")
-    ap.add_argument("--time-budget", type=_time_budget, default=DEFAULT_TIME_BUDGET, metavar="MS|none",
+    ap.add_argument("--time-budget", type=_time_budget, default=DEFAULT_TIME_BUDGET, metavar="MS",
                     help="search budget per frame in milliseconds of the leave-one-out labelling (default "
-                         f"{1000 * DEFAULT_TIME_BUDGET:g}, as `run`); none bounds it by --max-nodes alone, so "
-                         "that two runs of the same code give the same labels whatever the machine's load "
-                         "(for comparing two versions)")
+                         f"{1000 * DEFAULT_TIME_BUDGET:g}, as `run`); 0, as for `label`, bounds it by --max-nodes "
+                         "alone, so that two runs of the same code give the same labels whatever the machine's "
+                         "load (for comparing two versions)")
     ap.add_argument("--temporal", default="online", choices=["off", "online", "offline"],
                     help="temporal labelling (default online, as `run`)")
     ap.add_argument("--step", type=int, default=15, help="azimuth step, degrees (default 15)")
