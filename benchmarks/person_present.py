@@ -109,7 +109,8 @@ def main() -> None:
                 win = seq.label_window(list(fr))
                 seconds += time.perf_counter() - t0
                 frames += len(fr)
-                widened = seq.label_cms[win.component] is not seq.cms[win.component]
+                judge = win.component if win.person_component is None else win.person_component  # scored by
+                widened = seq.label_cms[judge] is not seq.cms[judge]
                 windows[kind].append(np.asarray(win.score, float) if fitted is None or widened else None)
                 second[kind].append(None if fitted is None else np.asarray(fitted.label_window(list(fr)).score, float))
     slowest = seq.stats.max_frame_seconds

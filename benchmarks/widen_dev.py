@@ -1,6 +1,7 @@
 """Development clips for choosing the covariance widening (`--widen`): never the reported subjects' clips.
 
     python benchmarks/widen_dev.py [--azimuths 0,30,90,150] [--widen 1,1.5,2,3] [--person-threshold auto|S|none]
+                                   [--default-model]
 
 The second clips of CMU 02, 03, 16, 131 and 60 (02_02, 03_02, 16_15, 131_02, 60_02; the
 leave-one-subject-out benchmark, `generalize.py`, reports the first ones) and synthetic walker
@@ -13,6 +14,11 @@ parts allowed, scale estimated, online temporal labeller, the search bounded by 
 (no time budget, so the numbers do not depend on the machine's load). Prints the label error
 modulo left/right and the false accept / reject rates per factor and azimuth, per subject too.
 Needs ``$BIOMOTION_MOCAP``. The rendered clips are cached in ``benchmarks/results/widen-dev-videos.pkl``.
+
+With ``--default-model`` the clips are labelled by the packaged 360° mixture instead (which has
+seen these subjects' other clips, not these), the view chosen per window as `run` does; the
+error is then printed modulo left/right and modulo the mirror image (a 360° model can only be
+held to those), with each clip's first window's view.
 """
 
 from __future__ import annotations
@@ -60,6 +66,46 @@ def _label(task):
     return rows
 
 
+def _label_default(item):
+    """Worker: one cached clip labelled by the packaged mixture at each factor."""
+    from biomotion.label import compile_model
+    from biomotion.label.default import default_model_path
+    from biomotion.label.mixture import load_labeller
+    from biomotion.label.run import label_candidates
+    from biomotion.tracks import Candidates, Truth
+
+    key, (fr, tr) = item
+    if "default" not in _STATE:
+        mix = load_labeller(default_model_path())
+        _STATE["default"] = (mix.azimuths, [compile_model(m) for m in mix.models])
+    azimuths, cms = _STATE["default"]
+    rows = []
+    for f in _STATE["factors"]:
+        lab, st = label_candidates(cms, Candidates(*fr), view_azimuths=azimuths, allow_missing=True, scale="auto",
+                                   max_nodes=200, time_budget=None, temporal="online", widen=f,
+                                   person_threshold=_STATE["threshold"])
+        r = G.evaluate(lab, Truth(*tr))
+        rows.append({"subject": key[0], "azimuth": key[1], "camera": key[2], "widen": f, "view": st.views[0],
+                     **{k: r[k] for k in ("label_error_mod_swap", "label_error_mirror", "false_accept_rate",
+                                          "false_reject_rate")}})
+    return rows
+
+
+def _default_table(rows, azimuths, factors, subjects) -> None:
+    """The packaged mixture's errors on the development clips, per factor and azimuth."""
+    for what, key in (("left/right", "label_error_mod_swap"), ("the mirror image", "label_error_mirror")):
+        print(f"default model: label error modulo {what}, mean over {len(subjects)} subjects and the two cameras")
+        print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean |")
+        print("|---|" + "---|" * (len(azimuths) + 1))
+        for f in factors:
+            sel = [r for r in rows if r["widen"] == f]
+            cells = [f"{np.mean([r[key] for r in sel if r['azimuth'] == a]):.2%}" for a in azimuths]
+            print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r[key] for r in sel]):.2%} |")
+    for r in sorted(rows, key=lambda r: (r["widen"], r["subject"], r["azimuth"], r["camera"])):
+        print(f"  widen {r['widen']:g}, {r['subject']} at {r['azimuth']:g}° ({r['camera']}): modulo left/right "
+              f"{r['label_error_mod_swap']:.1%}, first window's view {r['view']}")
+
+
 def main() -> int:
     from biomotion.label.default import find_mocap
     from biomotion.motion import synthesize
@@ -72,6 +118,8 @@ def main() -> int:
                     help="'auto' (the one for each factor), a number, or 'none': no decision, and the share of "
                     "these frames (each holds a person) that each threshold would judge empty is printed")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--default-model", action="store_true",
+                    help="label with the packaged 360-degree mixture instead of leave-one-out models")
     ap.add_argument("--save-rows", default=None, metavar="PKL",
                     help="also write every clip's results (errors, and each window's scores) to this pickle")
     args = ap.parse_args()
@@ -101,6 +149,14 @@ def main() -> int:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_bytes(pickle.dumps(videos))
     print(f"{len(jobs)} clips rendered and detected in {time.perf_counter() - t0:.0f} s", flush=True)
+    if args.default_model:
+        items = sorted((k, v) for k, v in videos.items() if k[0] in tests and k[1] in azimuths)
+        rows = []
+        with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(None, factors, threshold)) as pool:
+            for got in pool.imap_unordered(_label_default, items):
+                rows += got
+        _default_table(rows, azimuths, factors, tests)
+        return 0
     tasks = [(n, az, {k: v for k, v in videos.items() if k[0] == n and k[1] == az}) for n in tests for az in azimuths]
     rows = []
     with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(train, factors, threshold)) as pool:

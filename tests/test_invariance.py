@@ -282,6 +282,134 @@ def _two_views(first: float, second: float, *, frames: int = 120):
     return Candidates(out)
 
 
+def _hidden_side_walk(frames: int = 60):
+    """Candidates of a synthetic walker seen from 30° with its left hip and left shoulder hidden
+    in every frame (4 spurious points a frame), the truth with those parts marked not visible,
+    and the projected truth: the 0° side component's relaxed optimum explains such frames by
+    giving the near hip's and shoulder's blobs to both twins."""
+    from biomotion.tracks import Candidates
+
+    test = synthesize("walk", seed=7, n_frames=frames)
+    cam, _ = subject_camera(test, azimuth=30, px_per_m=200, follow=True)
+    truth = project_motion(test, cam)
+    cands, source, kept = corrupt(truth, spurious=4, jitter=0.3, seed=2)
+    gone = [PART_INDEX[p] for p in ("left_hip", "left_shoulder")]
+    kept.visible[:, gone] = False
+    seen = [~np.isin(s[:len(f)], gone) for f, s in zip(cands.frames, source)]
+    return (Candidates([f[k] for f, k in zip(cands.frames, seen)], [tr[k] for tr, k in zip(cands.tracks, seen)]),
+            kept, truth)
+
+
+def test_relaxed_costs_count_the_parts_sharing_a_candidate():
+    """`relaxed_costs` ``shares``: the relaxed optimum's present parts less the distinct
+    candidates they take, as read from the same optimum's labelling (`dp_frame`); the costs are
+    the same with and without the count."""
+    from biomotion.label.scale import relaxed_costs
+    from biomotion.label.search import dp_frame
+
+    mix = load_labeller(default_model_path())
+    frames = _hidden_side_walk(12)[0].frames
+    seen = 0
+    for az in (0.0, 30.0, 90.0):
+        cm = compile_model(mix.models[mix.azimuths.index(az)])
+        for allow_missing in (False, True):
+            cost, shared = relaxed_costs(cm, frames, allow_missing=allow_missing, shares=True)
+            assert np.array_equal(cost, relaxed_costs(cm, frames, allow_missing=allow_missing))
+            for f, c, n in zip(frames, cost, shared):
+                res = dp_frame(cm, f, allow_missing=allow_missing)
+                used = [x for x in res.assignment.values() if x >= 0]
+                assert n == len(used) - len(set(used)) and np.isclose(c, res.cost)
+                seen += n > 0
+    assert seen  # some relaxed optima share (else the count is not tested)
+
+
+def test_the_labelling_view_charges_each_shared_candidate():
+    """`choose_view_and_scale` ``charged``: at a known scale, without screening, the component
+    of least Σ_frames min(cost + share_cost · shared − the frame's least, clip), from the costs
+    and counts of `relaxed_costs` (missing parts allowed); the person decision's choice
+    (uncharged) the least of the costs alone. On a walker seen from 30° with its near hip and
+    shoulder hidden, the costs alone choose the 0° side view and the charged costs a view 30°
+    from it (30° or its mirror image, 330°)."""
+    from biomotion.label.scale import ScaleSearch, _totals, choose_view_and_scale, relaxed_costs
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(m) for m in mix.models]
+    frames = _hidden_side_walk()[0].frames
+    search = ScaleSearch(screen=0)
+    sample = [np.asarray(f, float) for f in frames[::5]]
+    table = [relaxed_costs(cm, sample, allow_missing=True, shares=True) for cm in cms]
+    plain = np.array([c for c, _ in table])
+    charged = np.array([c + search.share_cost * n for c, n in table])
+    search = ScaleSearch(screen=0, sample=len(sample))
+    k0, _ = choose_view_and_scale(cms, frames, scale=1.0, allow_missing=True, search=search)
+    k1, _ = choose_view_and_scale(cms, frames, scale=1.0, allow_missing=True, search=search, charged=True)
+    assert k0 == int(np.argmin(_totals(plain, search.clip))) and mix.azimuths[k0] == 0.0
+    assert k1 == int(np.argmin(_totals(charged, search.clip))) and mix.azimuths[k1] in (30.0, 330.0)
+    assert choose_view_and_scale(cms, frames, scale=1.0, allow_missing=True, charged=True,
+                                 search=ScaleSearch(screen=0, sample=len(sample), share_cost=0.0))[0] == k0
+
+
+def test_choose_views_gives_both_choices_from_one_set_of_runs():
+    """`choose_views`: the person decision's choice and the labelling's are those of
+    `choose_view_and_scale` without and with ``charged`` (the runs they share are made once),
+    in the full search and tracked from previous answers; with one component, one answer."""
+    from biomotion.label.scale import choose_view_and_scale, choose_views
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(m) for m in mix.models]
+    frames = _hidden_side_walk()[0].frames
+    for prev, prev_l in ((None, None), ((0, 1.1), (11, 0.9)), ((0, 1.0), (0, 1.0))):
+        person, labelling = choose_views(cms, frames, previous=prev, previous_labelling=prev_l, allow_missing=True)
+        assert person == choose_view_and_scale(cms, frames, previous=prev, allow_missing=True)
+        assert labelling == choose_view_and_scale(cms, frames, previous=prev_l, allow_missing=True, charged=True)
+        # tracked (missing parts allowed), the two differ here: 0° for the person, 30° or 330° to label
+        assert prev is None or (mix.azimuths[person[0]] == 0.0 and mix.azimuths[labelling[0]] in (30.0, 330.0))
+    one = choose_views(cms[:1], frames, allow_missing=True)
+    assert one[0] == one[1] == choose_view_and_scale(cms[:1], frames, allow_missing=True)
+
+
+def test_a_window_labelled_by_another_view_keeps_the_person_decisions():
+    """Where the labelling's view choice (shared candidates charged) is not the person
+    decision's, the frames judged to hold a person are labelled by the labelling's component and
+    every decision and score stays the person component's: the same as with no charge, frame
+    for frame. Here: two windows of a walker seen from 30° with its near hip and shoulder
+    hidden (the first searched in full, where both choices are the 0° side view; the second
+    tracked, where the charged one is 30° or its mirror, 330°), then a window of clutter; per
+    frame and with the online temporal prior (which labels frames again, their decisions kept)."""
+    from biomotion.label.run import SequenceLabeller
+    from biomotion.label.scale import ScaleSearch
+    from test_search import _clutter
+
+    mix = load_labeller(default_model_path())
+    cms = [compile_model(m) for m in mix.models]
+    cands, _, truth = _hidden_side_walk(120)
+    rng = np.random.default_rng(3)
+    clutter = [_clutter(truth, t, 24, rng) for t in range(60)]
+    windows = [(cands.frames[:60], cands.tracks[:60]), (cands.frames[60:], cands.tracks[60:]),
+               (clutter, [np.arange(1000, 1024) for _ in clutter])]
+    for temporal in ("off", "online"):
+        wins, stats = {}, {}
+        for share in (0.0, 6.0):
+            seq = SequenceLabeller(cms, allow_missing=True, view_azimuths=mix.azimuths, scale="auto", widen=2.0,
+                                   person_threshold="auto", search=ScaleSearch(share_cost=share), time_budget=None,
+                                   temporal=temporal)
+            wins[share] = [seq.label_window(list(w), list(tr)) for w, tr in windows]
+            stats[share] = seq.stats
+        for plain, charged in zip(wins[0.0], wins[6.0]):
+            assert np.array_equal(plain.person, charged.person)
+            if temporal == "off":  # (online, the frames the prior labels again take their new labelling's score)
+                assert np.array_equal(plain.score, charged.score, equal_nan=True)
+        assert [w.person.mean() for w in wins[0.0]] == [1.0, 1.0, 0.0]
+        plain, charged = wins[0.0][1], wins[6.0][1]
+        assert plain.view == 0.0 and plain.person_component is None
+        assert charged.view in (30.0, 330.0) and charged.view == mix.azimuths[charged.component]
+        assert charged.person_component == plain.component
+        assert not np.array_equal(plain.candidate, charged.candidate)
+        assert stats[6.0].relabelled_frames == 60 and stats[0.0].relabelled_frames == 0
+        assert stats[6.0].views == [0.0, charged.view, wins[0.0][2].view]
+        assert (stats[6.0].temporal_resolved > 0) == (temporal == "online")
+
+
 def test_mirror_views_pair_each_azimuth_with_its_mirror():
     """`mirror_views`: a at 360° − a (30° with 330°, 90° with 270°, several components at one
     azimuth all alike); the side views 0° and 180° are their own mirror and a component of
@@ -507,32 +635,32 @@ def test_default_model_command_builds_a_mixture(tmp_path):
     assert prov["cmu_files"] and all(f.endswith(".amc") for f in prov["cmu_files"])
 
 
-def test_fine_grid_falls_back_to_every_part_present_when_its_best_is_at_the_edge(monkeypatch):
+def test_fine_grid_falls_back_to_every_part_present_when_its_best_is_at_the_edge():
     """The fine grid allows missing parts; when that runs to the grid's edge (a poorly explained
     person made small), the same grid scored with every part present decides."""
     import biomotion.label.scale as scale_mod
 
     calls = []
 
-    def fake_costs(minimum_missing, minimum_present):
-        def grid_costs(cm, sample, grid, *, allow_missing=True):
+    class FakeRuns:  # one frame whose cost is least at one scale with missing parts, another without
+        def __init__(self, minimum_missing, minimum_present):
+            self.best = {True: minimum_missing, False: minimum_present}
+
+        def costs(self, k, sample, grid, *, allow_missing):
             calls.append(allow_missing)
-            best = minimum_missing if allow_missing else minimum_present
-            return ((np.log(grid) - np.log(best)) ** 2)[:, None] * 100.0  # one frame
-        return grid_costs
+            cost = ((np.log(grid) - np.log(self.best[allow_missing])) ** 2)[:, None] * 100.0
+            return cost, np.zeros_like(cost)
 
     step = float(np.log(4.0 / 0.25) / 12)  # the default coarse step
     search = scale_mod.ScaleSearch()
-    monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.3, 1.1))  # missing: far below the grid
-    s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
+    frame = [np.zeros((16, 4))]
+    s, inside = scale_mod._refine(FakeRuns(0.3, 1.1), 0, frame, 1.0, step, search)  # missing: far below the grid
     assert calls == [True, False] and inside and s == pytest.approx(1.1, rel=1e-6)
     calls.clear()
-    monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.95, 1.1))  # missing: inside the grid
-    s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
+    s, inside = scale_mod._refine(FakeRuns(0.95, 1.1), 0, frame, 1.0, step, search)  # missing: inside the grid
     assert calls == [True] and inside and s == pytest.approx(0.95, rel=1e-6)
     calls.clear()
-    monkeypatch.setattr(scale_mod, "_grid_costs", fake_costs(0.3, 0.3))  # both at the edge: flagged
-    s, inside = scale_mod._refine(None, [np.zeros((16, 4))], 1.0, step, search)
+    s, inside = scale_mod._refine(FakeRuns(0.3, 0.3), 0, frame, 1.0, step, search)  # both at the edge: flagged
     assert calls == [True, False] and not inside and s < 1.0
 
 

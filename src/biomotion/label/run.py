@@ -2,10 +2,12 @@
 
 `SequenceLabeller` is the streaming form: it takes frames a window at a time (``chunk``
 frames, 240 by default), picks the view component and scale that explain each window best
-(`biomotion.label.scale.choose_view_and_scale`; in full for the first window, then near the
+(`biomotion.label.scale.choose_views`; in full for the first window, then near the
 previous window's answer, a person's view kept against its mirror view), solves every frame exactly
 (`biomotion.label.dp.solve_frames`), judges which frames hold a person from the running median
-of their person scores (`person_decisions`), checks each frame's legs and hips with the model's full-body
+of their person scores (`person_decisions`), labels those frames again where the labelling's view
+choice, which charges candidates given to several parts, is another component (`scale`,
+"Shared candidates"), checks each frame's legs and hips with the model's full-body
 Gaussian (`biomotion.label.fullbody`; again, with the temporal prior's cost, on the frames the
 prior labelled otherwise) and keeps running `LabelStats`. `label_candidates` is the
 one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
@@ -29,7 +31,7 @@ from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, 
 from .dp import CompiledModel, solve_frames
 from .search import check_whole, labelling_costs, person_decisions
 from .fullbody import SWAP_CHECKS, check_pair_swaps, give_merged_blobs_to_nearer
-from .scale import ScaleSearch, choose_view_and_scale, mirror_views
+from .scale import ScaleSearch, choose_views, mirror_views
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        prior_costs, priors_from_shares, track_shares)
 
@@ -129,6 +131,10 @@ class LabelStats:
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
     second_opinion_frames : int  judged empty by the widened labelling but a person by the
                                fitted model's second opinion (``fitted_threshold``)
+    relabelled_frames : int    frames judged to hold a person by one component and labelled by
+                               another: the labelling's view choice, which charges shared
+                               candidates, where it differs from the person decision's
+                               (`biomotion.label.scale.choose_views`)
     chosen_windows : int       windows whose view and scale were chosen from their own frames
                                (`choose_view_and_scale`); the others (no frame with enough
                                candidates, or one component at a known scale) keep the previous
@@ -154,6 +160,7 @@ class LabelStats:
     hips_exchanged: int = 0
     blobs_to_nearer: int = 0
     second_opinion_frames: int = 0
+    relabelled_frames: int = 0
     chosen_windows: int = 0
 
     @property
@@ -193,6 +200,8 @@ class LabelledWindow:
     view : float or None                 azimuth of the component used, degrees
     scale : float                        scale factor used
     component : int                      index of the component used
+    person_component : int or None       index of the component whose scores made the person
+                                         decisions (the person's view choice), where not ``component``
     """
 
     candidate: np.ndarray
@@ -204,6 +213,7 @@ class LabelledWindow:
     component: int = 0
     score: np.ndarray = None  # type: ignore[assignment]
     person: np.ndarray = None  # type: ignore[assignment]
+    person_component: int | None = None
 
     def __post_init__(self) -> None:
         n = len(self.cost)
@@ -333,6 +343,7 @@ class SequenceLabeller:
         self.stats = LabelStats(temporal=temporal)
         self._k = 0
         self._s = 1.0 if scale in (None, "auto") else float(scale)
+        self._kl, self._sl = self._k, self._s  # the labelling's view and scale (shared candidates charged)
         self._tracking = False  # (_k, _s) come from a search: the next window's search starts there
         self._mirrors = mirror_views(self.view_azimuths)  # a person's view is kept against its mirror's
         self._person_seen = False  # the last window held a person (`_held_person`)
@@ -354,25 +365,34 @@ class SequenceLabeller:
                 tracks = [tr[:0] if c else tr for tr, c in zip(tracks, crowded)]
             self.stats.crowded_frames += sum(crowded)
         if frames and (self.scale == "auto" or len(self.cms) > 1):
-            got = choose_view_and_scale(self.cms, frames, scale=None if self.scale == "auto" else self._s,
-                                        search=self.search,
-                                        previous=(self._k, self._s) if self._tracking else None,
-                                        mirrors=self._mirrors if self._person_seen else None,
-                                        allow_missing=self.allow_missing)
+            got = choose_views(self.cms, frames, scale=None if self.scale == "auto" else self._s,
+                               search=self.search,
+                               previous=(self._k, self._s) if self._tracking else None,
+                               previous_labelling=(self._kl, self._s) if self._tracking else None,
+                               mirrors=self._mirrors if self._person_seen else None,
+                               allow_missing=self.allow_missing)
             if got is not None:  # else keep the previous window's view and scale
-                self._k, self._s = got
+                (self._k, self._s), (self._kl, self._sl) = got
                 self._tracking = True
                 self.stats.chosen_windows += 1
-        k, s = self._k, self._s
+        k, s = self._k, self._s  # the person decision's view and scale
+        # the labelling's; not a mirror view of the person's, whose dots are the same (the charge
+        # would only pick one of two equal explanations: `choose_views`)
+        kl, sl = (self._kl, self._sl) if self._kl != k and self._kl not in self._mirrors[k] else (k, s)
         n = len(frames)
         # a mixture whose view no window has shown yet (no frame with enough candidates) labels
         # with its first component, and reports the view as unknown
-        view = self.view_azimuths[k] if self._tracking or len(self.cms) == 1 else None
+        view = self.view_azimuths[kl] if self._tracking or len(self.cms) == 1 else None
         win = LabelledWindow(np.full((n, len(PARTS)), -1, dtype=int), np.full((n, len(PARTS), 4), np.nan),
-                             np.full(n, np.inf), np.ones(n, bool), view, s, k)
+                             np.full(n, np.inf), np.ones(n, bool), view, sl, kl,
+                             person_component=None if kl == k else k)
         shown = frames if s == 1.0 else [f / s for f in frames]
+        results = self._solve(k, shown)
+        if kl != k:
+            shown = frames if sl == 1.0 else [f / sl for f in frames]
+            results = self._relabel(results, kl, shown)
         st = self.stats
-        for t, res in enumerate(self._solve(k, shown)):
+        for t, res in enumerate(results):
             st.infeasible_frames += not res.feasible
             st.inexact_frames += not res.exact
             st.empty_frames += not res.person
@@ -385,9 +405,9 @@ class SequenceLabeller:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
                                                       component=k))
         if n:
-            st.scales.append(s)
+            st.scales.append(sl)
             st.views.append(view)
-            st.components.append(k)
+            st.components.append(kl)
             self._person_seen = self._held_person(win)
         st.frames += n
         st.candidates += int(sum(len(f) for f in frames))
@@ -441,6 +461,21 @@ class SequenceLabeller:
             res.nodes += results[t].nodes
             results[t] = res
         self.stats.second_opinion_frames += len(taken)
+        return results
+
+    def _relabel(self, results: list, k: int, shown: list) -> list:
+        """The frames of ``results`` judged to hold a person, labelled again by component ``k``
+        (the labelling's view choice, where it is not the person decision's: `choose_views`) on
+        ``shown`` (the frames in its scale); the decisions and their scores are kept."""
+        taken = [t for t, r in enumerate(results) if r.person and r.feasible]
+        kw = dict(allow_missing=self.allow_missing, max_nodes=self.max_nodes, time_budget=self.time_budget,
+                  threads=self.threads)
+        for t, res in zip(taken, solve_frames(self.label_cms[k], [shown[t] for t in taken], person_threshold=None,
+                                              spent=[results[t].seconds for t in taken], **kw)):
+            res.nodes += results[t].nodes
+            res.score = results[t].score
+            results[t] = res
+        self.stats.relabelled_frames += len(taken)
         return results
 
     def _check_swaps(self, win: LabelledWindow, frames: np.ndarray, shown: list, priors: list | None = None) -> None:
@@ -535,24 +570,28 @@ class SequenceLabeller:
         (``fitted_threshold``), frames judged empty stay so, and the others keep their person."""
         parts = self.cms[win.component].parts
         redo = frames_to_resolve(win.candidate, priors, parts)
-        if self._decisions_kept:
+        if self._decisions_kept or win.person_component is not None:
             redo = redo[win.person[redo]]
         if not len(redo):
             return
         priors = [priors[t] for t in redo]
         shown = [frames[t] if win.scale == 1.0 else frames[t] / win.scale for t in redo]
         before = win.candidate[redo].copy()
+        scores = win.score[redo].copy()  # a window labelled by another component keeps its decisions' scores
         st = self.stats
         for t, pr, res in zip(redo, priors, solve_frames(self.label_cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
-                                                         person_threshold=None if self._decisions_kept else self.person_threshold,
+                                                         person_threshold=None if self._decisions_kept
+                                                         or win.person_component is not None else self.person_threshold,
                                                          threads=self.threads)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
             st.empty_frames += int(not res.person) - int(not win.person[t])
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             self._store(win, t, res, frames[t], pr)
+        if win.person_component is not None:
+            win.score[redo] = scores
         # the frames whose labels the prior changed are the DP's again: checked again, with the
         # prior in the objective (the others keep the labels the check already judged)
         moved = np.flatnonzero((win.candidate[redo] != before).any(1))

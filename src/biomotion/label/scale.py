@@ -107,6 +107,35 @@ instead of 99.8%; with both limits, 100.00% and 99.8%.) On the tuning videos (wa
 walk-turns 62, dance 63, in windows of 60 and of 240 frames) a mirror view explained a window
 better than the previous view by 0.01–0.41 nats per sampled frame; real changes of view (a
 turning walker, a dancer) differed by 2.6–16.8.
+
+Shared candidates. The relaxed optimum may give one candidate to several parts (distinctness is
+enforced inside triangles only), and a component that does so explains the window with fewer
+of its candidates than a component that does not, while the relaxed cost does not count the
+blob left over: a full likelihood would give that blob to the clutter (the paper's −log of the
+clutter density per point, which the labelling's costs leave out because every distinct
+labelling explains as many blobs). So a side view's component, whose twins nearly coincide,
+explained people seen from 30° by putting both shoulders on one blob and both elbows on
+another, and won the view choice there. The labelling's view choice (``charged``; `choose_views`
+makes it beside the person decision's from one set of DP runs) adds ``ScaleSearch.share_cost``
+(6 nats) for each part beyond the first on one candidate of each sampled frame's relaxed
+optimum: in the full search each component keeps the grid point its costs alone choose and
+the components are ranked by the charged totals there; tracked, the components are ranked by
+the charged costs at the previous scale; the scale is then refined as before, from the costs
+alone. The person decision keeps the uncharged choice: `SequenceLabeller` judges each frame
+with the uncharged component and labels the frames judged to hold a person again with the
+charged one where the two differ (not where the charged one is the other's mirror view, which
+shows the same dots). Charging every choice instead, the scale's too, made clutter look like a
+person: it chose the component whose distinct labelling fits the clutter best, and on the
+person-present tuning walkers (`benchmarks/person_present.py --tune --widen 2`) clutter was
+judged empty in 91.4% of frames instead of 99.9% (charging only the component choice, 91.5%;
+only the shares between left/right twins, persons were judged present in 97.9% of frames
+instead of 100%). With the two choices apart, 99.95% and 100%. Chosen on the development clips of
+`benchmarks/widen_dev.py --default-model --azimuths 0,30,60,90,150,180 --widen 2` (the default
+mixture on the second clips of CMU 02, 03, 16, 131, 60 and synthetic walker 61): the error modulo
+left/right went from 14.39% to 11.87% (30°: 13.80% → 6.98%, 60°: 7.15% → 4.95%, 90°: 13.59% →
+7.25%; 0° 19.82% → 19.05%, 180° 23.22% → 24.24%, 150° the same). With every choice charged, 3,
+6, 10, 15 and 25 nats gave 12.39%, 11.60%, 12.39%, 12.79% and 14.01%. The leave-one-subject-out
+benchmark is in docs/GENERALISATION.md ("Shared candidates charged in the view choice").
 """
 
 from __future__ import annotations
@@ -118,7 +147,8 @@ import numpy as np
 from .compiled import CompiledModel
 from .kernels import dp_single, frame_tables
 
-__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale", "sparse_least", "mirror_views"]
+__all__ = ["ScaleSearch", "relaxed_costs", "estimate_scale", "choose_view_and_scale", "choose_views", "sparse_least",
+           "mirror_views"]
 
 
 
@@ -132,7 +162,10 @@ class ScaleSearch:
     ``keep`` best are scored on all of them (module docstring, "Screening"); ``screen = 0``
     scores every choice on every sampled frame. ``switch_margin``: nats per sampled frame by
     which the mirror view of the previous window's component must explain a window better before
-    the view changes to it (module docstring, "Keeping the view")."""
+    the view changes to it (module docstring, "Keeping the view"). ``share_cost``: nats the
+    labelling's view choice adds for each part beyond the first on one candidate of a relaxed
+    optimum (module docstring, "Shared candidates"; 0: the labelling's choice is the person
+    decision's)."""
 
     lo: float = 0.25
     hi: float = 4.0
@@ -145,6 +178,7 @@ class ScaleSearch:
     screen: int = 4
     keep: int = 4
     switch_margin: float = 1.0
+    share_cost: float = 6.0
 
     def __post_init__(self) -> None:
         if not (0 < self.lo < self.hi and np.isfinite(self.hi)):
@@ -155,31 +189,54 @@ class ScaleSearch:
             raise ValueError("scale search needs screen >= 0 and keep >= 1")
         if not (np.isfinite(self.switch_margin) and self.switch_margin >= 0):
             raise ValueError(f"scale search needs switch_margin >= 0, got {self.switch_margin}")
+        if not (np.isfinite(self.share_cost) and self.share_cost >= 0):
+            raise ValueError(f"scale search needs share_cost >= 0, got {self.share_cost}")
 
 
 def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = False,
-                  log_scale: np.ndarray | None = None) -> np.ndarray:
+                  log_scale: np.ndarray | None = None, shares: bool = False):
     """Cost (nats) of the DP's relaxed optimum for each frame (m_f, 4) -> (F,) (inf: infeasible).
 
     ``log_scale`` (F,): log s of each frame, already divided by s; each labelling's cost then
-    includes D_L · log s (module docstring)."""
+    includes D_L · log s (module docstring). With ``shares``, also (F,) the number of parts
+    beyond the first on each candidate of each frame's relaxed optimum (its present parts less
+    the distinct candidates they take: module docstring, "Shared candidates")."""
     stack = cm.stacks[allow_missing]
     n = len(cm.parts)
     out = np.empty(len(frames))
+    shared = np.zeros(len(frames))
     for b, f in enumerate(frames):
         u, p = frame_tables(stack, f)
         pen = np.zeros((n, u.shape[1] + 1 if allow_missing else u.shape[1]))
         ls = 0.0 if log_scale is None else float(log_scale[b])
-        out[b] = dp_single(stack, u, p, pen, allow_missing=allow_missing, log_scale=ls)[0]
-    return out
+        out[b], state = dp_single(stack, u, p, pen, allow_missing=allow_missing, log_scale=ls)
+        if shares and np.isfinite(out[b]):
+            used = state[state < u.shape[1]]
+            shared[b] = len(used) - len(np.unique(used))
+    return (out, shared) if shares else out
 
+class _Runs:
+    """The relaxed DP runs of one window's view and scale choice, each (component, scale,
+    presence, frame) run once: the person's choice and the labelling's (module docstring,
+    "Shared candidates") read the same runs where they meet."""
 
-def _grid_costs(cm: CompiledModel, frames: list, grid: np.ndarray, *, allow_missing: bool = True) -> np.ndarray:
-    """−log p_s of each frame at each scale: (len(grid), len(frames)), NaN where infeasible."""
-    scaled = [f / s for s in grid for f in frames]
-    log_s = np.repeat(np.log(grid), len(frames))
-    c = relaxed_costs(cm, scaled, allow_missing=allow_missing, log_scale=log_s).reshape(len(grid), len(frames))
-    return np.where(np.isfinite(c), c, np.nan)
+    def __init__(self, cms: list):
+        self.cms, self._memo = cms, {}
+
+    def costs(self, k: int, frames: list, grid: np.ndarray, *, allow_missing: bool) -> tuple[np.ndarray, np.ndarray]:
+        """−log p_s of each frame (the sample's own arrays) by component ``k`` at each scale of
+        ``grid``, NaN where infeasible, and the shared counts of `relaxed_costs`: two
+        (len(grid), len(frames))."""
+        keys = [[(k, allow_missing, float(s), id(f)) for f in frames] for s in grid]
+        todo = [(g, i) for g, row in enumerate(keys) for i, key in enumerate(row) if key not in self._memo]
+        if todo:
+            scales = np.array([grid[g] for g, _ in todo], float)
+            c, n = relaxed_costs(self.cms[k], [frames[i] / s for (_, i), s in zip(todo, scales)],
+                                 allow_missing=allow_missing, log_scale=np.log(scales), shares=True)
+            for (g, i), ci, ni in zip(todo, c, n):
+                self._memo[keys[g][i]] = (ci if np.isfinite(ci) else np.nan, ni)
+        got = np.array([[self._memo[key] for key in row] for row in keys], float).reshape(len(grid), len(frames), 2)
+        return got[..., 0], got[..., 1]
 
 
 def _totals(costs: np.ndarray, clip: float) -> np.ndarray:
@@ -200,20 +257,20 @@ def _sample(frames: list, n_parts: int, k: int, most: int, *, least: int | None 
     return [np.asarray(frames[usable[i]], float) for i in pick]
 
 
-def _refine(cm: CompiledModel, sample: list, centre: float, step: float,
+def _refine(runs: _Runs, k: int, sample: list, centre: float, step: float,
             search: "ScaleSearch", *, sparse: bool = False) -> tuple[float, bool]:
-    """The best scale within ``step`` (log units) of ``centre``, and whether it lies inside
-    the fine grid (False: at its edge, so the best may lie beyond).
+    """The best scale for component ``k`` within ``step`` (log units) of ``centre``, and whether
+    it lies inside the fine grid (False: at its edge, so the best may lie beyond).
 
     The fine grid allows missing parts; when its best point lies at its edge, the grid is
     scored again with every part present (as the coarse grid is), and that answer is kept
     (module docstring, "The fine grid's fallback")."""
     log_fine = np.log(centre) + np.linspace(-step, step, search.fine)
     fine = np.exp(log_fine)
-    got = _parabola(log_fine, _totals(_grid_costs(cm, sample, fine), search.clip))
+    got = _parabola(log_fine, _totals(runs.costs(k, sample, fine, allow_missing=True)[0], search.clip))
     if got[1] or sparse:  # (frames with fewer candidates than parts have no all-present labelling)
         return got
-    return _parabola(log_fine, _totals(_grid_costs(cm, sample, fine, allow_missing=False), search.clip))
+    return _parabola(log_fine, _totals(runs.costs(k, sample, fine, allow_missing=False)[0], search.clip))
 
 
 def _parabola(log_grid: np.ndarray, total: np.ndarray) -> tuple[float, bool]:
@@ -247,26 +304,60 @@ def _best_row(costs, n_rows: int, sample: list, search: "ScaleSearch") -> int:
     return int(kept[int(np.argmin(_totals(full, search.clip)))])
 
 
-def _component_costs(cms: list, grid: np.ndarray, *, allow_missing: bool):
+def _component_costs(runs: _Runs, grid: np.ndarray, *, allow_missing: bool, share_cost: float = 0.0,
+                     split: bool = False):
     """``costs(rows, frames)`` for `_best_row` over the rows (component k, grid point g),
-    numbered k · len(grid) + g."""
-    def costs(rows: list, frames: list) -> np.ndarray:
-        out = np.empty((len(rows), len(frames)))
+    numbered k · len(grid) + g: each relaxed optimum's cost plus ``share_cost`` for each part
+    beyond the first on one candidate; with ``split``, the costs and the shared counts apart."""
+    def costs(rows: list, frames: list):
+        out, shared = np.empty((len(rows), len(frames))), np.empty((len(rows), len(frames)))
         by_k: dict = {}
         for i, r in enumerate(rows):
             by_k.setdefault(r // len(grid), []).append((i, r % len(grid)))
         for k, got in by_k.items():
-            c = _grid_costs(cms[k], frames, grid[[g for _, g in got]], allow_missing=allow_missing)
-            out[[i for i, _ in got]] = c
-        return out
+            at = [i for i, _ in got]
+            out[at], shared[at] = runs.costs(k, frames, grid[[g for _, g in got]], allow_missing=allow_missing)
+        return (out, shared) if split else out + share_cost * shared
     return costs
 
 
-def _best_component(cms: list, sample: list, scale: float, search: "ScaleSearch") -> int:
-    """The component whose costs at ``scale`` (missing parts allowed) explain ``sample`` best."""
-    if len(cms) == 1:
+def _best_charged_row(runs: _Runs, grid: np.ndarray, sample: list, search: "ScaleSearch", *,
+                      allow_missing: bool) -> int:
+    """The row (component k, grid point g), numbered k · len(grid) + g, of the labelling's full
+    search (module docstring, "Shared candidates"): each component's grid point by its costs
+    alone, then the component by its costs there plus ``search.share_cost`` for each part
+    beyond the first on one candidate. Screened as `_best_row` is: every row on
+    ``search.screen`` of the sampled frames, and the ``search.keep`` best components there (each
+    at its grid point) on the rest too."""
+    n_g = len(grid)
+    both = _component_costs(runs, grid, allow_missing=allow_missing, split=True)
+
+    def ranked(cost: np.ndarray, shared: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Each component's best row among ``rows`` by its costs alone, best charged total first."""
+        best = np.array([np.flatnonzero(rows // n_g == k)[int(np.argmin(_totals(cost[rows // n_g == k], search.clip)))]
+                         for k in np.unique(rows // n_g)])
+        return best[np.argsort(_totals(cost[best] + search.share_cost * shared[best], search.clip), kind="stable")]
+
+    every = np.arange(len(runs.cms) * n_g)
+    if not search.screen or search.screen >= len(sample) or len(runs.cms) <= search.keep:
+        return int(every[ranked(*both(list(every), sample), every)[0]])
+    first = np.unique(np.linspace(0, len(sample) - 1, search.screen).round().astype(int))
+    rest = np.setdiff1d(np.arange(len(sample)), first)
+    c1, n1 = both(list(every), [sample[i] for i in first])
+    kept = every[ranked(c1, n1, every)[:search.keep]]
+    cost, shared = np.empty((len(kept), len(sample))), np.empty((len(kept), len(sample)))
+    cost[:, first], shared[:, first] = c1[kept], n1[kept]
+    cost[:, rest], shared[:, rest] = both([int(r) for r in kept], [sample[i] for i in rest])
+    return int(kept[int(np.argmin(_totals(cost + search.share_cost * shared, search.clip)))])
+
+
+def _best_component(runs: _Runs, sample: list, scale: float, search: "ScaleSearch", share_cost: float) -> int:
+    """The component whose costs at ``scale`` (missing parts allowed, plus ``share_cost`` for
+    each part beyond the first on one candidate) explain ``sample`` best."""
+    if len(runs.cms) == 1:
         return 0
-    return _best_row(_component_costs(cms, np.array([scale]), allow_missing=True), len(cms), sample, search)
+    return _best_row(_component_costs(runs, np.array([scale]), allow_missing=True, share_cost=share_cost),
+                     len(runs.cms), sample, search)
 
 
 def mirror_views(azimuths: list) -> list[set[int]]:
@@ -291,24 +382,60 @@ def mirror_views(azimuths: list) -> list[set[int]]:
              and same(b, 360.0 - a) and not same(b, a)} for a in azimuths]
 
 
-def _kept_view(cms: list, sample: list, k: int, scale: float, previous: tuple[int, float] | None,
-               search: "ScaleSearch", mirrors: list | None) -> int:
+def _kept_view(runs: _Runs, sample: list, k: int, scale: float, previous: tuple[int, float] | None,
+               search: "ScaleSearch", mirrors: list | None, share_cost: float) -> int:
     """``k``, or the previous window's component when ``k`` is one of its mirror views and
     explains ``sample`` at ``scale`` by no more than ``search.switch_margin`` nats per frame
-    better (module docstring, "Keeping the view")."""
+    better (module docstring, "Keeping the view"; ``share_cost`` as `_best_component`'s)."""
     if mirrors is None or previous is None or search.switch_margin <= 0 \
-            or not 0 <= previous[0] < len(cms) or k not in mirrors[previous[0]]:
+            or not 0 <= previous[0] < len(runs.cms) or k not in mirrors[previous[0]]:
         return k
-    costs = _component_costs(cms, np.array([scale]), allow_missing=True)([int(previous[0]), k], sample)
+    costs = _component_costs(runs, np.array([scale]), allow_missing=True,
+                             share_cost=share_cost)([int(previous[0]), k], sample)
     before, best = _totals(costs, search.clip)
     return int(previous[0]) if before - best <= search.switch_margin * len(sample) else k
+
+
+def _choose(runs: _Runs, sample: list, *, sparse: bool, scale: float | None, search: "ScaleSearch",
+            previous: tuple[int, float] | None, mirrors: list | None, charged: bool) -> tuple[int, float]:
+    """`choose_view_and_scale` on a window's sampled frames; ``charged``: the labelling's choice,
+    shared candidates charged (module docstring, "Shared candidates")."""
+    share = search.share_cost if charged else 0.0
+    if scale is not None:
+        k = _best_component(runs, sample, scale, search, share)
+        return _kept_view(runs, sample, k, scale, previous, search, mirrors, share), float(scale)
+    grid = np.geomspace(search.lo, search.hi, search.coarse)
+    step = float(np.log(grid[1] / grid[0]))
+    if previous is not None and search.track:
+        s0 = float(np.clip(previous[1], search.lo, search.hi))
+        k = _kept_view(runs, sample, _best_component(runs, sample, s0, search, share), s0, previous, search,
+                       mirrors, share)
+        s, inside = _refine(runs, k, sample, s0, step, search, sparse=sparse)
+        if inside:
+            return k, s
+    if share and len(runs.cms) > 1:
+        best = _best_charged_row(runs, grid, sample, search, allow_missing=sparse)
+    else:
+        best = _best_row(_component_costs(runs, grid, allow_missing=sparse), len(runs.cms) * len(grid), sample, search)
+    k, g = divmod(best, len(grid))
+    k = _kept_view(runs, sample, k, float(grid[g]), previous, search, mirrors, share)
+    return k, _refine(runs, k, sample, float(grid[g]), step, search, sparse=sparse)[0]
+
+
+def _window_sample(cms: list, frames: list, search: "ScaleSearch", allow_missing: bool) -> tuple[list, bool]:
+    """The frames a window's choice is made on, and whether they are the sparse ones (`sparse_least`)."""
+    n_parts = len(cms[0].parts)
+    sample = _sample(frames, n_parts, search.sample, search.max_candidates)
+    if not sample and allow_missing:
+        return _sample(frames, n_parts, search.sample, search.max_candidates, least=sparse_least(n_parts)), True
+    return sample, False
 
 
 def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None,
                           search: "ScaleSearch | None" = None,
                           previous: tuple[int, float] | None = None,
                           allow_missing: bool = False,
-                          mirrors: list | None = None) -> tuple[int, float] | None:
+                          mirrors: list | None = None, charged: bool = False) -> tuple[int, float] | None:
     """The component (view) and scale factor that best explain ``frames``.
 
     Parameters
@@ -332,6 +459,10 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
         the frames with at least half as many (`sparse_least`) are used instead, every choice
         scored with missing parts allowed (a person partly hidden in every frame of the window
         is still seen from some side and at some size).
+    charged : bool
+        Choose the component with ``search.share_cost`` charged for each part beyond the first
+        on one candidate of each relaxed optimum (the labelling's choice: module docstring,
+        "Shared candidates"); False, the relaxed optima's costs alone (the person decision's).
 
     Returns
     -------
@@ -339,28 +470,35 @@ def choose_view_and_scale(cms: list, frames: list, *, scale: float | None = None
     ``allow_missing``, half as many) and at most ``search.max_candidates``.
     """
     search = search or ScaleSearch()
-    n_parts = len(cms[0].parts)
-    sample = _sample(frames, n_parts, search.sample, search.max_candidates)
-    sparse = not sample and allow_missing
-    if sparse:
-        sample = _sample(frames, n_parts, search.sample, search.max_candidates, least=sparse_least(n_parts))
+    sample, sparse = _window_sample(cms, frames, search, allow_missing)
     if not sample:
         return None
-    if scale is not None:
-        k = _best_component(cms, sample, scale, search)
-        return _kept_view(cms, sample, k, scale, previous, search, mirrors), float(scale)
-    grid = np.geomspace(search.lo, search.hi, search.coarse)
-    step = float(np.log(grid[1] / grid[0]))
-    if previous is not None and search.track:
-        s0 = float(np.clip(previous[1], search.lo, search.hi))
-        k = _kept_view(cms, sample, _best_component(cms, sample, s0, search), s0, previous, search, mirrors)
-        s, inside = _refine(cms[k], sample, s0, step, search, sparse=sparse)
-        if inside:
-            return k, s
-    best = _best_row(_component_costs(cms, grid, allow_missing=sparse), len(cms) * len(grid), sample, search)
-    k, g = divmod(best, len(grid))
-    k = _kept_view(cms, sample, k, float(grid[g]), previous, search, mirrors)
-    return k, _refine(cms[k], sample, float(grid[g]), step, search, sparse=sparse)[0]
+    return _choose(_Runs(cms), sample, sparse=sparse, scale=scale, search=search, previous=previous,
+                   mirrors=mirrors, charged=charged)
+
+
+def choose_views(cms: list, frames: list, *, scale: float | None = None, search: "ScaleSearch | None" = None,
+                 previous: tuple[int, float] | None = None, previous_labelling: tuple[int, float] | None = None,
+                 allow_missing: bool = False, mirrors: list | None = None):
+    """The person decision's choice and the labelling's (`choose_view_and_scale` without and with
+    ``charged``) from one set of relaxed DP runs; each tracks from its own previous answer
+    (``previous``, ``previous_labelling``).
+
+    Returns
+    -------
+    ((component, scale), (component, scale)) or None as `choose_view_and_scale`. With one
+    component or ``search.share_cost`` 0, the labelling's is the person's.
+    """
+    search = search or ScaleSearch()
+    sample, sparse = _window_sample(cms, frames, search, allow_missing)
+    if not sample:
+        return None
+    runs = _Runs(cms)
+    kw = dict(sparse=sparse, scale=scale, search=search, mirrors=mirrors)
+    person = _choose(runs, sample, previous=previous, charged=False, **kw)
+    if len(cms) == 1 or not search.share_cost:
+        return person, person
+    return person, _choose(runs, sample, previous=previous_labelling, charged=True, **kw)
 
 
 def sparse_least(n_parts: int) -> int:
