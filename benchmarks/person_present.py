@@ -109,8 +109,7 @@ def main() -> None:
                 win = seq.label_window(list(fr))
                 seconds += time.perf_counter() - t0
                 frames += len(fr)
-                judge = win.component if win.person_component is None else win.person_component  # scored by
-                widened = seq.label_cms[judge] is not seq.cms[judge]
+                widened = seq.label_cms[win.person_component] is not seq.cms[win.person_component]
                 windows[kind].append(np.asarray(win.score, float) if fitted is None or widened else None)
                 second[kind].append(None if fitted is None else np.asarray(fitted.label_window(list(fr)).score, float))
     slowest = seq.stats.max_frame_seconds

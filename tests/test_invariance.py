@@ -401,7 +401,7 @@ def test_a_window_labelled_by_another_view_keeps_the_person_decisions():
                 assert np.array_equal(plain.score, charged.score, equal_nan=True)
         assert [w.person.mean() for w in wins[0.0]] == [1.0, 1.0, 0.0]
         plain, charged = wins[0.0][1], wins[6.0][1]
-        assert plain.view == 0.0 and plain.person_component is None
+        assert plain.view == 0.0 and plain.person_component == plain.component
         assert charged.view in (30.0, 330.0) and charged.view == mix.azimuths[charged.component]
         assert charged.person_component == plain.component
         assert not np.array_equal(plain.candidate, charged.candidate)

@@ -336,8 +336,8 @@ def test_person_present_decision(default_components, walk_truth):
     # left unsearched because no decision needed it records its relaxed optimum's score, above
     # its exact one
     # (by the component that judged them: the labelling's view choice may be another, `choose_views`)
-    judge = empty.component if empty.person_component is None else empty.person_component
-    exact = np.array([r.score for r in solve_frames(cms[judge], clutter, allow_missing=True, max_nodes=100_000)])
+    exact = np.array([r.score for r in solve_frames(cms[empty.person_component], clutter, allow_missing=True,
+                                                    max_nodes=100_000)])
     np.testing.assert_array_equal(empty.person, person_decisions(exact, DEFAULT_PERSON_THRESHOLD,
                                                                  DEFAULT_PERSON_SMOOTH))
     assert (empty.score >= exact - 1e-9).all()

@@ -200,8 +200,8 @@ class LabelledWindow:
     view : float or None                 azimuth of the component used, degrees
     scale : float                        scale factor used
     component : int                      index of the component used
-    person_component : int or None       index of the component whose scores made the person
-                                         decisions (the person's view choice), where not ``component``
+    person_component : int               index of the component whose scores made the person
+                                         decisions (the person's view choice; ``component`` by default)
     """
 
     candidate: np.ndarray
@@ -213,10 +213,12 @@ class LabelledWindow:
     component: int = 0
     score: np.ndarray = None  # type: ignore[assignment]
     person: np.ndarray = None  # type: ignore[assignment]
-    person_component: int | None = None
+    person_component: int = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         n = len(self.cost)
+        if self.person_component is None:
+            self.person_component = self.component
         if self.score is None:
             self.score = np.full(n, np.nan)
         if self.person is None:
@@ -385,7 +387,7 @@ class SequenceLabeller:
         view = self.view_azimuths[kl] if self._tracking or len(self.cms) == 1 else None
         win = LabelledWindow(np.full((n, len(PARTS)), -1, dtype=int), np.full((n, len(PARTS), 4), np.nan),
                              np.full(n, np.inf), np.ones(n, bool), view, sl, kl,
-                             person_component=None if kl == k else k)
+                             person_component=k)
         shown = frames if s == 1.0 else [f / s for f in frames]
         results = self._solve(k, shown)
         if kl != k:
@@ -570,27 +572,28 @@ class SequenceLabeller:
         (``fitted_threshold``), frames judged empty stay so, and the others keep their person."""
         parts = self.cms[win.component].parts
         redo = frames_to_resolve(win.candidate, priors, parts)
-        if self._decisions_kept or win.person_component is not None:
+        relabelled = win.person_component != win.component  # its decisions and scores are another's
+        kept = self._decisions_kept or relabelled
+        if kept:
             redo = redo[win.person[redo]]
         if not len(redo):
             return
         priors = [priors[t] for t in redo]
         shown = [frames[t] if win.scale == 1.0 else frames[t] / win.scale for t in redo]
         before = win.candidate[redo].copy()
-        scores = win.score[redo].copy()  # a window labelled by another component keeps its decisions' scores
+        scores = win.score[redo].copy()
         st = self.stats
         for t, pr, res in zip(redo, priors, solve_frames(self.label_cms[win.component], shown,
                                                          allow_missing=self.allow_missing, max_nodes=self.max_nodes,
                                                          time_budget=self.time_budget, priors=priors,
-                                                         person_threshold=None if self._decisions_kept
-                                                         or win.person_component is not None else self.person_threshold,
+                                                         person_threshold=None if kept else self.person_threshold,
                                                          threads=self.threads)):
             st.dp_runs += res.nodes
             st.inexact_frames += int(not res.exact) - int(not win.exact[t])  # the frame's new outcome counts
             st.empty_frames += int(not res.person) - int(not win.person[t])
             st.max_frame_seconds = max(st.max_frame_seconds, res.seconds)
             self._store(win, t, res, frames[t], pr)
-        if win.person_component is not None:
+        if relabelled:
             win.score[redo] = scores
         # the frames whose labels the prior changed are the DP's again: checked again, with the
         # prior in the objective (the others keep the labels the check already judged)

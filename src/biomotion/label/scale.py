@@ -286,15 +286,23 @@ def _parabola(log_grid: np.ndarray, total: np.ndarray) -> tuple[float, bool]:
     return float(np.exp(log_grid[k])), 0 < k < len(log_grid) - 1 or len(log_grid) == 1
 
 
+def _screen_frames(n_frames: int, n_rows: int, search: "ScaleSearch") -> np.ndarray | None:
+    """The indices of the sampled frames every row is screened on (`_best_row`), or None where
+    every row is scored on every frame (no screening, too few frames or rows)."""
+    if not search.screen or search.screen >= n_frames or n_rows <= search.keep:
+        return None
+    return np.unique(np.linspace(0, n_frames - 1, search.screen).round().astype(int))
+
+
 def _best_row(costs, n_rows: int, sample: list, search: "ScaleSearch") -> int:
     """The row r of least `_totals` over ``sample``, where ``costs(rows, frames)`` gives the
     (len(rows), len(frames)) costs of some rows on some frames; with ``search.screen``, every
     row is scored on that many evenly spaced frames of the sample first and only the
     ``search.keep`` best of them on the rest (module docstring, "Screening")."""
     every = list(range(n_rows))
-    if not search.screen or search.screen >= len(sample) or n_rows <= search.keep:
+    first = _screen_frames(len(sample), n_rows, search)
+    if first is None:
         return int(np.argmin(_totals(costs(every, sample), search.clip)))
-    first = np.unique(np.linspace(0, len(sample) - 1, search.screen).round().astype(int))
     rest = np.setdiff1d(np.arange(len(sample)), first)
     screened = costs(every, [sample[i] for i in first])
     kept = np.argsort(_totals(screened, search.clip), kind="stable")[:search.keep]
@@ -304,12 +312,11 @@ def _best_row(costs, n_rows: int, sample: list, search: "ScaleSearch") -> int:
     return int(kept[int(np.argmin(_totals(full, search.clip)))])
 
 
-def _component_costs(runs: _Runs, grid: np.ndarray, *, allow_missing: bool, share_cost: float = 0.0,
-                     split: bool = False):
+def _component_costs(runs: _Runs, grid: np.ndarray, *, allow_missing: bool, share_cost: float = 0.0):
     """``costs(rows, frames)`` for `_best_row` over the rows (component k, grid point g),
     numbered k · len(grid) + g: each relaxed optimum's cost plus ``share_cost`` for each part
-    beyond the first on one candidate; with ``split``, the costs and the shared counts apart."""
-    def costs(rows: list, frames: list):
+    beyond the first on one candidate."""
+    def costs(rows: list, frames: list) -> np.ndarray:
         out, shared = np.empty((len(rows), len(frames))), np.empty((len(rows), len(frames)))
         by_k: dict = {}
         for i, r in enumerate(rows):
@@ -317,7 +324,7 @@ def _component_costs(runs: _Runs, grid: np.ndarray, *, allow_missing: bool, shar
         for k, got in by_k.items():
             at = [i for i, _ in got]
             out[at], shared[at] = runs.costs(k, frames, grid[[g for _, g in got]], allow_missing=allow_missing)
-        return (out, shared) if split else out + share_cost * shared
+        return out + share_cost * shared
     return costs
 
 
@@ -325,30 +332,17 @@ def _best_charged_row(runs: _Runs, grid: np.ndarray, sample: list, search: "Scal
                       allow_missing: bool) -> int:
     """The row (component k, grid point g), numbered k · len(grid) + g, of the labelling's full
     search (module docstring, "Shared candidates"): each component's grid point by its costs
-    alone, then the component by its costs there plus ``search.share_cost`` for each part
-    beyond the first on one candidate. Screened as `_best_row` is: every row on
-    ``search.screen`` of the sampled frames, and the ``search.keep`` best components there (each
-    at its grid point) on the rest too."""
-    n_g = len(grid)
-    both = _component_costs(runs, grid, allow_missing=allow_missing, split=True)
-
-    def ranked(cost: np.ndarray, shared: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Each component's best row among ``rows`` by its costs alone, best charged total first."""
-        best = np.array([np.flatnonzero(rows // n_g == k)[int(np.argmin(_totals(cost[rows // n_g == k], search.clip)))]
-                         for k in np.unique(rows // n_g)])
-        return best[np.argsort(_totals(cost[best] + search.share_cost * shared[best], search.clip), kind="stable")]
-
-    every = np.arange(len(runs.cms) * n_g)
-    if not search.screen or search.screen >= len(sample) or len(runs.cms) <= search.keep:
-        return int(every[ranked(*both(list(every), sample), every)[0]])
-    first = np.unique(np.linspace(0, len(sample) - 1, search.screen).round().astype(int))
-    rest = np.setdiff1d(np.arange(len(sample)), first)
-    c1, n1 = both(list(every), [sample[i] for i in first])
-    kept = every[ranked(c1, n1, every)[:search.keep]]
-    cost, shared = np.empty((len(kept), len(sample))), np.empty((len(kept), len(sample)))
-    cost[:, first], shared[:, first] = c1[kept], n1[kept]
-    cost[:, rest], shared[:, rest] = both([int(r) for r in kept], [sample[i] for i in rest])
-    return int(kept[int(np.argmin(_totals(cost + search.share_cost * shared, search.clip)))])
+    alone (on the frames `_best_row` screens on, where it screens), then the component by
+    `_best_row` over those rows, their costs plus ``search.share_cost`` for each part beyond
+    the first on one candidate."""
+    n_g, n_k = len(grid), len(runs.cms)
+    first = _screen_frames(len(sample), n_k, search)
+    frames = sample if first is None else [sample[i] for i in first]
+    plain = _component_costs(runs, grid, allow_missing=allow_missing)
+    rows = [k * n_g + int(np.argmin(_totals(plain(list(range(k * n_g, (k + 1) * n_g)), frames), search.clip)))
+            for k in range(n_k)]
+    charged = _component_costs(runs, grid, allow_missing=allow_missing, share_cost=search.share_cost)
+    return rows[_best_row(lambda ks, fs: charged([rows[k] for k in ks], fs), n_k, sample, search)]
 
 
 def _best_component(runs: _Runs, sample: list, scale: float, search: "ScaleSearch", share_cost: float) -> int:
