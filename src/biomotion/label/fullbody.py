@@ -346,19 +346,21 @@ def check_pair_swaps(body: FullBodyGaussian, candidate: np.ndarray, values: np.n
     return int(len(swap))
 
 
-def nearer_pairs(parts: tuple[str, ...], azimuth: float | None) -> list[tuple[int, int]]:
+def nearer_pairs(parts: tuple[str, ...], azimuth: float | None, *, square: float = 30.0) -> list[tuple[int, int]]:
     """(near, far) index pairs into ``parts`` of the twins one of which hides the other when they
     coincide, seen from subject-relative ``azimuth`` (degrees; 0 the subject's right side, 90 its
-    front): the fore-aft pairs (`FORE_AFT_PAIRS`) where |sin a| > ½, the toe base nearer where
-    sin a > 0; the left/right pairs (`biomotion.body.LEFT_RIGHT_PAIRS`) where |cos a| > ½, the
-    right part nearer where cos a > 0. Empty for an unknown view."""
+    front): the fore-aft pairs (`FORE_AFT_PAIRS`) where |sin a| > sin ``square`` (½ by default),
+    the toe base nearer where sin a > 0; the left/right pairs (`biomotion.body.LEFT_RIGHT_PAIRS`)
+    where |cos a| > sin ``square``, the right part nearer where cos a > 0: the pairs whose axis
+    the view is more than ``square`` degrees from square to. Empty for an unknown view."""
     if azimuth is None:
         return []
     index = {p: i for i, p in enumerate(parts)}
     out = []
+    least = np.sin(np.deg2rad(square))
     for pairs, toward in ((FORE_AFT_PAIRS, np.sin(np.deg2rad(azimuth))),
                           (LEFT_RIGHT_PAIRS, np.cos(np.deg2rad(azimuth)))):
-        if abs(toward) > 0.5 + 1e-9:  # more than 30° from square to the axis (exactly 30°: not)
+        if abs(toward) > least + 1e-9:  # more than ``square`` from square to the axis (exactly: not)
             out += [(index[b], index[a]) if toward > 0 else (index[a], index[b])
                     for a, b in pairs if a in index and b in index]
     return out

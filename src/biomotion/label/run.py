@@ -31,6 +31,7 @@ from .defaults import (DEFAULT_CHUNK, DEFAULT_MAX_NODES, DEFAULT_PERSON_SMOOTH, 
 from .dp import CompiledModel, solve_frames
 from .search import check_whole, labelling_costs, person_decisions
 from .fullbody import SWAP_CHECKS, check_pair_swaps, give_merged_blobs_to_nearer
+from .occlusion import DEFAULT_MARKER_RADIUS_PX, hide_covered_twins
 from .scale import ScaleSearch, choose_views, mirror_views
 from .temporal import (TEMPORAL_MODES, TemporalSettings, TrackVotes, combine_priors, frames_to_resolve, motion_priors,
                        prior_costs, priors_from_shares, track_shares)
@@ -129,6 +130,8 @@ class LabelStats:
     blobs_to_nearer : int      blobs of two coinciding markers (ankle and toe base, left and right twins)
                                given to the part nearer the camera
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
+    covered_hidden : int       parts labelled missing as covered by a nearer twin on a candidate
+                               too close to theirs (`biomotion.label.occlusion.hide_covered_twins`)
     second_opinion_frames : int  judged empty by the widened labelling but a person by the
                                fitted model's second opinion (``fitted_threshold``)
     relabelled_frames : int    frames judged to hold a person by one component and labelled by
@@ -159,6 +162,7 @@ class LabelStats:
     legs_exchanged: int = 0
     hips_exchanged: int = 0
     blobs_to_nearer: int = 0
+    covered_hidden: int = 0
     second_opinion_frames: int = 0
     relabelled_frames: int = 0
     chosen_windows: int = 0
@@ -288,6 +292,13 @@ class SequenceLabeller:
         No frame scores higher under the fitted model than under the widened one
         (`biomotion.label.model.widen_model`), so the fitted model judges again only the
         frames whose widened scores, with the same smoothing, pass its threshold.
+    marker_radius : float or None
+        The markers' radius in the model's pixels (at scale 1; `biomotion.label.occlusion.marker_radius_px`
+        reads it from a model's provenance): with the full-body check on (``body_check``) and
+        a known view, of two twins labelled on candidates closer than 0.808 of it (times the
+        window's scale) the one the view puts farther is labelled missing, as a marker more than
+        half covered is not visible (`biomotion.label.occlusion.hide_covered_twins`). Default
+        `DEFAULT_MARKER_RADIUS_PX` (6: the default model's 0.03 m markers at 200 px/m); None: never.
     """
 
     def __init__(self, cm: CompiledModel | list, *, allow_missing: bool = False, scale: float | str | None = None,
@@ -295,7 +306,8 @@ class SequenceLabeller:
                  time_budget: float | None = DEFAULT_TIME_BUDGET, person_threshold: float | str | None = "auto",
                  temporal: str = "off", temporal_settings: TemporalSettings | None = None,
                  person_smooth: int = DEFAULT_PERSON_SMOOTH, body_check: bool = True, threads: int = 1,
-                 widen: float = 1.0, fitted_threshold: float | str | None = "auto"):
+                 widen: float = 1.0, fitted_threshold: float | str | None = "auto",
+                 marker_radius: float | None = DEFAULT_MARKER_RADIUS_PX):
         self.cms = list(cm) if isinstance(cm, (list, tuple)) else [cm]
         if not self.cms:
             raise BiomotionError("no model components to label with")
@@ -329,6 +341,10 @@ class SequenceLabeller:
                                  params=("temporal",))
         self.temporal = temporal
         self.body_check = bool(body_check)
+        if marker_radius is not None and not (np.isfinite(marker_radius) and marker_radius > 0):
+            raise BiomotionError(f"marker_radius must be a positive number of pixels, got {marker_radius!r}",
+                                 params=("marker_radius",))
+        self.marker_radius = None if marker_radius is None else float(marker_radius)
         self.temporal_settings = temporal_settings or TemporalSettings()
         self._votes = TrackVotes(self.temporal_settings.decay)
         self._t0 = 0  # index of the next frame in the sequence
@@ -406,6 +422,7 @@ class SequenceLabeller:
         if self.temporal == "online" and n:
             self.apply_prior(win, frames, self.priors(win.candidate, win.values, frames, tracks, mode="online",
                                                       component=k))
+        self._hide_covered(win)
         if n:
             st.scales.append(sl)
             st.views.append(view)
@@ -602,6 +619,7 @@ class SequenceLabeller:
         st.temporal_resolved += len(redo)
         st.temporal_changed += len(moved)
         self._merged_to_nearer(win)
+        self._hide_covered(win)
 
     def _merged_to_nearer(self, win: LabelledWindow) -> None:
         """Give each blob of two coinciding markers in ``win`` to the part nearer the camera, by the
@@ -612,6 +630,16 @@ class SequenceLabeller:
                 body, win.candidate, win.values, scale=win.scale, azimuth=win.view)
 
 
+    def _hide_covered(self, win: LabelledWindow) -> None:
+        """Label missing, in ``win``, the farther of two twins on candidates too close to be both
+        visible, by the view of its component (`hide_covered_twins`; with the full-body check on,
+        after the temporal prior: its votes carry both twins' tracks)."""
+        if self.body_check and self.marker_radius is not None and len(win.candidate):
+            self.stats.covered_hidden += hide_covered_twins(
+                win.candidate, win.values, azimuth=win.view, radius_px=self.marker_radius * win.scale,
+                parts=self.cms[win.component].parts)
+
+
 def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missing: bool = False,
                      progress: bool = False, chunk: int = DEFAULT_CHUNK, scale: float | str | None = None,
                      search: ScaleSearch | None = None, view_azimuths: list | None = None,
@@ -620,7 +648,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                      temporal_settings: TemporalSettings | None = None,
                      windows: list | None = None, person_smooth: int = DEFAULT_PERSON_SMOOTH,
                      body_check: bool = True, threads: int = 1, widen: float = 1.0,
-                     fitted_threshold: float | str | None = "auto") -> tuple[Labels, LabelStats]:
+                     fitted_threshold: float | str | None = "auto",
+                     marker_radius: float | None = DEFAULT_MARKER_RADIUS_PX) -> tuple[Labels, LabelStats]:
     """Label every frame of ``cands`` (the labeller's one call for a whole sequence).
 
     Parameters
@@ -629,7 +658,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         With several components, each window is labelled by the one (and at the scale) that
         best explains it (`biomotion.label.scale.choose_view_and_scale`).
     cands : Candidates
-    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads, widen, fitted_threshold
+    allow_missing, scale, search, view_azimuths, max_nodes, time_budget, person_threshold, person_smooth, body_check, threads, widen, fitted_threshold, marker_radius
         As `SequenceLabeller`.
     chunk : int
         Frames labelled together (sharing one view and, with ``scale="auto"``, one scale).
@@ -660,7 +689,8 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
                            view_azimuths=view_azimuths, max_nodes=max_nodes, time_budget=time_budget,
                            person_threshold=person_threshold, temporal="online" if temporal == "online" else "off",
                            temporal_settings=temporal_settings, person_smooth=person_smooth, body_check=body_check,
-                           threads=threads, widen=widen, fitted_threshold=fitted_threshold)
+                           threads=threads, widen=widen, fitted_threshold=fitted_threshold,
+                           marker_radius=marker_radius)
     T = cands.n_frames
     chunk = int(chunk)
     wins = []

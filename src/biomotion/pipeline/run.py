@@ -143,6 +143,7 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     """
     from ..detect import BlobParams, TrackParams
     from ..label.default import default_model_path
+    from ..label.occlusion import marker_radius_px
     from ..label.run import DEFAULT_CHUNK, DEFAULT_MAX_NODES, SequenceLabeller
     from ..video import video_info
 
@@ -159,7 +160,8 @@ def run_video(video: str | Path, out_dir: str | Path, *, model: str | Path | Non
     labeller, compiled = _load_compiled(model_path)
     seq = SequenceLabeller(compiled, allow_missing=allow_missing, scale=scale,
                            view_azimuths=labeller.azimuths, max_nodes=max_nodes, temporal=temporal,
-                           time_budget=time_budget, person_threshold=person_threshold, widen=widen)
+                           time_budget=time_budget, person_threshold=person_threshold, widen=widen,
+                           marker_radius=marker_radius_px(labeller.provenance))
     blob = blob or BlobParams()
     track = track or TrackParams()
     if any((out_dir / f).resolve() == video.resolve() for f in RUN_FILES):

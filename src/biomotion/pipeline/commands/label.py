@@ -82,11 +82,13 @@ def search_settings(args) -> dict:
 
 
 def labeller_from(args, *, graph: str | None = None):
-    """(compiled components, their azimuths, the model's description, scale) for `add_label_args` options."""
+    """(compiled components, their azimuths, the model's description, scale, the training markers'
+    radius in its pixels) for `add_label_args` options."""
     from ...body import get_graph
     from ...label import compile_model
     from ...label.default import default_model_path
     from ...label.mixture import load_labeller
+    from ...label.occlusion import marker_radius_px
 
     scale = parse_label_scale(args.scale)
     path = args.model or default_model_path()
@@ -96,7 +98,7 @@ def labeller_from(args, *, graph: str | None = None):
             m.check_graph(get_graph(graph))
     cms = [compile_model(m) for m in labeller.models]
     name = "the default model" if not args.model else str(path)
-    return cms, labeller.azimuths, name, scale
+    return cms, labeller.azimuths, name, scale, marker_radius_px(labeller.provenance)
 
 
 def report(st, *, n_parts: int, model_name: str, scale, out: str, threads: int = 1) -> None:
@@ -113,6 +115,8 @@ def report(st, *, n_parts: int, model_name: str, scale, out: str, threads: int =
         + (f"; legs exchanged by the full-body check in {st.legs_exchanged} frame(s)" if st.legs_exchanged else "")
         + (f"; hips exchanged by it in {st.hips_exchanged} frame(s)" if st.hips_exchanged else "")
         + (f"; {st.blobs_to_nearer} blob(s) of two coinciding markers given to the one nearer the camera" if st.blobs_to_nearer else "")
+        + (f"; {st.covered_hidden} part(s) labelled missing as more than half covered by a nearer twin"
+           if st.covered_hidden else "")
         + (f"; temporal {st.temporal}: {st.temporal_resolved} frames labelled again, {st.temporal_changed} changed"
            if st.temporal != "off" else "") + f" -> {out}")
     warn_about(st.to_dict(), n_parts=n_parts)
@@ -168,7 +172,7 @@ def main(args) -> int:
 
     if args.threads < 1:
         raise BiomotionError(f"--threads must be at least 1, got {args.threads}", params=("threads",))
-    cms, azimuths, name, scale = labeller_from(args, graph=args.graph)
+    cms, azimuths, name, scale, marker_radius = labeller_from(args, graph=args.graph)
     cands = read_candidates(args.candidates)
     if cands.n_frames == 0:
         raise BiomotionError(f"{args.candidates}: no frames")
@@ -184,7 +188,8 @@ def main(args) -> int:
     threads = args.threads
     labels, st = label_candidates(cms, cands, allow_missing=args.allow_missing, progress=sys.stderr.isatty(),
                                   scale=scale, view_azimuths=azimuths, max_nodes=args.max_nodes,
-                                  temporal=temporal, windows=windows, threads=threads, **search_settings(args))
+                                  temporal=temporal, windows=windows, threads=threads, marker_radius=marker_radius,
+                                  **search_settings(args))
     if args.frames_out:
         write_frame_records(windows, [len(f) for f in cands.frames], args.frames_out,
                             frame_numbers=cands.frame_numbers)
