@@ -9,7 +9,8 @@ of their person scores (`person_decisions`), labels those frames again where the
 choice, which charges candidates given to several parts, is another component (`scale`,
 "Shared candidates"), checks each frame's legs and hips with the model's full-body
 Gaussian (`biomotion.label.fullbody`; again, with the temporal prior's cost, on the frames the
-prior labelled otherwise) and keeps running `LabelStats`. `label_candidates` is the
+prior labelled otherwise), labels missing the farther of two twins whose candidates lie too close
+together for both to be visible (`biomotion.label.occlusion`) and keeps running `LabelStats`. `label_candidates` is the
 one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
 come out of detection, so memory stays bounded by one window.
 """
@@ -131,7 +132,8 @@ class LabelStats:
                                given to the part nearer the camera
                                (`biomotion.label.fullbody.give_merged_blobs_to_nearer`)
     covered_hidden : int       parts labelled missing as covered by a nearer twin on a candidate
-                               too close to theirs (`biomotion.label.occlusion.hide_covered_twins`)
+                               too close to theirs (`biomotion.label.occlusion.hide_covered_twins`;
+                               a frame the temporal prior labels again is judged, and counted, again)
     second_opinion_frames : int  judged empty by the widened labelling but a person by the
                                fitted model's second opinion (``fitted_threshold``)
     relabelled_frames : int    frames judged to hold a person by one component and labelled by
