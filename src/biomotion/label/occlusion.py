@@ -33,13 +33,14 @@ Measured on the tuning videos of `benchmarks/any_view.py --tune` (walk 61 at eve
 walk-turns 62 and dance 63 at 0, 90, 180, 270°, through `biomotion run`, the step applied to
 the labels it wrote): the mean label error modulo the mirror image went from 4.35% to 3.55%
 (walk 61 at 0° 7.50% → 3.66%, at 180° 9.44% → 5.47%, at 90° 1.81% → 0.38%); 30° from square
-instead of 15°, 3.66%; the ratio as 4.0 or 5.5 px instead of 4.85, 3.86% and 3.82%.
+instead of 15°, 3.66%; the distance 4.0 or 5.5 px instead of 4.85, 3.86% and 3.82%.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..body import PART_INDEX
 from .fullbody import nearer_pairs
 
 __all__ = ["HALF_COVER_RATIO", "DEFAULT_MARKER_RADIUS_PX", "SQUARE_DEG", "hide_covered_twins", "marker_radius_px"]
@@ -87,8 +88,6 @@ def hide_covered_twins(candidate: np.ndarray, values: np.ndarray, *, azimuth: fl
     -------
     int, the number of parts labelled missing.
     """
-    from ..body import PART_INDEX
-
     if azimuth is None or not radius_px > 0 or not len(candidate):
         return 0
     within = HALF_COVER_RATIO * radius_px
