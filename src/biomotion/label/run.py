@@ -10,9 +10,9 @@ choice, which charges candidates given to several parts, is another component (`
 "Shared candidates"), checks each frame's legs and hips with the model's full-body
 Gaussian (`biomotion.label.fullbody`; again, with the temporal prior's cost, on the frames the
 prior labelled otherwise), labels missing the farther of two twins whose candidates lie too close
-together for both to be visible (`biomotion.label.occlusion`) and keeps running `LabelStats`. `label_candidates` is the
-one call for a whole `Candidates` sequence; `biomotion run` feeds the streaming form as frames
-come out of detection, so memory stays bounded by one window.
+together for both to be visible (`biomotion.label.occlusion`) and keeps running `LabelStats`.
+`label_candidates` is the one call for a whole `Candidates` sequence; `biomotion run` feeds the
+streaming form as frames come out of detection, so memory stays bounded by one window.
 """
 
 from __future__ import annotations
@@ -621,7 +621,6 @@ class SequenceLabeller:
         st.temporal_resolved += len(redo)
         st.temporal_changed += len(moved)
         self._merged_to_nearer(win)
-        self._hide_covered(win)
 
     def _merged_to_nearer(self, win: LabelledWindow) -> None:
         """Give each blob of two coinciding markers in ``win`` to the part nearer the camera, by the
@@ -631,11 +630,11 @@ class SequenceLabeller:
             self.stats.blobs_to_nearer += give_merged_blobs_to_nearer(
                 body, win.candidate, win.values, scale=win.scale, azimuth=win.view)
 
-
     def _hide_covered(self, win: LabelledWindow) -> None:
         """Label missing, in ``win``, the farther of two twins on candidates too close to be both
         visible, by the view of its component (`hide_covered_twins`; with the full-body check on,
-        after the temporal prior: its votes carry both twins' tracks)."""
+        last: after the temporal prior, whose votes carry both twins' tracks, online in
+        `label_window` and offline in `label_candidates`)."""
         if self.body_check and self.marker_radius is not None and len(win.candidate):
             self.stats.covered_hidden += hide_covered_twins(
                 win.candidate, win.values, azimuth=win.view, radius_px=self.marker_radius * win.scale,
@@ -710,6 +709,7 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
         for i, w in enumerate(wins):
             start, stop = i * chunk, i * chunk + len(w.cost)
             seq.apply_prior(w, cands.frames[start:stop], pr[start:stop])
+            seq._hide_covered(w)  # the frames the prior labelled again have both twins back
             cand[start:stop] = w.candidate
             vals[start:stop] = w.values
         seq.stats.seconds += time.perf_counter() - t0

@@ -215,6 +215,7 @@ def relaxed_costs(cm: CompiledModel, frames: list, *, allow_missing: bool = Fals
             shared[b] = len(used) - len(np.unique(used))
     return (out, shared) if shares else out
 
+
 class _Runs:
     """The relaxed DP runs of one window's view and scale choice, each (component, scale,
     presence, frame) run once: the person's choice and the labelling's (module docstring,
