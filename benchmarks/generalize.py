@@ -40,7 +40,10 @@ A ± 10) can label left and right from pixels. Both errors are written to the JS
 tables are printed again with "modulo left/right" read as modulo the mirror image (docs/MODEL.md,
 "Metrics": the body that really projects onto the same dots, whose hidden and visible markers
 exchange where they overlap; the plain swap keeps the same side in front). Also: the
-paper's setting (same person, same view, clean projections), camera motion (each subject's
+paper's setting (same person, same view, clean projections: the Bandai actor's walks of one
+trial train and those of the other test, and, as the paper's Table 2 did, each of the 30 walks
+cut into four segments with segment k of every walk labelled by a model trained on the other
+three of every walk), camera motion (each subject's
 clip at 45° with a static and a following camera, rendered with one seed and image size, so
 that the background, noise and distractors are the same in the image, and labelled by its
 leave-one-out model with the search bounded by DP runs only: the difference between the two is
@@ -95,6 +98,11 @@ def load(src, *, seed=0, frames=None):
 def clip(motion, n):
     start = max(0, (motion.n_frames - n) // 2)
     return motion.slice(start, start + n)
+
+
+def segment(motion, i: int, n: int):
+    """The ``i``-th of ``n`` consecutive, equal segments of ``motion`` (the paper's Table 2 protocol)."""
+    return motion.slice(i * motion.n_frames // n, (i + 1) * motion.n_frames // n)
 
 
 def render_and_detect(job):
@@ -378,7 +386,7 @@ def main():
                 table(rows, "loso", azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
                 table(rows, "default", azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
         for r in rows:
-            if r.get("model") in ("same-person", "scale"):
+            if r.get("model") in ("same-person", "same-person-segments", "scale"):
                 print(r)
         return
 
@@ -528,6 +536,38 @@ def main():
                                                     for f, e, k in zip(te_files, errs, n)))
             results.append({"model": "same-person", "features": kind, "label_error": float(np.average(errs, weights=n)),
                             "per_walk": {f.name: float(e) for f, e in zip(te_files, errs)}})
+
+        # the paper's own protocol (its Table 2: each sequence cut into segments, a segment labelled by
+        # a model trained on the others): every one of the actor's walks cut into four segments, and
+        # segment k of every walk labelled by a model trained on the other three segments of every
+        # walk, so the same person and the same motions, on frames no model was trained on
+        walks = [load(f) for f in tr_files + te_files]
+        n_seg = 4
+        for kind in ("paper", "relative"):
+            errs, ferrs, n = [], [], []
+            for k in range(n_seg):
+                train_segs = [segment(w, i, n_seg) for w in walks for i in range(n_seg) if i != k]
+                cm = compile_model(fit_model(training_truths(train_segs, [40, 45, 50]), graph, features=kind))
+                for j, w in enumerate(walks):
+                    m = segment(w, k, n_seg)
+                    cam, _ = subject_camera(m, azimuth=45, follow=True)
+                    t = project_motion(m, cam)
+                    t.visible = ~np.isnan(t.xy[..., 0])
+                    cands, _, kept = corrupt(t, seed=1000 * k + j)
+                    lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=args.max_nodes,
+                                              time_budget=None, widen=args.widen)
+                    r = evaluate(lab, kept)
+                    errs.append(r["label_error"])
+                    ferrs.append(r["frame_error"])
+                    n.append(r["frames"])
+            print(f"same person, same motions (the paper's protocol: each of the {len(walks)} walks cut into "
+                  f"{n_seg} segments, segment k of every walk labelled by a model trained on the other "
+                  f"segments of every walk; azimuth 45, clean projections), {kind} features: label error "
+                  f"{np.average(errs, weights=n):.3%}, frame error {np.average(ferrs, weights=n):.2%} "
+                  f"({sum(n)} frames; worst segment {max(errs):.2%})")
+            results.append({"model": "same-person-segments", "features": kind,
+                            "label_error": float(np.average(errs, weights=n)),
+                            "frame_error": float(np.average(ferrs, weights=n))})
 
     # ---- camera motion: each subject's clip with a static and a following camera, rendered with
     # the same seed and image size (the same background, noise and distractors in the image:
