@@ -230,6 +230,31 @@ def posture_copy(motion, seed: int, arms: str):
     return arm_posture(augment_motion(motion, seed=seed), seed=seed + 1, arms=arms)
 
 
+def component_groups(motions: dict, subs: dict, aug: dict, synth_train: list, synth_aug: list, *,
+                     train_sources: str = "both", postures: bool = True) -> tuple[list, dict]:
+    """The training sets of a leave-one-out model's components, each less the held-out subject
+    when `held_out_training` takes it: a list of (name -> motions, synthetic training walkers),
+    and the ASF/AMC (and synthetic) subjects' augmented motions.
+
+    ``train_sources`` "both": one component on every subject's augmented motions ``aug`` and one
+    on the ASF/AMC and synthetic subjects' alone (the default model's sources); "all" or "asf":
+    one of the two. With ``postures``, three more: every subject's motions ``motions`` (and the
+    synthetic training walkers ``synth_train``) with the left, the right or both arms held in
+    seeded postures (`posture_copy`), two bone-varied copies of each."""
+    from biomotion.motion.augment import ARMS
+
+    asf = {name for name, files in subs.items() if files and all(f.suffix == ".amc" for f in files)} | {"synthetic"}
+    asf_aug = {name: ms for name, ms in aug.items() if name in asf}
+    groups = [(g, synth_aug) for g in {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[train_sources]]
+    if postures:
+        for k, arms in enumerate(ARMS):
+            pose = {name: [posture_copy(m, 7_000_000 + 100_000 * k + 1000 * i + 10 * j + c, arms)
+                           for j, m in enumerate(ms) for c in range(2)] for i, (name, ms) in enumerate(motions.items())}
+            groups.append((pose, [posture_copy(m, 8_000_000 + 100_000 * k + 10 * j + c, arms)
+                                  for j, m in enumerate(synth_train) for c in range(2)]))
+    return groups, asf_aug
+
+
 def held_out_training(group: dict, synth: list, name: str) -> list:
     """The training motions of a model for held-out subject ``name``: every other subject's in
     ``group`` (name -> motions), then the synthetic training walkers ``synth``."""
@@ -415,22 +440,9 @@ def main():
     synth_train = [synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)]
     aug = {name: augment_motions(ms, copies=2, seed=i) for i, (name, ms) in enumerate(motions.items())}
     synth_aug = augment_motions(synth_train, copies=2, seed=99)
-    # the subjects whose motion may train a model: the default model's sources, or everyone
-    asf = {name for name, files in subs.items() if files and all(f.suffix == ".amc" for f in files)} | {"synthetic"}
-    asf_aug = {name: ms for name, ms in aug.items() if name in asf}
-    # the training sets of a leave-one-out model's components (each less the held-out subject)
-    groups = [(g, synth_aug) for g in {"all": [aug], "asf": [asf_aug], "both": [aug, asf_aug]}[args.train_sources]]
+    groups, asf_aug = component_groups(motions, subs, aug, synth_train, synth_aug, train_sources=args.train_sources,
+                                       postures=args.postures)
     train_aug = groups[0][0]  # the camera-motion and scale sections train one model
-    if args.postures:
-        # one more component per arm choice: every other subject's motion (and the synthetic training
-        # walkers) with that arm or both held in a seeded posture, two bone-varied copies of each
-        from biomotion.motion.augment import ARMS
-
-        for k, arms in enumerate(ARMS):
-            pose = {name: [posture_copy(m, 7_000_000 + 100_000 * k + 1000 * i + 10 * j + c, arms)
-                           for j, m in enumerate(ms) for c in range(2)] for i, (name, ms) in enumerate(motions.items())}
-            groups.append((pose, [posture_copy(m, 8_000_000 + 100_000 * k + 10 * j + c, arms)
-                                  for j, m in enumerate(synth_train) for c in range(2)]))
     what = {"all": "every other subject", "asf": f"the other ASF/AMC and synthetic subjects ({', '.join(asf_aug)})",
             "both": f"a mixture of two: every other subject, and the other ASF/AMC and synthetic subjects "
                     f"({', '.join(asf_aug)})"}[args.train_sources]

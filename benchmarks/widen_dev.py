@@ -1,7 +1,7 @@
 """Development clips for choosing the covariance widening (`--widen`): never the reported subjects' clips.
 
     python benchmarks/widen_dev.py [--azimuths 0,30,90,150] [--widen 1,1.5,2,3] [--person-threshold auto|S|none]
-                                   [--default-model]
+                                   [--components one|five] [--default-model]
 
 The second clips of CMU 02, 03, 16, 131 and 60 (02_02, 03_02, 16_15, 131_02, 60_02; the
 leave-one-subject-out benchmark, `generalize.py`, reports the first ones) and synthetic walker
@@ -14,6 +14,11 @@ parts allowed, scale estimated, online temporal labeller, the search bounded by 
 (no time budget, so the numbers do not depend on the machine's load). Prints the label error
 modulo left/right and the false accept / reject rates per factor and azimuth, per subject too.
 Needs ``$BIOMOTION_MOCAP``. The rendered clips are cached in ``benchmarks/results/widen-dev-videos.pkl``.
+
+With ``--components five`` each leave-one-out model has the five components of `generalize.py`'s
+(every other subject, the ASF/AMC and synthetic subjects alone, and three arm-posture components;
+`generalize.component_groups`), chosen per window by likelihood, so that a change can be tried
+on the development clips as the benchmark labels.
 
 With ``--default-model`` the clips are labelled by the packaged 360° mixture instead (which has
 seen these subjects' other clips, not these), the view chosen per window as `run` does; the
@@ -51,18 +56,20 @@ def _label(task):
     from biomotion.tracks import Candidates, Truth
 
     name, az, videos = task
-    cm = G.loso_model(_STATE["train"][name], az)
+    cm = [G.loso_model(train, az) for train in _STATE["train"][name]]  # one model per component
     rows = []
     for f in _STATE["factors"]:
         for key, (fr, tr) in videos.items():
             windows = []
-            lab, _ = label_candidates(cm, Candidates(*fr), view_azimuths=[az], allow_missing=True, scale="auto",
+            lab, _ = label_candidates(cm, Candidates(*fr), view_azimuths=[az] * len(cm), allow_missing=True,
+                                      scale="auto",
                                       max_nodes=200, time_budget=None, temporal="online", widen=f,
                                       person_threshold=_STATE["threshold"], windows=windows)
             r = G.evaluate(lab, Truth(*tr))
             rows.append({"subject": name, "azimuth": az, "camera": key[2], "widen": f,
                          "scores": [list(map(float, w.score)) for w in windows],
-                         **{k: r[k] for k in ("label_error_mod_swap", "false_accept_rate", "false_reject_rate")}})
+                         **{k: r[k] for k in ("label_error_mod_swap", "label_error_mirror", "false_accept_rate",
+                                              "false_reject_rate")}})
     return rows
 
 
@@ -120,6 +127,10 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--default-model", action="store_true",
                     help="label with the packaged 360-degree mixture instead of leave-one-out models")
+    ap.add_argument("--components", default="one", choices=["one", "five"],
+                    help="the leave-one-out models: 'one' component trained on every other subject (default), or "
+                    "'five' as benchmarks/generalize.py builds them (every other subject, the ASF/AMC and synthetic "
+                    "ones alone, and three arm-posture components), chosen per window by likelihood")
     ap.add_argument("--save-rows", default=None, metavar="PKL",
                     help="also write every clip's results (errors, and each window's scores) to this pickle")
     args = ap.parse_args()
@@ -136,7 +147,12 @@ def main() -> int:
     synth = augment_motions([synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)], copies=2, seed=99)
     tests = {n: G.load(mocap / "cmu" / f) for n, f in DEV_CLIPS.items()}
     tests["synthetic61"] = synthesize("walk", seed=61, n_frames=300)
-    train = {n: G.held_out_training(aug, synth, "synthetic" if n == "synthetic61" else n) for n in tests}
+    if args.components == "five":
+        synth_train = [synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)]
+        groups, _ = G.component_groups(motions, G.subjects(mocap), aug, synth_train, synth)
+    else:
+        groups = [(aug, synth)]
+    train = {n: [G.held_out_training(g, s, "synthetic" if n == "synthetic61" else n) for g, s in groups] for n in tests}
     cache = Path("benchmarks/results/widen-dev-videos.pkl")
     videos = pickle.loads(cache.read_bytes()) if cache.exists() else {}
     jobs = [((n, az, cam, ppm), G.clip(m, 60), az, follow, ppm, size) for n, m in tests.items() for az in azimuths
@@ -174,6 +190,13 @@ def main() -> int:
         print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r['label_error_mod_swap'] for r in sel]):.2%} "
               f"({np.mean([r['false_accept_rate'] for r in sel]):.2%} / "
               f"{np.mean([r['false_reject_rate'] for r in sel]):.2%}) |")
+    print("label error modulo the mirror image (docs/MODEL.md, \"Metrics\"), the same clips")
+    print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean |")
+    print("|---|" + "---|" * (len(azimuths) + 1))
+    for f in factors:
+        sel = [r for r in rows if r["widen"] == f]
+        cells = [f"{np.mean([r['label_error_mirror'] for r in sel if r['azimuth'] == a]):.2%}" for a in azimuths]
+        print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r['label_error_mirror'] for r in sel]):.2%} |")
     if threshold is None:
         from biomotion.label.defaults import DEFAULT_PERSON_SMOOTH
         from biomotion.label.search import person_decisions
