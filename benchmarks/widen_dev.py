@@ -98,16 +98,21 @@ def _label_default(item):
     return rows
 
 
+def _error_table(rows, azimuths, factors, key) -> None:
+    """A markdown table of the mean of ``key`` per widening factor and azimuth, and over all."""
+    print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean |")
+    print("|---|" + "---|" * (len(azimuths) + 1))
+    for f in factors:
+        sel = [r for r in rows if r["widen"] == f]
+        cells = [f"{np.mean([r[key] for r in sel if r['azimuth'] == a]):.2%}" for a in azimuths]
+        print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r[key] for r in sel]):.2%} |")
+
+
 def _default_table(rows, azimuths, factors, subjects) -> None:
     """The packaged mixture's errors on the development clips, per factor and azimuth."""
     for what, key in (("left/right", "label_error_mod_swap"), ("the mirror image", "label_error_mirror")):
         print(f"default model: label error modulo {what}, mean over {len(subjects)} subjects and the two cameras")
-        print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean |")
-        print("|---|" + "---|" * (len(azimuths) + 1))
-        for f in factors:
-            sel = [r for r in rows if r["widen"] == f]
-            cells = [f"{np.mean([r[key] for r in sel if r['azimuth'] == a]):.2%}" for a in azimuths]
-            print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r[key] for r in sel]):.2%} |")
+        _error_table(rows, azimuths, factors, key)
     for r in sorted(rows, key=lambda r: (r["widen"], r["subject"], r["azimuth"], r["camera"])):
         print(f"  widen {r['widen']:g}, {r['subject']} at {r['azimuth']:g}° ({r['camera']}): modulo left/right "
               f"{r['label_error_mod_swap']:.1%}, first window's view {r['view']}")
@@ -191,12 +196,7 @@ def main() -> int:
               f"({np.mean([r['false_accept_rate'] for r in sel]):.2%} / "
               f"{np.mean([r['false_reject_rate'] for r in sel]):.2%}) |")
     print("label error modulo the mirror image (docs/MODEL.md, \"Metrics\"), the same clips")
-    print("| widen | " + " | ".join(f"{a:g}°" for a in azimuths) + " | mean |")
-    print("|---|" + "---|" * (len(azimuths) + 1))
-    for f in factors:
-        sel = [r for r in rows if r["widen"] == f]
-        cells = [f"{np.mean([r['label_error_mirror'] for r in sel if r['azimuth'] == a]):.2%}" for a in azimuths]
-        print(f"| {f:g} | " + " | ".join(cells) + f" | {np.mean([r['label_error_mirror'] for r in sel]):.2%} |")
+    _error_table(rows, azimuths, factors, "label_error_mirror")
     if threshold is None:
         from biomotion.label.defaults import DEFAULT_PERSON_SMOOTH
         from biomotion.label.search import person_decisions
