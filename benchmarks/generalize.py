@@ -521,14 +521,15 @@ def main():
         files = subs["bandai"]
         tr_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_001.bvh")]
         te_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_002.bvh")]
+        loaded = dict(zip(files, motions["bandai"]))  # loaded above, file by file
         from biomotion.corrupt import corrupt
 
         for kind in ("paper", "relative"):
-            model = fit_model(training_truths([load(f) for f in tr_files], [40, 45, 50]), graph, features=kind)
+            model = fit_model(training_truths([loaded[f] for f in tr_files], [40, 45, 50]), graph, features=kind)
             cm = compile_model(model)
             errs, n = [], []
             for i, f in enumerate(te_files):
-                m = load(f)
+                m = loaded[f]
                 cam, _ = subject_camera(m, azimuth=45, follow=True)
                 t = project_motion(m, cam)
                 t.visible = ~np.isnan(t.xy[..., 0])
@@ -553,7 +554,7 @@ def main():
         # a model trained on the others): every one of the actor's walks cut into four segments, and
         # segment k of every walk labelled by a model trained on the other three segments of every
         # walk, so the same person and the same motions, on frames no model was trained on
-        walks = [load(f) for f in tr_files + te_files]
+        walks = [loaded[f] for f in tr_files + te_files]
         n_seg = 4
         for kind in ("paper", "relative"):
             errs, ferrs, n = [], [], []

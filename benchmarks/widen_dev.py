@@ -62,8 +62,7 @@ def _label(task):
         for key, (fr, tr) in videos.items():
             windows = []
             lab, _ = label_candidates(cm, Candidates(*fr), view_azimuths=[az] * len(cm), allow_missing=True,
-                                      scale="auto",
-                                      max_nodes=200, time_budget=None, temporal="online", widen=f,
+                                      scale="auto", max_nodes=200, time_budget=None, temporal="online", widen=f,
                                       person_threshold=_STATE["threshold"], windows=windows)
             r = G.evaluate(lab, Truth(*tr))
             rows.append({"subject": name, "azimuth": az, "camera": key[2], "widen": f,
@@ -146,15 +145,16 @@ def main() -> int:
     mocap = find_mocap()
     if mocap is None:
         sys.exit("no motion-capture folder: set BIOMOTION_MOCAP=DIR")
-    motions = {n: [G.load(f) for f in fs] for n, fs in G.subjects(mocap).items()}
+    subs = G.subjects(mocap)
+    motions = {n: [G.load(f) for f in fs] for n, fs in subs.items()}
     motions["synthetic"] = [synthesize("walk", seed=1, n_frames=300)]
     aug = {n: augment_motions(ms, copies=2, seed=i) for i, (n, ms) in enumerate(motions.items())}
-    synth = augment_motions([synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)], copies=2, seed=99)
+    synth_train = [synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)]
+    synth = augment_motions(synth_train, copies=2, seed=99)
     tests = {n: G.load(mocap / "cmu" / f) for n, f in DEV_CLIPS.items()}
     tests["synthetic61"] = synthesize("walk", seed=61, n_frames=300)
     if args.components == "five":
-        synth_train = [synthesize("walk", seed=s, n_frames=300) for s in range(101, 109)]
-        groups, _ = G.component_groups(motions, G.subjects(mocap), aug, synth_train, synth)
+        groups, _ = G.component_groups(motions, subs, aug, synth_train, synth)
     else:
         groups = [(aug, synth)]
     train = {n: [G.held_out_training(g, s, "synthetic" if n == "synthetic61" else n) for g, s in groups] for n in tests}
