@@ -56,6 +56,12 @@ the distractors). These
 three sections bound the search by DP runs only (no time budget), so their numbers do not
 depend on how busy the machine is; the same-person one prints each test walk's error too.
 
+``--oracle`` trains each subject's model on that subject's own motion instead of everyone
+else's (its files, the test clip's among them, and two augmented copies of each; one
+component, the same graph, views and labelling), and labels the same clips: what this model
+family does for a person it has seen in full, an upper bound on what a leave-one-out model of
+the same kind can reach. Its rows are the "oracle" model's; the default model is not run.
+
 Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR] [--extras-only]
 """
 
@@ -212,15 +218,17 @@ def loso_graph(az):
     return get_graph(D["graph"]), None
 
 
-def loso_model(train: list, az: float):
+def loso_model(train: list, az: float, *, each_frame: bool = False):
     """The compiled leave-one-out model for azimuth ``az`` trained on the motions ``train``: at
-    A − 10, A, A + 10, 200 px/m, 2% drop-outs, relative features, the graph of `loso_graph`."""
+    A − 10, A, A + 10, 200 px/m, 2% drop-outs, relative features, the graph of `loso_graph`;
+    ``each_frame``: the azimuths relative to every frame's facing (`training_truths`)."""
     from biomotion.label import compile_model, fit_model
     from biomotion.label.run import training_truths
 
     graph, occlusion = loso_graph(az)
     return compile_model(fit_model(training_truths(train, [az - 10, az, az + 10], px_per_m=200, dropout=0.02,
-                                                   occlusion_radius_m=occlusion), graph, features="relative"))
+                                                   occlusion_radius_m=occlusion, each_frame=each_frame), graph,
+                                   features="relative"))
 
 
 def posture_copy(motion, seed: int, arms: str):
@@ -273,11 +281,11 @@ def _time_budget(text: str) -> float | None:
     return ms / 1000.0 if ms > 0 else None
 
 
-def _loso_init(groups, azimuths, max_nodes, temporal, widen, time_budget):
+def _loso_init(groups, azimuths, max_nodes, temporal, widen, time_budget, oracle=False, each_frame=False):
     """Worker set-up: the training motions (per model component, a name -> motions dict and the
     synthetic training walkers it adds) and settings, sent once per process."""
     _LOSO.update(groups=groups, azimuths=azimuths, max_nodes=max_nodes, temporal=temporal, widen=widen,
-                 time_budget=time_budget)
+                 time_budget=time_budget, oracle=oracle, each_frame=each_frame)
 
 
 _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_mod_swap", "label_error_mirror",
@@ -287,7 +295,9 @@ _ROW_KEYS = ("label_error", "frame_error", "label_error_mod_swap", "frame_error_
 
 def _loso_subject(task):
     """Worker: hold ``name`` out, train at each azimuth on everyone else, label its clips (and
-    label them with the default model); returns (name, result rows)."""
+    label them with the default model); returns (name, result rows). With the ``oracle``
+    setting the one component is trained on ``name``'s own augmented motion (the first group's),
+    the rows are the "oracle" model's and the default model is not run."""
     from biomotion.label import compile_model
     from biomotion.label.default import default_model_path
     from biomotion.label.mixture import load_labeller
@@ -297,18 +307,20 @@ def _loso_subject(task):
     groups, azimuths = _LOSO["groups"], _LOSO["azimuths"]
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"],
               widen=_LOSO["widen"], time_budget=_LOSO["time_budget"])
-    default = load_labeller(default_model_path()) if default_model_path().exists() else None
+    oracle = _LOSO.get("oracle", False)
+    default = load_labeller(default_model_path()) if default_model_path().exists() and not oracle else None
     default_cms = [compile_model(m) for m in default.models] if default else None
-    trains = [held_out_training(group, synth, name) for group, synth in groups]
+    trains = [groups[0][0][name]] if oracle else [held_out_training(group, synth, name) for group, synth in groups]
     rows = []
     for az in azimuths:
-        cms = [loso_model(train, az) for train in trains]
+        cms = [loso_model(train, az, each_frame=_LOSO.get("each_frame", False)) for train in trains]
         for cam_name, _, ppm, _ in SETTINGS:
             cands, truth = videos[(name, az, cam_name, ppm)]
             # with two components, the one chosen per window by likelihood, as a view mixture's
             lab, st = label_candidates(cms, cands, view_azimuths=[az] * len(cms), **kw)
             r = evaluate(lab, truth)
-            row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm, "model": "loso",
+            row = {"subject": name, "azimuth": az, "camera": cam_name, "px_per_m": ppm,
+                   "model": "oracle" if oracle else "loso",
                    "temporal": _LOSO["temporal"], "scale": st.scale_median, "inexact": st.inexact_frames / st.frames,
                    "no_person": st.empty_frames / st.frames, "components": st.components,
                    **{k: r[k] for k in _ROW_KEYS}}
@@ -320,6 +332,30 @@ def _loso_subject(task):
                                  inexact=st.inexact_frames / st.frames, no_person=st.empty_frames / st.frames,
                                  components=st.components, **{k: r[k] for k in _ROW_KEYS}))
     return name, rows
+
+
+def floor_tables(videos: dict, names: list, azimuths: list, settings: list) -> None:
+    """Print each clip's floor: the lowest label error any labelling of its candidates can reach
+    (`evaluate_detections`' ``label_error_floor``), by azimuth and camera setting, and by subject."""
+    from biomotion.pipeline.evaluate import evaluate_detections
+
+    floor = {k: evaluate_detections(c, t)["label_error_floor"] for k, (c, t) in videos.items() if k[0] in names}
+    print("\n## the floor: the lowest label error any labelling of the candidates can reach (visible markers "
+          "without a candidate of their own within 3 px), mean over subjects")
+    print("| azimuth | " + " | ".join(f"{c} {p} px/m" for c, _, p, _ in settings) + " | mean | worst subject |")
+    print("|---|" + "---|" * (len(settings) + 2))
+    for az in azimuths:
+        cells = [np.mean([floor[(n, az, c, p)] for n in names]) for c, _, p, _ in settings]
+        worst = max(((floor[(n, az, c, p)], f"{n} {c} {p}") for n in names for c, _, p, _ in settings))
+        print(f"| {az} | " + " | ".join(f"{x:.2%}" for x in cells) + f" | {np.mean(cells):.2%} | "
+              f"{worst[1]}: {worst[0]:.1%} |")
+    print(f"mean {np.mean(list(floor.values())):.2%}")
+    print("per subject and azimuth (mean over the camera settings):")
+    print("| subject | " + " | ".join(f"{a}" for a in azimuths) + " |")
+    print("|---|" + "---|" * len(azimuths))
+    for n in names:
+        print(f"| {n} | " + " | ".join(f"{np.mean([floor[(n, a, c, p)] for c, _, p, _ in settings]):.1%}"
+                                       for a in azimuths) + " |")
 
 
 def camera_motion(motions, aug, synth_aug, frames, args, results, *, az=45):
@@ -394,6 +430,16 @@ def main():
     ap.add_argument("--report", nargs="+", default=None, metavar="JSON",
                     help="only print the tables of earlier runs' JSON files, merged")
     ap.add_argument("--name", default=None, help="JSON file name (default generalize.json)")
+    ap.add_argument("--each-frame-views", action="store_true",
+                    help="train the leave-one-out (or --oracle) models with each azimuth relative to every frame's "
+                    "facing rather than the first frame's (biomotion.camera.project_turned), so that a subject who "
+                    "turns trains the asked-for view in every frame")
+    ap.add_argument("--floor", action="store_true",
+                    help="only print the lowest label error any labelling of each clip's candidates can reach "
+                    "(module docstring); implies --no-extras")
+    ap.add_argument("--oracle", action="store_true",
+                    help="train each subject's model on its own motion (the test clip's file included) instead of "
+                    "everyone else's: the bound of this model family (module docstring); implies --no-extras")
     ap.add_argument("--postures", action=argparse.BooleanOptionalAction, default=True,
                     help="add the three arm-posture components to each leave-one-out model (default: on)")
     ap.add_argument("--train-sources", default="both", choices=["both", "all", "asf"],
@@ -403,13 +449,18 @@ def main():
                     "the synthetic walkers); or one of the two alone. The camera-motion and scale sections "
                     "train on 'all' unless 'asf' is given")
     args = ap.parse_args()
+    if args.oracle and args.extras_only:
+        ap.error("--oracle labels the leave-one-out clips; it cannot go with --extras-only")
+    if args.floor and args.extras_only:
+        ap.error("--floor reads the leave-one-out clips; it cannot go with --extras-only")
+    args.no_extras = args.no_extras or args.oracle or args.floor
     if args.report:
         rows = [r for f in args.report for r in json.loads(Path(f).read_text())]
-        azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default")})
+        azs = sorted({r["azimuth"] for r in rows if "azimuth" in r and r.get("model") in ("loso", "default", "oracle")})
         for mirror in (False, True):
             for mod_all in (False, True):
-                table(rows, "loso", azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
-                table(rows, "default", azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
+                for model_name in ("loso", "default", "oracle"):
+                    table(rows, model_name, azs, SETTINGS, args.max_nodes, mod_all=mod_all, mirror=mirror)
         for r in rows:
             if r.get("model") in ("same-person", "same-person-segments", "scale"):
                 print(r)
@@ -496,14 +547,19 @@ def main():
             with open(cache, "wb") as fh:
                 pickle.dump({k: ((c.frames, c.tracks), (t.xy, t.v, t.visible)) for k, (c, t) in videos.items()}, fh)
 
+        if args.floor:
+            floor_tables(videos, held_out, azimuths, settings)
+            return
+
         # ---- leave one subject out: one held-out subject per task, in worker processes
         t0 = time.perf_counter()
         tasks = [(name, {k: v for k, v in videos.items() if k[0] == name}) for name in held_out]
-        init = (groups, azimuths, args.max_nodes, args.temporal, args.widen, args.time_budget)
+        init = (groups, azimuths, args.max_nodes, args.temporal, args.widen, args.time_budget, args.oracle,
+                args.each_frame_views)
         with mp.get_context("spawn").Pool(args.workers, initializer=_loso_init, initargs=init) as pool:
             for name, rows in pool.imap_unordered(_loso_subject, tasks):
                 results += rows
-                mine = [r for r in rows if r["model"] == "loso"]
+                mine = [r for r in rows if r["model"] in ("loso", "oracle")]
                 print(f"  {name}: done ({time.perf_counter() - t0:.0f} s); mean error "
                       f"{np.mean([score(r, r['azimuth']) for r in mine]):.2%}", flush=True)
         order = {n: i for i, n in enumerate(held_out)}
@@ -511,8 +567,8 @@ def main():
 
         for mirror in (False, True):
             for mod_all in (False, True):
-                table(results, "loso", azimuths, settings, args.max_nodes, mod_all=mod_all, mirror=mirror)
-                table(results, "default", azimuths, settings, args.max_nodes, mod_all=mod_all, mirror=mirror)
+                for model_name in ("loso", "default", "oracle"):
+                    table(results, model_name, azimuths, settings, args.max_nodes, mod_all=mod_all, mirror=mirror)
         save(results)
 
     # ---- the paper's setting: same person (Bandai actor), same view, clean projections

@@ -415,6 +415,7 @@ def test_detect_cli_on_synthetic_video(noisy_video):
     assert r["spurious_per_frame"] > 3  # the distractors show up as clutter
     code, out, err = run_cli("eval-detect", "--candidates", d / "c.csv", "--truth", d / "n.truth.csv")
     assert code == 0 and "recall" in out and "spurious per frame" in out
+    assert f"lowest label error any labelling can reach {r['label_error_floor']:.3%}" in out
 
 
 def test_k_sigma_flag_changes_detections(noisy_video):
@@ -511,3 +512,46 @@ def test_blob_sums_are_the_per_label_sums_over_the_crops_pixels():
     for k in range(1, n):
         rr, cc = np.nonzero(labels == k)
         assert list(box[:, k]) == [cc.min(), rr.min(), cc.max(), rr.max()]
+
+
+def test_label_error_floor_counts_the_markers_no_labelling_can_get_right():
+    """The floor of `evaluate_detections`: zero when every visible marker has its own candidate;
+    one per marker that has none or shares the only near one; reached by the labelling that
+    takes a maximum matching; never above a real labelling's error."""
+    from biomotion.pipeline.evaluate import evaluate_labels
+    from biomotion.tracks import Candidates, Labels, Truth
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(50, 400, (3, 16, 2))
+    visible = np.ones((3, 16), bool)
+    visible[0, 5] = False                      # hidden: it can be said missing, no cost
+    xy[1, 1] = xy[1, 0] + [1.0, 0.5]           # two markers on one blob: one of them must be wrong
+    xy[2, 3] = xy[2, 2] + [2.0, 0.0]           # two near markers with two candidates: both can be right
+    truth = Truth(xy, np.zeros_like(xy), visible)
+    clutter = rng.uniform(500, 600, (4, 2))
+    frames = []
+    for t in range(3):
+        keep = [n for n in range(16) if visible[t, n] and not (t == 1 and n in (0, 1, 7))]  # frame 1: 7 not found
+        pts = np.concatenate([xy[t, keep] + [0.4, -0.3], clutter])
+        if t == 1:
+            pts = np.concatenate([pts, [(xy[1, 0] + xy[1, 1]) / 2]])  # the merged blob
+        frames.append(np.hstack([pts, np.zeros((len(pts), 2))]))
+    r = evaluate_detections(Candidates(frames), truth)
+    assert r["unservable_markers"] == 2  # frame 1: marker 7 not found, 0 and 1 share a blob
+    assert r["label_error_floor"] == pytest.approx(2 / 48)
+    # the labelling that takes a maximum matching reaches the floor
+    from scipy.optimize import linear_sum_assignment
+
+    cand = np.full((3, 16), -1)
+    values = np.full((3, 16, 4), np.nan)
+    for t, f in enumerate(frames):
+        vis = np.flatnonzero(visible[t])
+        near = np.linalg.norm(xy[t, vis][:, None] - f[None, :, :2], axis=2) <= 3.0
+        rows, cols = linear_sum_assignment(near, maximize=True)
+        for i, j in zip(rows, cols):
+            if near[i, j]:
+                cand[t, vis[i]], values[t, vis[i]] = j, f[j]
+    assert evaluate_labels(Labels(cand, values), truth)["label_error"] == pytest.approx(r["label_error_floor"])
+    # and exchanging two parts' candidates does worse
+    cand[0, [2, 3]], values[0, [2, 3]] = cand[0, [3, 2]], values[0, [3, 2]]
+    assert evaluate_labels(Labels(cand, values), truth)["label_error"] > r["label_error_floor"]

@@ -172,3 +172,70 @@ def test_static_camera_frames_a_path_far_from_the_origin(tmp_path):
     code, out, err = run_cli("project", "--motion", tmp_path / "far.csv", "--azimuth", 0, "--px-per-m", 400,
                              "--out", tmp_path / "t.csv")
     assert code == 0 and "leaves the frame in" in out
+
+
+def _turned_about_pelvis(motion, deg):
+    """Each frame t of ``motion`` turned by ``deg[t]`` degrees about the vertical through its pelvis."""
+    from scipy.spatial.transform import Rotation
+
+    hips = motion.positions[:, [PART_INDEX["left_hip"], PART_INDEX["right_hip"]]].mean(1)
+    pivot = hips * np.array([1.0, 0.0, 1.0])
+    pos = np.stack([(p - c) @ Rotation.from_euler("y", d, degrees=True).as_matrix().T + c
+                    for p, c, d in zip(motion.positions, pivot, deg)])
+    return Motion(pos, motion.fps, motion.parts, motion.source)
+
+
+@pytest.mark.parametrize("follow", [False, True])
+def test_turned_projection(follow):
+    """`project_turned`: no turn is `project_motion`; a turn is a camera turned the other way, for the
+    positions and for the velocities; turning back a subject who turns in place gives its first
+    frame's view in every frame."""
+    from biomotion.camera import OrthoCamera, project_motion, project_turned
+    from biomotion.motion import synthesize
+
+    walk = synthesize("walk", seed=3, n_frames=90)
+    cam = OrthoCamera(azimuth=40.0, px_per_m=150.0, follow=follow)
+    plain, (turned, depth) = project_motion(walk, cam), project_turned(walk, cam, np.zeros(walk.n_frames))
+    np.testing.assert_allclose(turned.xy, plain.xy, atol=1e-9)
+    np.testing.assert_allclose(turned.v, plain.v, atol=1e-9)
+    np.testing.assert_allclose(depth, cam.project(walk)[1], atol=1e-12)
+    assert (turned.visible == plain.visible).all()
+
+    # the subject turns, up to 120 degrees; seen with each frame turned back, it is the walk itself
+    deg = np.linspace(0.0, 120.0, walk.n_frames) + 10.0 * np.sin(np.arange(walk.n_frames) / 5.0)
+    spinning = _turned_about_pelvis(walk, deg)
+    back, _ = project_turned(spinning, cam, -deg)
+    np.testing.assert_allclose(back.xy, plain.xy, atol=1e-6)
+    # its velocity is the spinning body's own, seen by a camera turned with it in that frame
+    if not follow:
+        for t in (1, 30, 89):
+            cam_t = OrthoCamera(azimuth=40.0 + deg[t], px_per_m=150.0)
+            centre = cam_t.centres(spinning)[:2]
+            a, _ = cam_t.project_points(spinning.positions[t - 1:t + 1], centre)
+            np.testing.assert_allclose(back.v[t], a[1] - a[0], atol=1e-6)
+    # and differs from the walk's where the body turns (the turn's own velocity is real)
+    assert np.nanmax(np.abs(back.v - plain.v)) > 0.5
+    with pytest.raises(Exception, match="one angle per frame"):
+        project_turned(walk, cam, np.zeros(3))
+
+
+def test_training_views_relative_to_each_frame_follow_a_turning_subject():
+    """`training_truths(each_frame=True)`: a walker who turns by 90 degrees trains, frame by frame,
+    the view a straight walker trains; with the first frame's facing alone it does not."""
+    from biomotion.label.run import training_truths
+    from biomotion.motion import synthesize
+
+    walk = synthesize("walk", seed=4, n_frames=240)
+    deg = np.linspace(0.0, 90.0, walk.n_frames)
+    turning = _turned_about_pelvis(walk, deg)
+
+    def rel(t):  # positions relative to the neck (the follow camera's centring aside)
+        return t.xy - t.xy[:, PART_INDEX["neck"]][:, None]
+
+    kw = dict(px_per_m=200.0, follow=True)
+    straight = training_truths([walk], [60.0], each_frame=True, **kw)[0]
+    each = training_truths([turning], [60.0], each_frame=True, **kw)[0]
+    first = training_truths([turning], [60.0], **kw)[0]
+    mid = slice(30, 210)  # away from the ends of the facing's 0.5 s smoothing window
+    assert np.nanmax(np.abs(rel(each) - rel(straight))[mid]) < 1.0
+    assert np.nanmax(np.abs(rel(first) - rel(straight))[mid]) > 20.0

@@ -21,6 +21,13 @@ relative to the subject's own facing at the first frame (paper §4: 0 = right si
 front) — into the world angle a = α + φ − 90 (`biomotion.motion.normalise`).
 
 Image velocity is v(t) = p(t) − p(t−1) in pixels per frame; frame 0 uses p(1) − p(0).
+
+`project_turned` sees each frame t's body turned by an angle θ_t about the vertical through
+its pelvis p_t (R_t that rotation): positions p_t + R_t (X_t − p_t), velocities
+R_t [(X_t − X_{t−1}) − (C_t − C_{t−1})], so that turning every frame back by the subject's
+change of facing gives each frame the camera's view relative to the body, and the turn adds no
+velocity of its own (training views relative to every frame's facing:
+`biomotion.label.run.training_truths`).
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ from .motion.core import Motion
 if TYPE_CHECKING:
     from .tracks import Truth
 
-__all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion", "subject_camera",
+__all__ = ["OrthoCamera", "image_velocities", "parse_size", "project_motion", "project_turned", "subject_camera",
            "frames_leaving", "disc_coverage", "hidden_markers"]
 
 
@@ -214,6 +221,69 @@ def project_motion(motion: Motion, camera: OrthoCamera) -> "Truth":
     v[np.isnan(xy)] = np.nan
     visible = ~np.isnan(xy[..., 0]) & camera.inside(xy)
     return Truth(xy, v, visible, tuple(motion.parts))
+
+
+def project_turned(motion: Motion, camera: OrthoCamera, turn_deg: np.ndarray) -> tuple["Truth", np.ndarray]:
+    """Project ``motion`` with each frame's body turned about its pelvis's vertical axis.
+
+    Frame t is seen as ``camera`` would see the body turned by ``turn_deg[t]`` degrees about
+    the vertical line through its pelvis (positive: the facing's world azimuth grows), with its
+    velocity turned the same way: with R_t that rotation, C_t the camera's view centre and
+    X_t the markers, the image position is that of p_t + R_t (X_t − p_t) and the image velocity
+    (`image_velocities`' two-frame difference) that of R_t [(X_t − X_{t−1}) − (C_t − C_{t−1})],
+    so that a turn of the body over time adds no rotational velocity of its own. Turning each
+    frame back by the subject's change of facing since the first frame gives every frame the
+    view ``camera`` has of the first: the view relative to the body, frame by frame.
+
+    Parameters
+    ----------
+    motion : Motion, T frames
+    camera : OrthoCamera
+    turn_deg : ndarray (T,), degrees
+
+    Returns
+    -------
+    truth : Truth (no occlusion: visible = present and inside the image), as `project_motion`
+    depth : ndarray (T, N), metres along the view direction of the turned markers
+    """
+    from .tracks import Truth
+
+    turn = np.deg2rad(np.asarray(turn_deg, float))
+    if turn.shape != (motion.n_frames,):
+        raise BiomotionError(f"turn_deg must have one angle per frame ({motion.n_frames}), got shape {turn.shape}")
+    X = motion.positions
+    C = camera.centres(motion)
+    pivot = OrthoCamera(follow=True).centres(motion)  # the pelvis, horizontally (a vertical axis)
+    cos, sin = np.cos(turn)[:, None], np.sin(turn)[:, None]
+
+    def turned(points, about, k=slice(None)):  # R_t (points − about) + about, frames k, about the y axis
+        rel = points - about[:, None, :]
+        out = rel.copy()
+        out[..., 0] = cos[k] * rel[..., 0] + sin[k] * rel[..., 2]
+        out[..., 2] = -sin[k] * rel[..., 0] + cos[k] * rel[..., 2]
+        return out + about[:, None, :]
+
+    def turned_step(d, k=slice(None)):  # R_t d for centre displacements d (t, 3)
+        return turned(d[:, None, :], np.zeros_like(d), k)[:, 0]
+
+    xy, depth = camera.project_points(turned(X, pivot), C)
+    v = np.zeros_like(xy)
+    if len(X) > 1:
+        # frame t − 1's markers turned by frame t's rotation, seen from a centre moved back by the
+        # turned camera step: their image difference with xy is the turned velocity
+        xy_prev, _ = camera.project_points(turned(X[:-1], pivot[1:], slice(1, None)),
+                                           C[1:] - turned_step(C[1:] - C[:-1], slice(1, None)))
+        v[1:] = xy[1:] - xy_prev
+        # the first frame's velocity is its next frame's difference, as `image_velocities` has it
+        nxt, _ = camera.project_points(turned(X[1:2], pivot[:1], slice(0, 1)),
+                                       C[:1] + turned_step(C[1:2] - C[:1], slice(0, 1)))
+        v[0] = nxt[0] - xy[0]
+    fwd = np.full_like(xy, np.nan)
+    fwd[:-1] = xy[1:] - xy[:-1]
+    v = np.where(np.isnan(v) & ~np.isnan(xy), fwd, v)
+    v[np.isnan(v)] = 0.0
+    v[np.isnan(xy)] = np.nan
+    return Truth(xy, v, ~np.isnan(xy[..., 0]) & camera.inside(xy), tuple(motion.parts)), depth
 
 
 def disc_coverage(c_a: np.ndarray, r_a: np.ndarray, c_b: np.ndarray, r_b: np.ndarray) -> np.ndarray:

@@ -720,11 +720,15 @@ def label_candidates(cm: CompiledModel | list, cands: Candidates, *, allow_missi
 
 def training_truths(motions: list, azimuths: list[float], *, elevation: float = 0.0,
                     px_per_m: float = 100.0, dropout: float = 0.0, seed: int = 0, follow: bool = True,
-                    world: bool = False, occlusion_radius_m: float | None = None) -> list[Truth]:
+                    world: bool = False, occlusion_radius_m: float | None = None,
+                    each_frame: bool = False) -> list[Truth]:
     """Project each motion at each azimuth into training tracks.
 
     Azimuths are relative to each subject's facing at its first frame (`subject_camera`),
-    unless ``world``. The camera follows the pelvis unless ``follow`` is False (static).
+    unless ``world``; with ``each_frame`` they are relative to the facing of every frame: each
+    frame's body is turned back about its pelvis by the change of facing since the first frame
+    (`biomotion.camera.project_turned`, velocities turned with it), so a subject who turns, spins
+    or walks a curve still trains the view it was asked for in every frame. The camera follows the pelvis unless ``follow`` is False (static).
     Every present part counts as visible (training uses the geometry, not the image bounds),
     except a random fraction ``dropout`` per part per frame, so presence priors can be learned,
     and, with ``occlusion_radius_m``, the markers that marker spheres of that radius (metres)
@@ -732,8 +736,8 @@ def training_truths(motions: list, azimuths: list[float], *, elevation: float = 
     (`biomotion.camera.hidden_markers`): the presence priors of each view then learn which
     side's markers the other side hides, which tells a view from its mirror image.
     """
-    from ..camera import hidden_markers, project_motion, subject_camera
-    from ..motion.normalise import facing_azimuth, world_azimuth
+    from ..camera import hidden_markers, project_motion, project_turned, subject_camera
+    from ..motion.normalise import facing_azimuth, facing_directions, world_azimuth
 
     if not (np.isfinite(dropout) and 0 <= dropout < 1):
         raise BiomotionError(f"dropout must be a probability in [0, 1), got {dropout}", params=("dropout",))
@@ -746,13 +750,22 @@ def training_truths(motions: list, azimuths: list[float], *, elevation: float = 
     out = []
     for motion in motions:
         phi = None if world else facing_azimuth(motion)  # once per motion, not per azimuth
+        turn = None
+        if each_frame:
+            f = facing_directions(motion)
+            facing = np.degrees(np.unwrap(np.arctan2(f[:, 0], f[:, 2])))
+            turn = facing[0] - facing  # turned back to the first frame's facing
         for az in azimuths:
             cam, _ = subject_camera(motion, azimuth=az if world else world_azimuth(az, phi), elevation=elevation,
                                     px_per_m=px_per_m, follow=follow, world=True)
-            truth = project_motion(motion, cam)
+            if turn is None:
+                truth = project_motion(motion, cam)
+            else:
+                truth, depth = project_turned(motion, cam, turn)
             truth.visible = ~np.isnan(truth.xy[..., 0])
             if occlusion_radius_m is not None:
-                _, depth = cam.project(motion)
+                if turn is None:
+                    _, depth = cam.project(motion)
                 truth.visible &= ~hidden_markers(truth.xy, depth, occlusion_radius_m * cam.px_per_m)
             if dropout > 0:
                 truth.visible &= rng.random(truth.visible.shape) >= dropout

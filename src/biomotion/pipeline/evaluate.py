@@ -35,6 +35,11 @@ labelling it where it is is not a mistake a user would see. A candidate near a h
 the same blob as its occluder's only when the two are within the radius of each other; the
 occluder then has no candidate and is still counted wrong.
 
+The floor of `evaluate_detections` (``label_error_floor``) is the lowest label-by-label error
+any labelling of a candidates file can have: in each frame the visible markers that a maximum
+matching to distinct candidates within ``radius`` leaves out are wrong whatever the labeller
+does (a part takes one candidate, a candidate one part); hidden parts can be said missing.
+
 Frames are matched by their numbers (``frame_numbers`` of the labels or candidates and of the
 truth); frames only one side holds are not scored, and are counted in the result
 (``frames_only_in_labels``, ``frames_only_in_truth``) and in its note. No frame in common is an
@@ -212,19 +217,31 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
     nearest candidate is also the nearest of another visible marker count as *merged*. A
     candidate within ``radius`` of no visible marker is *spurious*. Position and velocity errors
     are over found markers (their nearest candidate), in px and px/frame.
+
+    ``label_error_floor`` is the lowest label-by-label error (`evaluate_labels`, over the
+    truth's parts) that any labelling of these candidates can have: a part can take one
+    candidate and a candidate one part, so in each frame at most as many visible markers can
+    be labelled right as a maximum matching of visible markers to distinct candidates within
+    ``radius`` pairs (scipy's assignment solver); the others (``unservable_markers``: not
+    found, or sharing the only near candidate with another marker) are wrong whatever the
+    labeller does, and a hidden part costs nothing (it can be said missing). The labelling that
+    takes such a matching and leaves the rest missing reaches it.
     """
     _check_radius(radius)
     from scipy.spatial import cKDTree
 
     ic, itr, only_c, only_t, note = _matched(cands.frame_numbers, truth.frame_numbers, "candidates")
     n_frames = len(ic)
-    found = visible = merged = spurious = 0
+    from scipy.optimize import linear_sum_assignment
+
+    found = visible = merged = spurious = unservable = 0
     pos_err, vel_err = [], []
     for k, t in zip(ic.tolist(), itr.tolist()):
         c = cands.frames[k]
         vis = np.flatnonzero(truth.visible[t])
         visible += len(vis)
         if len(c) == 0:
+            unservable += len(vis)
             continue
         txy = truth.xy[t, vis]
         if len(vis):
@@ -235,6 +252,9 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
             vel_err.extend(np.linalg.norm(c[j[ok], 2:] - truth.v[t, vis[ok]], axis=1))
             uniq, cnt = np.unique(j[ok], return_counts=True)
             merged += int(cnt[cnt > 1].sum())
+            near = np.linalg.norm(txy[:, None] - c[None, :, :2], axis=2) <= radius
+            rows, cols = linear_sum_assignment(near, maximize=True)
+            unservable += len(vis) - int(near[rows, cols].sum())
             dc, _ = cKDTree(txy).query(c[:, :2])
             spurious += int((dc > radius).sum())
         else:
@@ -247,6 +267,8 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
     return {"frames": int(n_frames), "frames_only_in_candidates": only_c, "frames_only_in_truth": only_t,
             **({"note": note} if note else {}), "visible_markers": int(visible), "found": int(found),
             "recall": found / visible if visible else float("nan"), "merged_markers": int(merged),
+            "unservable_markers": int(unservable),
+            "label_error_floor": unservable / (n_frames * truth.xy.shape[1]) if n_frames else float("nan"),
             "spurious_per_frame": spurious / n_frames if n_frames else 0.0,
             "candidates_per_frame": float(np.mean([len(cands.frames[k]) for k in ic])),
             "position_error_median_px": q(pos_err, 50), "position_error_p95_px": q(pos_err, 95),
@@ -259,6 +281,8 @@ def format_detection_report(r: dict) -> str:
         f"frames {r['frames']}, visible markers {r['visible_markers']}, radius {r['radius_px']:g} px",
         *(["note: " + r["note"]] if r.get("note") else []),
         f"recall {r['recall']:.3%} ({r['found']} found), merged markers {r['merged_markers']}",
+        f"lowest label error any labelling can reach {r['label_error_floor']:.3%} "
+        f"({r['unservable_markers']} visible markers without a candidate of their own within the radius)",
         f"candidates per frame {r['candidates_per_frame']:.2f}, spurious per frame {r['spurious_per_frame']:.2f}",
         f"position error median {r['position_error_median_px']:.3f} px, 95th {r['position_error_p95_px']:.3f} px",
         f"velocity error median {r['velocity_error_median_px_per_frame']:.3f} px/frame, "

@@ -10,7 +10,9 @@ NAME = "eval-detect"
 def add_parser(sub):
     p = sub.add_parser(NAME, help="score candidates against the truth of a synthetic video",
                        description="Recall of visible markers, spurious candidates per frame, position and velocity "
-                                   "error (median, 95th percentile), and markers merged into one blob.")
+                                   "error (median, 95th percentile), markers merged into one blob, and the lowest label "
+                                   "error any labelling of these candidates can reach (the visible markers without a "
+                                   "candidate of their own within the radius, which every labeller gets wrong).")
     p.add_argument("--candidates", required=True, metavar="C.csv", help="candidates CSV")
     p.add_argument("--truth", required=True, metavar="T.csv", help="truth CSV")
     p.add_argument("--radius", type=float, default=3.0, help="match radius in pixels (default 3)")
