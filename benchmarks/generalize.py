@@ -61,8 +61,13 @@ else's (its files, the test clip's among them, and two augmented copies of each;
 component, the same graph, views and labelling), and labels the same clips: what this model
 family does for a person it has seen in full, an upper bound on what a leave-one-out model of
 the same kind can reach. Its rows are the "oracle" model's; the default model is not run.
+``--each-frame-views`` trains the leave-one-out (or oracle) models with each azimuth relative to
+every frame's facing instead of the first frame's (`training_truths` ``each_frame``), so that
+a subject who turns trains the view asked for in every frame (not the default: neutral on the
+development clips, docs/GENERALISATION.md, "How far this model can go").
 
 Usage: python benchmarks/generalize.py [--quick] [--frames 120] [--workers 2] [--out DIR] [--extras-only]
+                                      [--oracle] [--floor] [--each-frame-views]
 """
 
 from __future__ import annotations
@@ -451,6 +456,8 @@ def main():
     args = ap.parse_args()
     if args.oracle and args.extras_only:
         ap.error("--oracle labels the leave-one-out clips; it cannot go with --extras-only")
+    if args.oracle and args.train_sources == "asf":
+        ap.error("--oracle trains each subject on its own motion; --train-sources asf would leave some out")
     if args.floor and args.extras_only:
         ap.error("--floor reads the leave-one-out clips; it cannot go with --extras-only")
     args.no_extras = args.no_extras or args.oracle or args.floor
