@@ -312,13 +312,13 @@ def _loso_subject(task):
     groups, azimuths = _LOSO["groups"], _LOSO["azimuths"]
     kw = dict(allow_missing=True, scale="auto", max_nodes=_LOSO["max_nodes"], temporal=_LOSO["temporal"],
               widen=_LOSO["widen"], time_budget=_LOSO["time_budget"])
-    oracle = _LOSO.get("oracle", False)
+    oracle = _LOSO["oracle"]
     default = load_labeller(default_model_path()) if default_model_path().exists() and not oracle else None
     default_cms = [compile_model(m) for m in default.models] if default else None
     trains = [groups[0][0][name]] if oracle else [held_out_training(group, synth, name) for group, synth in groups]
     rows = []
     for az in azimuths:
-        cms = [loso_model(train, az, each_frame=_LOSO.get("each_frame", False)) for train in trains]
+        cms = [loso_model(train, az, each_frame=_LOSO["each_frame"]) for train in trains]
         for cam_name, _, ppm, _ in SETTINGS:
             cands, truth = videos[(name, az, cam_name, ppm)]
             # with two components, the one chosen per window by likelihood, as a view mixture's
@@ -337,6 +337,23 @@ def _loso_subject(task):
                                  inexact=st.inexact_frames / st.frames, no_person=st.empty_frames / st.frames,
                                  components=st.components, **{k: r[k] for k in _ROW_KEYS}))
     return name, rows
+
+
+def label_clean(cm, motion, *, seed: int, max_nodes: int, widen: float) -> dict:
+    """The paper's setting for one motion: projected at 45° by a following camera, every part
+    present, `corrupt`'s seeded candidates, labelled as always holding a person with the search
+    bounded by DP runs only (no time budget: the same labels on any machine and under any load);
+    returns `evaluate`'s metrics."""
+    from biomotion.camera import project_motion, subject_camera
+    from biomotion.corrupt import corrupt
+    from biomotion.label.run import label_candidates
+
+    cam, _ = subject_camera(motion, azimuth=45, follow=True)
+    t = project_motion(motion, cam)
+    t.visible = ~np.isnan(t.xy[..., 0])
+    cands, _, kept = corrupt(t, seed=seed)
+    lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=max_nodes, time_budget=None, widen=widen)
+    return evaluate(lab, kept)
 
 
 def floor_tables(videos: dict, names: list, azimuths: list, settings: list) -> None:
@@ -474,7 +491,6 @@ def main():
         return
 
     from biomotion.body import get_graph
-    from biomotion.camera import project_motion, subject_camera
     from biomotion.label import compile_model, fit_model
     from biomotion.label.default import find_mocap
     from biomotion.label.run import label_candidates, training_truths
@@ -585,23 +601,12 @@ def main():
         tr_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_001.bvh")]
         te_files = [f for f in files if "_walk_" in f.name and f.name.endswith("_002.bvh")]
         loaded = dict(zip(files, motions["bandai"]))  # loaded above, file by file
-        from biomotion.corrupt import corrupt
-
         for kind in ("paper", "relative"):
             model = fit_model(training_truths([loaded[f] for f in tr_files], [40, 45, 50]), graph, features=kind)
             cm = compile_model(model)
             errs, n = [], []
             for i, f in enumerate(te_files):
-                m = loaded[f]
-                cam, _ = subject_camera(m, azimuth=45, follow=True)
-                t = project_motion(m, cam)
-                t.visible = ~np.isnan(t.xy[..., 0])
-                cands, _, kept = corrupt(t, seed=i)
-                # the paper's setting: always a person; the search bounded by DP runs only (no time
-                # budget: the same labels on any machine and under any load)
-                lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=args.max_nodes, time_budget=None,
-                                          widen=args.widen)
-                r = evaluate(lab, kept)
+                r = label_clean(cm, loaded[f], seed=i, max_nodes=args.max_nodes, widen=args.widen)
                 errs.append(r["label_error"])
                 n.append(r["frames"])
             print(f"\nsame person, same view (Bandai: {len(tr_files)} walks train, {len(te_files)} others test, "
@@ -625,14 +630,8 @@ def main():
                 train_segs = [segment(w, i, n_seg) for w in walks for i in range(n_seg) if i != k]
                 cm = compile_model(fit_model(training_truths(train_segs, [40, 45, 50]), graph, features=kind))
                 for j, w in enumerate(walks):
-                    m = segment(w, k, n_seg)
-                    cam, _ = subject_camera(m, azimuth=45, follow=True)
-                    t = project_motion(m, cam)
-                    t.visible = ~np.isnan(t.xy[..., 0])
-                    cands, _, kept = corrupt(t, seed=1000 * k + j)
-                    lab, _ = label_candidates(cm, cands, person_threshold=None, max_nodes=args.max_nodes,
-                                              time_budget=None, widen=args.widen)
-                    r = evaluate(lab, kept)
+                    r = label_clean(cm, segment(w, k, n_seg), seed=1000 * k + j, max_nodes=args.max_nodes,
+                                    widen=args.widen)
                     errs.append(r["label_error"])
                     ferrs.append(r["frame_error"])
                     n.append(r["frames"])

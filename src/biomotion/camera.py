@@ -211,16 +211,22 @@ def project_motion(motion: Motion, camera: OrthoCamera) -> "Truth":
     from .tracks import Truth
 
     xy, _ = camera.project(motion)
-    v = image_velocities(xy)
-    # A velocity whose previous sample is absent falls back to the forward difference.
+    v = _absent_neighbours(xy, image_velocities(xy))
+    visible = ~np.isnan(xy[..., 0]) & camera.inside(xy)
+    return Truth(xy, v, visible, tuple(motion.parts))
+
+
+def _absent_neighbours(xy: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Velocities ``v`` (T, N, 2) of positions ``xy`` completed where a sample is absent: one whose
+    previous sample is absent falls back to the forward difference, one with neither is 0, and
+    an absent part's is NaN."""
     fwd = np.empty_like(xy)
     fwd[:-1] = xy[1:] - xy[:-1]
     fwd[-1] = np.nan
     v = np.where(np.isnan(v) & ~np.isnan(xy), fwd, v)
     v[np.isnan(v)] = 0.0
     v[np.isnan(xy)] = np.nan
-    visible = ~np.isnan(xy[..., 0]) & camera.inside(xy)
-    return Truth(xy, v, visible, tuple(motion.parts))
+    return v
 
 
 def project_turned(motion: Motion, camera: OrthoCamera, turn_deg: np.ndarray) -> tuple["Truth", np.ndarray]:
@@ -278,11 +284,7 @@ def project_turned(motion: Motion, camera: OrthoCamera, turn_deg: np.ndarray) ->
         nxt, _ = camera.project_points(turned(X[1:2], pivot[:1], slice(0, 1)),
                                        C[:1] + turned_step(C[1:2] - C[:1], slice(0, 1)))
         v[0] = nxt[0] - xy[0]
-    fwd = np.full_like(xy, np.nan)
-    fwd[:-1] = xy[1:] - xy[:-1]
-    v = np.where(np.isnan(v) & ~np.isnan(xy), fwd, v)
-    v[np.isnan(v)] = 0.0
-    v[np.isnan(xy)] = np.nan
+    v = _absent_neighbours(xy, v)
     return Truth(xy, v, ~np.isnan(xy[..., 0]) & camera.inside(xy), tuple(motion.parts)), depth
 
 

@@ -728,7 +728,8 @@ def training_truths(motions: list, azimuths: list[float], *, elevation: float = 
     unless ``world``; with ``each_frame`` they are relative to the facing of every frame: each
     frame's body is turned back about its pelvis by the change of facing since the first frame
     (`biomotion.camera.project_turned`, velocities turned with it), so a subject who turns, spins
-    or walks a curve still trains the view it was asked for in every frame. The camera follows the pelvis unless ``follow`` is False (static).
+    or walks a curve still trains the view it was asked for in every frame. The camera follows
+    the pelvis unless ``follow`` is False (static).
     Every present part counts as visible (training uses the geometry, not the image bounds),
     except a random fraction ``dropout`` per part per frame, so presence priors can be learned,
     and, with ``occlusion_radius_m``, the markers that marker spheres of that radius (metres)

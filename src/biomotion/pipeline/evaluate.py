@@ -228,12 +228,11 @@ def evaluate_detections(cands, truth: Truth, *, radius: float = 3.0) -> dict:
     takes such a matching and leaves the rest missing reaches it.
     """
     _check_radius(radius)
+    from scipy.optimize import linear_sum_assignment
     from scipy.spatial import cKDTree
 
     ic, itr, only_c, only_t, note = _matched(cands.frame_numbers, truth.frame_numbers, "candidates")
     n_frames = len(ic)
-    from scipy.optimize import linear_sum_assignment
-
     found = visible = merged = spurious = unservable = 0
     pos_err, vel_err = [], []
     for k, t in zip(ic.tolist(), itr.tolist()):
